@@ -1,0 +1,80 @@
+"""The team's Zenoh key space (DESIGN §2), in one place.
+
+`P` is `team/<team>`. Every key an agent uses comes from here, so the key
+space in the design and in the code cannot drift apart.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from team import messages as m
+
+
+@dataclass(frozen=True, slots=True)
+class Topic:
+    """A key relative to the team prefix and the message type it carries."""
+
+    suffix: str
+    type: type
+
+
+SIM_CLOCK = Topic("sim/clock", m.SimClock)
+SIM_TRUTH = Topic("sim/truth", m.SimTruth)
+CAM_WIDE = Topic("cam/wide/rgbd", m.RgbdFrame)
+CAM_LOCAL = Topic("cam/local/rgbd", m.RgbdFrame)
+WORKER_CMD = Topic("worker/cmd", m.WorkerCommand)
+WORKER_STATE = Topic("worker/state", m.WorkerState)
+LOCAL_BASE_CMD = Topic("local/base/cmd", m.LocalBaseCommand)
+LOCAL_ODOM = Topic("local/base/odom", m.LocalOdometry)
+WIDE_OBJECTS = Topic("wide/objects", m.WideObjects)
+WIDE_RELATIONS = Topic("wide/relations", m.Relations)
+WIDE_ROI = Topic("wide/roi", m.RoiProposal)
+LOCAL_ROI = Topic("local/roi", m.MergedRoi)
+WIDE_SITUATION = Topic("wide/situation", m.SituationReport)
+WARNING = Topic("warning", m.DangerWarning)
+LOCAL_VIEWPOINT = Topic("local/viewpoint", m.Viewpoint)
+LOCAL_OVERRIDE = Topic("local/override", m.LocalOverride)
+
+ALL_TOPICS = (
+    SIM_CLOCK,
+    SIM_TRUTH,
+    CAM_WIDE,
+    CAM_LOCAL,
+    WORKER_CMD,
+    WORKER_STATE,
+    LOCAL_BASE_CMD,
+    LOCAL_ODOM,
+    WIDE_OBJECTS,
+    WIDE_RELATIONS,
+    WIDE_ROI,
+    LOCAL_ROI,
+    WIDE_SITUATION,
+    WARNING,
+    LOCAL_VIEWPOINT,
+    LOCAL_OVERRIDE,
+)
+
+
+def prefix(team: str) -> str:
+    return f"team/{team}"
+
+
+def key(team: str, topic: Topic) -> str:
+    return f"{prefix(team)}/{topic.suffix}"
+
+
+def agent_token(team: str, agent: str) -> str:
+    return f"{prefix(team)}/agents/{agent}"
+
+
+def agent_status(team: str, agent: str) -> str:
+    return f"{prefix(team)}/agents/{agent}/status"
+
+
+def topic_for_key(team: str, key_expr: str) -> Topic | None:
+    """The topic whose key is `key_expr`, or None (agents' keys included elsewhere)."""
+    for topic in ALL_TOPICS:
+        if key(team, topic) == key_expr:
+            return topic
+    return None
