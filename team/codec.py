@@ -366,7 +366,10 @@ def _compile_sequence(origin: Any, args: tuple[Any, ...], name: str) -> tuple[An
         def dec_fixed(value: Any, where: str) -> tuple[Any, ...]:
             if not isinstance(value, list | tuple) or len(value) != len(parts):
                 raise DecodeError(f"{where}: expected a list of {len(parts)} items")
-            return tuple(d(v, f"{where}[{i}]") for i, ((_, d), v) in enumerate(zip(parts, value)))
+            return tuple(
+                d(v, f"{where}[{i}]")
+                for i, ((_, d), v) in enumerate(zip(parts, value, strict=True))
+            )
 
         return _compress_aware(enc_fixed), dec_fixed
 

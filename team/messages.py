@@ -16,7 +16,7 @@ bumps it.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 from typing import Annotated, Literal
 
 import numpy as np
@@ -39,13 +39,13 @@ DepthImage = Annotated[
 MAX_IMAGE_SIDE = 4096
 
 
-class Situation(str, Enum):
+class Situation(StrEnum):
     TRANSPORTATION = "transportation"
     AVOIDANCE = "avoidance"
     COLLISION = "collision"
 
 
-class WarningLevel(str, Enum):
+class WarningLevel(StrEnum):
     GREEN = "green"
     YELLOW = "yellow"
     RED = "red"
