@@ -1,0 +1,238 @@
+"""The agent lifecycle every team member shares: setup -> step loop -> close.
+
+An agent gets its config and its bus handed in (a test can hand a bus of its
+own), declares what it publishes and subscribes in `setup`, does one
+iteration of work in `step`, and releases what it holds in `close`. The
+runner around it announces the agent (a liveliness token and a status
+queryable), handles SIGINT/SIGTERM, survives exceptions in `step` (counted,
+logged, rate-limited) and exits 0 after a clean stop.
+"""
+
+from __future__ import annotations
+
+import collections
+import contextlib
+import logging
+import os
+import signal
+import socket
+import sys
+import threading
+import time
+import traceback
+from collections.abc import Iterator
+from typing import Any, ClassVar, Generic, TypeVar
+
+from team import codec, keys
+from team.bus import Bus
+from team.config import AgentSpec, TeamConfig
+from team.messages import AgentStatus
+
+__all__ = ["Agent", "SectionTimer", "run_agent"]
+
+VERSION = "0.1.0"
+C = TypeVar("C")
+
+# A clean stop must finish within this; past it the process exits hard.
+STOP_DEADLINE_S = 2.0
+# Exceptions in step() in a row before the agent gives up (and the launcher restarts it).
+MAX_CONSECUTIVE_STEP_FAILURES = 100
+
+
+class SectionTimer:
+    """Mean duration of named loop sections over the last ~second, for the status."""
+
+    def __init__(self, window: int = 64) -> None:
+        self._samples: dict[str, collections.deque[float]] = collections.defaultdict(
+            lambda: collections.deque(maxlen=window)
+        )
+        self._lock = threading.Lock()
+
+    @contextlib.contextmanager
+    def section(self, name: str) -> Iterator[None]:
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            elapsed_ms = (time.perf_counter() - start) * 1000.0
+            with self._lock:
+                self._samples[name].append(elapsed_ms)
+
+    def means_ms(self) -> dict[str, float]:
+        with self._lock:
+            return {k: round(sum(v) / len(v), 3) for k, v in self._samples.items() if v}
+
+
+class Agent(Generic[C]):
+    """Base class of every agent. Subclasses set `Config` and override the hooks."""
+
+    Config: ClassVar[type[Any]]
+    # Loop rate; 0 means "step whenever a message arrives" (or every idle_s).
+    rate_hz: float = 0.0
+    idle_s: float = 0.1
+
+    def __init__(self, name: str, config: C, bus: Bus, team: TeamConfig | None = None) -> None:
+        self.name = name
+        self.config = config
+        self.bus = bus
+        self.team = team or TeamConfig()
+        self.log = logging.getLogger(name)
+        self.sections = SectionTimer()
+        self.state = "starting"
+        self._closed = False
+
+    def setup(self) -> None:
+        """Declare publishers and subscribers, load models. Raise to refuse to start."""
+
+    def step(self) -> None:
+        """One iteration of the agent's work."""
+
+    def teardown(self) -> None:
+        """Release what setup took (the bus is closed by the runner)."""
+
+    def info(self) -> dict[str, str]:
+        """Agent-specific status lines (ROI, warning level, mode)."""
+        return {}
+
+    def close(self) -> None:
+        """Teardown once; safe to call twice."""
+        if self._closed:
+            return
+        self._closed = True
+        self.teardown()
+
+    def __enter__(self) -> Agent[C]:
+        self.setup()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def status_of(agent: Agent[Any], kind: str, started: float) -> AgentStatus:
+    rates, counters = agent.bus.stats.snapshot()
+    return AgentStatus(
+        name=agent.name,
+        kind=kind,
+        host=socket.gethostname(),
+        pid=os.getpid(),
+        version=VERSION,
+        state=agent.state,
+        uptime_s=round(time.monotonic() - started, 3),
+        rates_hz=rates,
+        counters=counters,
+        sections_ms=agent.sections.means_ms(),
+        info=agent.info(),
+    )
+
+
+def run_agent(
+    spec: AgentSpec,
+    team: TeamConfig,
+    *,
+    listen: tuple[str, ...] | None = None,
+    connect: tuple[str, ...] | None = None,
+    duration_s: float | None = None,
+) -> int:
+    """Run one agent in this process until SIGINT/SIGTERM (or `duration_s`); exit code."""
+    from team.registry import agent_class_for
+
+    stop = threading.Event()
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    log = logging.getLogger(spec.name)
+    started = time.monotonic()
+
+    agent_cls = agent_class_for(spec.kind)
+    bus = Bus(
+        team.team,
+        team.zenoh,
+        listen=team.zenoh.agent_listen if listen is None else listen,
+        connect=team.zenoh.agent_connect if connect is None else connect,
+    )
+    agent: Agent[Any] = agent_cls(spec.name, spec.settings, bus, team)
+    try:
+        agent.setup()
+    except Exception as exc:
+        log.error("refused to start: %s", exc)
+        log.debug("%s", traceback.format_exc())
+        agent.close()
+        bus.close()
+        return 2
+
+    bus.declare_token(keys.agent_token(team.team, spec.name))
+    bus.declare_queryable(
+        keys.agent_status(team.team, spec.name),
+        lambda: codec.encode(status_of(agent, spec.kind, started)),
+    )
+    agent.state = "running"
+    print(
+        f"agent {spec.name} ({spec.kind}) running: pid {os.getpid()}, "
+        f"host {socket.gethostname()}, team {team.team}",
+        flush=True,
+    )
+
+    failures = 0
+    last_trace = 0.0
+    deadline = None if duration_s is None else time.monotonic() + duration_s
+    period = 1.0 / agent.rate_hz if agent.rate_hz > 0 else 0.0
+    next_tick = time.monotonic()
+    exit_code = 0
+    while not stop.is_set():
+        if deadline is not None and time.monotonic() >= deadline:
+            break
+        try:
+            agent.step()
+            failures = 0
+        except Exception as exc:
+            failures += 1
+            bus.stats.counters["step_errors"] += 1
+            now = time.monotonic()
+            if now - last_trace > 5.0:
+                last_trace = now
+                log.error("step failed (%s): %s\n%s", type(exc).__name__, exc, _short_trace())
+            if failures >= MAX_CONSECUTIVE_STEP_FAILURES:
+                log.error("giving up after %d failed steps in a row", failures)
+                exit_code = 1
+                break
+        if period:
+            next_tick += period
+            delay = next_tick - time.monotonic()
+            if delay > 0:
+                stop.wait(delay)
+            else:
+                next_tick = time.monotonic()  # late: don't try to catch up in a burst
+        else:
+            bus.wake.wait(agent.idle_s)
+            bus.wake.clear()
+
+    agent.state = "stopping"
+    _arm_stop_watchdog(spec.name)
+    try:
+        agent.close()
+    finally:
+        bus.close()
+    print(f"agent {spec.name} stopped", flush=True)
+    return exit_code
+
+
+def _short_trace() -> str:
+    lines = traceback.format_exc().strip().splitlines()
+    return "\n".join(lines[-8:])
+
+
+def _arm_stop_watchdog(name: str) -> None:
+    """If close() hangs, leave anyway: the launcher's stop must stay bounded."""
+
+    def fire() -> None:
+        print(f"agent {name}: close() exceeded {STOP_DEADLINE_S} s, exiting hard", flush=True)
+        sys.stdout.flush()
+        os._exit(3)
+
+    timer = threading.Timer(STOP_DEADLINE_S, fire)
+    timer.daemon = True
+    timer.start()

@@ -1,0 +1,333 @@
+"""The team's Zenoh bus: one session per process, typed publish/subscribe.
+
+Callbacks run on Zenoh's threads and stay thin: decode (which validates), then
+hand the message to an `Inbox` the agent's loop drains. Latest-only inboxes
+for frames and commands, bounded FIFOs where every sample matters. A sample
+that fails to decode is dropped, counted per reason and logged once per key
+every few seconds; it never reaches the agent.
+
+Large payloads go through Zenoh shared memory when it is enabled on both ends
+(DESIGN §2); across hosts Zenoh falls back to the network by itself.
+"""
+
+from __future__ import annotations
+
+import collections
+import json
+import logging
+import threading
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any, Generic, Literal, TypeVar
+
+import zenoh
+
+from team import codec, keys
+from team.config import ZenohConfig
+
+M = TypeVar("M")
+log = logging.getLogger("team.bus")
+
+# Payloads at least this large are written into shared memory when it is on.
+SHM_THRESHOLD_BYTES = 16 * 1024
+# One log line per key and fault at most this often.
+DROP_LOG_PERIOD_S = 5.0
+
+
+def zenoh_config(
+    settings: ZenohConfig,
+    *,
+    listen: tuple[str, ...] | None = None,
+    connect: tuple[str, ...] | None = None,
+) -> zenoh.Config:
+    """The one place that turns team settings and CLI endpoints into a Zenoh config."""
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps("peer"))
+    conf.insert_json5("listen/endpoints", json.dumps(list(listen or ())))
+    conf.insert_json5("connect/endpoints", json.dumps(list(connect or ())))
+    conf.insert_json5("scouting/multicast/enabled", json.dumps(settings.multicast_scouting))
+    conf.insert_json5("transport/shared_memory/enabled", json.dumps(settings.shared_memory))
+    return conf
+
+
+@dataclass(slots=True)
+class _Rate:
+    """Messages per second over a sliding second, cheap enough for every sample."""
+
+    stamps: collections.deque[float] = field(default_factory=lambda: collections.deque(maxlen=4096))
+    count: int = 0
+
+    def tick(self, now: float) -> None:
+        self.stamps.append(now)
+        self.count += 1
+
+    def per_second(self, now: float, window_s: float = 2.0) -> float:
+        recent = sum(1 for t in self.stamps if now - t <= window_s)
+        return recent / window_s
+
+
+class BusStats:
+    """Counters and rates the agent reports in its status. Thread-safe."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self.rates: dict[str, _Rate] = collections.defaultdict(_Rate)
+        self.counters: collections.Counter[str] = collections.Counter()
+        self._last_log: dict[tuple[str, str], float] = {}
+        self._suppressed: collections.Counter[tuple[str, str]] = collections.Counter()
+
+    def received(self, label: str) -> None:
+        with self._lock:
+            self.rates[f"in:{label}"].tick(time.monotonic())
+            self.counters["received"] += 1
+
+    def published(self, label: str) -> None:
+        with self._lock:
+            self.rates[f"out:{label}"].tick(time.monotonic())
+            self.counters["published"] += 1
+
+    def dropped(self, label: str, reason: str, detail: str) -> None:
+        """Count a dropped sample; log it, rate-limited per key and reason."""
+        now = time.monotonic()
+        with self._lock:
+            self.counters["dropped"] += 1
+            self.counters[f"dropped_{reason}"] += 1
+            key = (label, reason)
+            last = self._last_log.get(key)
+            if last is not None and now - last < DROP_LOG_PERIOD_S:
+                self._suppressed[key] += 1
+                return
+            suppressed = self._suppressed.pop(key, 0)
+            self._last_log[key] = now
+        more = f" ({suppressed} more since the last report)" if suppressed else ""
+        log.warning("dropped a sample on %s: %s: %s%s", label, reason, detail, more)
+
+    def snapshot(self) -> tuple[dict[str, float], dict[str, int]]:
+        now = time.monotonic()
+        with self._lock:
+            rates = {k: round(r.per_second(now), 2) for k, r in self.rates.items()}
+            return rates, dict(self.counters)
+
+
+class Inbox(Generic[M]):
+    """Where callbacks leave decoded messages for the agent's loop.
+
+    `latest` keeps one message (a newer one replaces it and counts as
+    superseded, not lost); `fifo` keeps up to `depth`, dropping the oldest.
+    """
+
+    def __init__(
+        self,
+        mode: Literal["latest", "fifo"] = "latest",
+        depth: int = 64,
+        wake: threading.Event | None = None,
+    ) -> None:
+        self.mode = mode
+        self._items: collections.deque[M] = collections.deque(
+            maxlen=1 if mode == "latest" else depth
+        )
+        self._lock = threading.Lock()
+        self._wake = wake
+        self.overflowed = 0
+
+    def put(self, item: M) -> None:
+        with self._lock:
+            if self.mode == "fifo" and len(self._items) == self._items.maxlen:
+                self.overflowed += 1
+            self._items.append(item)
+        if self._wake is not None:
+            self._wake.set()
+
+    def take(self) -> M | None:
+        """The newest message (latest mode) or the oldest queued (fifo), or None."""
+        with self._lock:
+            if not self._items:
+                return None
+            return self._items.pop() if self.mode == "latest" else self._items.popleft()
+
+    def drain(self) -> list[M]:
+        with self._lock:
+            items = list(self._items)
+            self._items.clear()
+            return items
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+
+class Publisher(Generic[M]):
+    """A typed publisher on one topic; frames may go through shared memory."""
+
+    def __init__(self, bus: Bus, topic: keys.Topic, *, compress: bool, express: bool) -> None:
+        self._bus = bus
+        self.topic = topic
+        self.key = keys.key(bus.team, topic)
+        self._compress = compress
+        self._publisher = bus.session.declare_publisher(
+            self.key,
+            encoding=zenoh.Encoding.APPLICATION_OCTET_STREAM.with_schema(
+                f"msgpack/{topic.type.SCHEMA}"  # type: ignore[attr-defined]
+            ),
+            congestion_control=zenoh.CongestionControl.DROP,
+            express=express,
+        )
+
+    def put(self, msg: M) -> None:
+        if not isinstance(msg, self.topic.type):
+            raise TypeError(f"{self.key} carries {self.topic.type.__name__}, not {type(msg)}")
+        payload = codec.encode(msg, compress=self._compress)
+        self._publisher.put(self._bus.zbytes(payload))
+        self._bus.stats.published(self.topic.suffix)
+
+    def undeclare(self) -> None:
+        self._publisher.undeclare()
+
+
+class Bus:
+    """One Zenoh session and everything declared on it; close() undeclares all."""
+
+    def __init__(
+        self,
+        team: str,
+        settings: ZenohConfig,
+        *,
+        listen: tuple[str, ...] = (),
+        connect: tuple[str, ...] = (),
+        wake: threading.Event | None = None,
+    ) -> None:
+        self.team = team
+        self.settings = settings
+        self.stats = BusStats()
+        self.wake = wake or threading.Event()
+        self._declared: list[Any] = []
+        self._closed = False
+        self.session = zenoh.open(zenoh_config(settings, listen=listen, connect=connect))
+        self._shm: Any = None
+        if settings.shared_memory:
+            self._shm = _make_shm_provider(settings.shm_pool_mb)
+
+    # --- payloads ---------------------------------------------------------
+
+    def zbytes(self, payload: bytes) -> Any:
+        """Payload as Zenoh bytes, in shared memory when it is large and SHM is on."""
+        if self._shm is None or len(payload) < SHM_THRESHOLD_BYTES:
+            return payload
+        from zenoh import shm
+
+        try:
+            buf = self._shm.alloc(len(payload), shm.GarbageCollect())
+        except Exception:  # pool exhausted: the network path still delivers
+            return payload
+        buf[0 : len(payload)] = payload
+        return buf
+
+    # --- declarations ------------------------------------------------------
+
+    def publisher(
+        self, topic: keys.Topic, *, compress: bool = False, express: bool = True
+    ) -> Publisher[Any]:
+        pub: Publisher[Any] = Publisher(self, topic, compress=compress, express=express)
+        self._declared.append(pub)
+        return pub
+
+    def subscribe(
+        self,
+        topic: keys.Topic,
+        *,
+        mode: Literal["latest", "fifo"] = "latest",
+        depth: int = 64,
+        on_message: Callable[[Any], None] | None = None,
+    ) -> Inbox[Any]:
+        """Decode every sample on `topic` into an inbox (or hand it to `on_message`)."""
+        inbox: Inbox[Any] = Inbox(mode, depth, self.wake)
+        label = topic.suffix
+        deliver = on_message or inbox.put
+        expected = topic.type
+
+        def callback(sample: zenoh.Sample) -> None:
+            try:
+                msg: Any = codec.decode_as(expected, sample.payload.to_bytes())
+            except codec.DecodeError as exc:
+                self.stats.dropped(label, "malformed", str(exc))
+                return
+            except Exception as exc:  # never let a bad sample kill Zenoh's thread
+                self.stats.dropped(label, "error", f"{type(exc).__name__}: {exc}")
+                return
+            self.stats.received(label)
+            try:
+                deliver(msg)
+            except Exception as exc:
+                self.stats.dropped(label, "handler", f"{type(exc).__name__}: {exc}")
+
+        sub = self.session.declare_subscriber(keys.key(self.team, topic), callback)
+        self._declared.append(sub)
+        return inbox
+
+    def subscribe_raw(self, key_expr: str, callback: Callable[[zenoh.Sample], None]) -> Any:
+        sub = self.session.declare_subscriber(key_expr, callback)
+        self._declared.append(sub)
+        return sub
+
+    def declare_token(self, key_expr: str) -> Any:
+        token = self.session.liveliness().declare_token(key_expr)
+        self._declared.append(token)
+        return token
+
+    def declare_queryable(self, key_expr: str, reply: Callable[[], bytes]) -> Any:
+        """Answer every query on `key_expr` with `reply()` (which must be quick)."""
+
+        def on_query(query: zenoh.Query) -> None:
+            try:
+                query.reply(key_expr, reply())
+            except Exception as exc:
+                self.stats.dropped(key_expr, "query", f"{type(exc).__name__}: {exc}")
+
+        queryable = self.session.declare_queryable(key_expr, on_query)
+        self._declared.append(queryable)
+        return queryable
+
+    def get(self, selector: str, timeout_s: float = 1.0) -> Iterator[tuple[str, bytes]]:
+        """(key, payload) of every reply to a query, until the timeout."""
+        for reply in self.session.get(selector, timeout=timeout_s):
+            if reply.ok is not None:
+                yield str(reply.ok.key_expr), reply.ok.payload.to_bytes()
+
+    def alive(self, key_expr: str, timeout_s: float = 1.0) -> list[str]:
+        """Keys of the liveliness tokens matching `key_expr` now."""
+        found = []
+        for reply in self.session.liveliness().get(key_expr, timeout=timeout_s):
+            if reply.ok is not None:
+                found.append(str(reply.ok.key_expr))
+        return found
+
+    # --- lifecycle --------------------------------------------------------
+
+    def close(self) -> None:
+        """Undeclare everything, then close the session. Safe to call twice."""
+        if self._closed:
+            return
+        self._closed = True
+        for resource in reversed(self._declared):
+            try:
+                resource.undeclare()
+            except Exception as exc:  # the session may already be going down
+                log.debug("undeclare failed: %s", exc)
+        self._declared.clear()
+        self.session.close()
+
+    def __enter__(self) -> Bus:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _make_shm_provider(pool_mb: int) -> Any:
+    try:
+        from zenoh import shm
+
+        return shm.ShmProvider.default_backend(pool_mb * 1024 * 1024)
+    except Exception as exc:  # no /dev/shm, or too small: the network path still works
+        log.warning("shared memory unavailable, frames go over the network: %s", exc)
+        return None

@@ -1,0 +1,290 @@
+"""The `team` command: up, run, status, echo, bench, train, eval.
+
+Argument parsing lives here and nowhere else; each subcommand calls an
+importable function. Faults a person can fix (a bad config, an endpoint that
+cannot be used, a missing model) print one paragraph and exit non-zero,
+without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import json
+import logging
+import sys
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from team import codec, keys
+from team.config import ConfigError, TeamConfig, check_endpoint, load_team_config
+
+log = logging.getLogger("team")
+
+
+def _add_config_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", metavar="FILE", help="team file (default config/team.toml)")
+    p.add_argument(
+        "--set",
+        metavar="KEY=VALUE",
+        action="append",
+        default=[],
+        help="override a config key, e.g. --set zenoh.shared_memory=false (repeatable)",
+    )
+
+
+def _endpoints(values: Sequence[str] | None) -> tuple[str, ...] | None:
+    if not values:
+        return None
+    for value in values:
+        try:
+            check_endpoint(value)
+        except ValueError as exc:
+            raise ConfigError(f"endpoint: {exc}") from None
+    return tuple(values)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="team", description="gestalt-team: adaptive visual support by a robot team"
+    )
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    up = sub.add_parser("up", help="run the whole team on this machine")
+    _add_config_args(up)
+    up.add_argument("--scenario", help="scenario to play (config/scenarios/NAME.toml)")
+    up.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+
+    run = sub.add_parser("run", help="run one agent alone (e.g. on another host)")
+    run.add_argument("agent", help="agent name from the team file")
+    _add_config_args(run)
+    run.add_argument("--connect", action="append", metavar="E", help="endpoint to connect to")
+    run.add_argument("--listen", action="append", metavar="E", help="endpoint to listen on")
+    run.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    run.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+
+    status = sub.add_parser("status", help="the live agents and their status")
+    _add_config_args(status)
+    status.add_argument("--connect", action="append", metavar="E")
+    status.add_argument("--json", action="store_true", help="one JSON object")
+
+    echo = sub.add_parser("echo", help="print decoded samples on a key, one line each")
+    echo.add_argument("key", help="key under team/<team>/ (e.g. warning, wide/roi) or full key")
+    _add_config_args(echo)
+    echo.add_argument("--connect", action="append", metavar="E")
+    echo.add_argument("--count", type=int, help="exit after N samples")
+    echo.add_argument("--timeout", type=float, help="exit after S seconds")
+    echo.add_argument("--full", action="store_true", help="do not shorten long lines")
+
+    bench = sub.add_parser("bench", help="benchmarks")
+    bench_sub = bench.add_subparsers(dest="bench", required=True)
+    bus = bench_sub.add_parser("bus", help="typed bus against raw zenoh, between two processes")
+    bus.add_argument("--json", action="store_true")
+    bus.add_argument("--samples", type=int, default=300)
+    bus.add_argument("--no-shm", action="store_true", help="measure without shared memory")
+    for name, (help_text, choices) in _extension_commands().items():
+        if not choices:
+            continue
+        cmd = sub.add_parser(name, help=help_text)
+        cmd.add_argument("what", choices=choices)
+        cmd.add_argument("--json", action="store_true", help="print one JSON object")
+        cmd.add_argument("--out", help="output directory (train) or model directory (eval)")
+        cmd.add_argument("--seed", type=int)
+        cmd.add_argument("--scenario")
+        cmd.add_argument("--quick", action="store_true", help="a small run, for smoke tests")
+    return parser
+
+
+def _extension_commands() -> dict[str, tuple[str, list[str]]]:
+    from team import tasks
+
+    return {
+        "train": ("train a model from simulator renders", sorted(tasks.TRAINERS)),
+        "eval": ("evaluate on fresh simulator episodes", sorted(tasks.EVALUATIONS)),
+    }
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.INFO,
+        format="%(levelname)s %(name)s: %(message)s",
+        stream=sys.stderr,
+    )
+    try:
+        return _dispatch(args)
+    except ConfigError as exc:
+        print(f"team: configuration error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+def _load(args: argparse.Namespace, extra: Sequence[str] = ()) -> TeamConfig:
+    return load_team_config(args.config, [*args.set, *extra])
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    if args.command == "up":
+        from team.launcher import launch
+
+        extra = [f'scenario="{args.scenario}"'] if args.scenario else []
+        team = _load(args, extra)
+        return launch(
+            team,
+            config_path=args.config,
+            overrides=[*args.set, *extra],
+            duration_s=args.duration,
+        )
+    if args.command == "run":
+        from team.agent import run_agent
+
+        team = _load(args)
+        spec = team.agents.get(args.agent)
+        if spec is None:
+            known = ", ".join(team.agents) or "none"
+            raise ConfigError(f"{team.source}: no agent named {args.agent!r} (agents: {known})")
+        connect = _endpoints(args.connect)
+        listen = _endpoints(args.listen)
+        if connect is not None and listen is None and not args.child:
+            # Alone on another host: be reachable by the peers the team gossips about.
+            listen = ("tcp/0.0.0.0:0",)
+        return run_agent(spec, team, listen=listen, connect=connect, duration_s=args.duration)
+    if args.command == "status":
+        return cmd_status(_load(args), _endpoints(args.connect), as_json=args.json)
+    if args.command == "echo":
+        return cmd_echo(
+            _load(args),
+            args.key,
+            _endpoints(args.connect),
+            count=args.count,
+            timeout_s=args.timeout,
+            full=args.full,
+        )
+    if args.command == "bench":
+        from team import bench
+
+        result = bench.bench_bus(samples=args.samples, shared_memory=not args.no_shm)
+        print(json.dumps(result, indent=None if args.json else 2))
+        return 0
+    if args.command in ("train", "eval"):
+        from team import tasks
+
+        table = tasks.TRAINERS if args.command == "train" else tasks.EVALUATIONS
+        result = table[args.what](args)
+        if result is not None:
+            print(json.dumps(result, indent=None if args.json else 2, default=float))
+        return 0
+    raise AssertionError(args.command)
+
+
+def _client_bus(team: TeamConfig, connect: tuple[str, ...] | None) -> Any:
+    from team.bus import Bus
+
+    return Bus(team.team, team.zenoh, connect=connect or team.zenoh.agent_connect)
+
+
+def cmd_status(team: TeamConfig, connect: tuple[str, ...] | None, *, as_json: bool) -> int:
+    from team.launcher import Launcher
+
+    with _client_bus(team, connect) as bus:
+        time.sleep(0.3)  # let the session meet its peers before asking
+        launcher = Launcher(team, config_path=None)
+        alive = launcher._alive(bus)
+        statuses = launcher.statuses(bus)
+    if as_json:
+        rows = {n: dataclasses.asdict(s) for n, s in statuses.items()}
+        print(json.dumps({"alive": sorted(alive), "status": rows}))
+        return 0
+    if not alive:
+        print(f"no agents of team '{team.team}' are alive")
+        return 1
+    header = f"{'agent':<18} {'kind':<18} {'host':<14} {'pid':>7} {'state':<9} {'uptime':>8}  rates"
+    print(header)
+    for name in sorted(alive):
+        s = statuses.get(name)
+        if s is None:
+            print(f"{name:<18} (no status reply)")
+            continue
+        rates = ", ".join(f"{k} {v:g}/s" for k, v in sorted(s.rates_hz.items()))
+        print(
+            f"{name:<18} {s.kind[:18]:<18} {s.host[:14]:<14} {s.pid:>7} {s.state:<9} "
+            f"{s.uptime_s:>7.1f}s  {rates}"
+        )
+        drops = {k: v for k, v in s.counters.items() if k.startswith("dropped")}
+        if drops or s.info:
+            print(f"{'':<18} {drops or ''} {s.info or ''}")
+    return 0
+
+
+def summarize(value: Any, *, depth: int = 0) -> Any:
+    """A printable view of a decoded message: arrays as dtype and shape."""
+    if isinstance(value, np.ndarray):
+        return f"<{value.dtype} {'x'.join(map(str, value.shape))}>"
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {
+            f.name: summarize(getattr(value, f.name), depth=depth + 1)
+            for f in dataclasses.fields(value)
+        }
+    if isinstance(value, list | tuple):
+        return [summarize(v, depth=depth + 1) for v in value]
+    if isinstance(value, dict):
+        return {k: summarize(v, depth=depth + 1) for k, v in value.items()}
+    if isinstance(value, float):
+        return round(value, 4)
+    if isinstance(value, bytes):
+        return f"<{len(value)} bytes>"
+    if hasattr(value, "value") and isinstance(getattr(value, "value", None), str):
+        return value.value
+    return value
+
+
+def cmd_echo(
+    team: TeamConfig,
+    key: str,
+    connect: tuple[str, ...] | None,
+    *,
+    count: int | None,
+    timeout_s: float | None,
+    full: bool,
+) -> int:
+    import threading
+
+    key_expr = key if key.startswith("team/") else f"{keys.prefix(team.team)}/{key}"
+    seen = 0
+    done = threading.Event()
+    lock = threading.Lock()
+
+    def on_sample(sample: Any) -> None:
+        nonlocal seen
+        try:
+            msg = codec.decode(sample.payload.to_bytes())
+            text = json.dumps(
+                {"key": str(sample.key_expr), type(msg).SCHEMA: summarize(msg)}, default=str
+            )
+        except codec.DecodeError as exc:
+            text = json.dumps({"key": str(sample.key_expr), "malformed": str(exc)})
+        if not full and len(text) > 400:
+            text = text[:397] + "..."
+        with lock:
+            if done.is_set():
+                return
+            print(text, flush=True)
+            seen += 1
+            if count is not None and seen >= count:
+                done.set()
+
+    with _client_bus(team, connect) as bus:
+        bus.subscribe_raw(key_expr, on_sample)
+        with contextlib.suppress(KeyboardInterrupt):
+            done.wait(timeout_s)
+    return 0 if count is None or seen >= count else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

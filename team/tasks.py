@@ -1,0 +1,27 @@
+"""`team train WHAT` and `team eval WHAT`: names to the functions that do them.
+
+Each entry takes the parsed CLI arguments and returns a JSON-able result (or
+None when it prints its own). The functions live beside the algorithms they
+train or evaluate; this table only names them, so `team --help` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from typing import Any
+
+from team.config import import_object
+
+Task = Callable[[argparse.Namespace], Any]
+
+
+def _lazy(path: str) -> Task:
+    def run(args: argparse.Namespace) -> Any:
+        return import_object(path)(args)
+
+    return run
+
+
+TRAINERS: dict[str, Task] = {}
+EVALUATIONS: dict[str, Task] = {}
