@@ -217,7 +217,7 @@ class Launcher:
             status = statuses.get(name)
             if status is not None:
                 out_rate = sum(v for k, v in status.rates_hz.items() if k.startswith("out:"))
-                parts.append(f"{name} {status.state} {out_rate:.0f}/s")
+                parts.append(f"{name}[{status.pid}] {status.state} {out_rate:.0f}/s")
             elif child.finished:
                 parts.append(f"{name} exited({child.last_exit})")
             else:
