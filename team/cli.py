@@ -154,6 +154,9 @@ def _dispatch(args: argparse.Namespace) -> int:
         if connect is not None and listen is None and not args.child:
             # Alone on another host: be reachable by the peers the team gossips about.
             listen = ("tcp/0.0.0.0:0",)
+        if listen is not None and connect is None:
+            connect = ()  # told where to listen only: others connect to it
+
         return run_agent(spec, team, listen=listen, connect=connect, duration_s=args.duration)
     if args.command == "status":
         return cmd_status(_load(args), _endpoints(args.connect), as_json=args.json)

@@ -80,9 +80,22 @@ def team_status(
     config: Path, endpoint: str, env: dict[str, str], cwd: Path
 ) -> dict[str, dict[str, object]]:
     proc = subprocess.run(
-        [sys.executable, "-m", "team.cli", "status", "--config", str(config),
-         "--connect", endpoint, "--json"],
-        capture_output=True, text=True, env=env, cwd=cwd, timeout=60,
+        [
+            sys.executable,
+            "-m",
+            "team.cli",
+            "status",
+            "--config",
+            str(config),
+            "--connect",
+            endpoint,
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=cwd,
+        timeout=60,
     )
     assert proc.returncode == 0, proc.stderr
     result: dict[str, dict[str, object]] = json.loads(proc.stdout)["status"]

@@ -32,13 +32,17 @@ def malformed_payloads() -> list[bytes]:
     return [variants[i % len(variants)] for i in range(300)] + [oversized]
 
 
-def test_flood_of_malformed_payloads(
-    tmp_path: Path, port: int, child_env: dict[str, str]
-) -> None:
+def test_flood_of_malformed_payloads(tmp_path: Path, port: int, child_env: dict[str, str]) -> None:
     endpoint = f"tcp/127.0.0.1:{port}"
     team = TeamProcess(
-        ["--config", str(CONFIG), "--set", f'zenoh.listen=["{endpoint}"]',
-         "--set", f'launcher.runs_dir="{tmp_path}"'],
+        [
+            "--config",
+            str(CONFIG),
+            "--set",
+            f'zenoh.listen=["{endpoint}"]',
+            "--set",
+            f'launcher.runs_dir="{tmp_path}"',
+        ],
         child_env,
         cwd=tmp_path,
     )

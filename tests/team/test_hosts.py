@@ -58,11 +58,31 @@ def hosts() -> Iterator[tuple[str, str]]:
             subprocess.run(["ip", "netns", "del", ns], capture_output=True, timeout=30)
 
 
-def team_run(ns: str, agent: str, listen: str, connect: str, env: dict[str, str]) -> subprocess.Popen[str]:
+def team_run(
+    ns: str, agent: str, listen: str, connect: str, env: dict[str, str]
+) -> subprocess.Popen[str]:
     return subprocess.Popen(
-        ["ip", "netns", "exec", ns, sys.executable, "-m", "team.cli", "run", agent,
-         "--config", str(CONFIG), "--listen", listen, "--connect", connect],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
+        [
+            "ip",
+            "netns",
+            "exec",
+            ns,
+            sys.executable,
+            "-m",
+            "team.cli",
+            "run",
+            agent,
+            "--config",
+            str(CONFIG),
+            "--listen",
+            listen,
+            "--connect",
+            connect,
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=env,
         start_new_session=True,
     )
 
@@ -81,9 +101,25 @@ def test_agents_on_two_hosts_exchange_messages(
         while time.monotonic() < deadline and pongs < 10:
             time.sleep(1.0)
             proc = subprocess.run(
-                ["ip", "netns", "exec", ns_a, sys.executable, "-m", "team.cli", "status",
-                 "--config", str(CONFIG), "--connect", f"tcp/{ADDR_A}:{port}", "--json"],
-                capture_output=True, text=True, env=child_env, timeout=60,
+                [
+                    "ip",
+                    "netns",
+                    "exec",
+                    ns_a,
+                    sys.executable,
+                    "-m",
+                    "team.cli",
+                    "status",
+                    "--config",
+                    str(CONFIG),
+                    "--connect",
+                    f"tcp/{ADDR_A}:{port}",
+                    "--json",
+                ],
+                capture_output=True,
+                text=True,
+                env=child_env,
+                timeout=60,
             )
             if proc.returncode == 0:
                 status = json.loads(proc.stdout)["status"]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 from typing import Any
@@ -116,10 +117,8 @@ def test_garbage_is_refused(payload: bytes) -> None:
 @settings(max_examples=200, deadline=None)
 @given(st.binary(max_size=256))
 def test_random_bytes_never_escape_as_other_errors(payload: bytes) -> None:
-    try:
+    with contextlib.suppress(codec.DecodeError):
         codec.decode(payload)
-    except codec.DecodeError:
-        pass
 
 
 def test_array_faults() -> None:

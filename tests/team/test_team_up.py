@@ -20,8 +20,14 @@ CONFIG = FIXTURES / "test_team.toml"
 def team(tmp_path: Path, port: int, child_env: dict[str, str]):  # type: ignore[no-untyped-def]
     endpoint = f"tcp/127.0.0.1:{port}"
     proc = TeamProcess(
-        ["--config", str(CONFIG), "--set", f'zenoh.listen=["{endpoint}"]',
-         "--set", f'launcher.runs_dir="{tmp_path / "runs"}"'],
+        [
+            "--config",
+            str(CONFIG),
+            "--set",
+            f'zenoh.listen=["{endpoint}"]',
+            "--set",
+            f'launcher.runs_dir="{tmp_path / "runs"}"',
+        ],
         child_env,
         cwd=tmp_path,
     )
@@ -49,9 +55,11 @@ def test_agents_start_exchange_messages_report_status_and_stop_on_sigint(
         team,
         child_env,
         tmp_path,
-        lambda s: {"pinger", "echo"} <= set(s)
-        and int(s["pinger"]["info"]["pongs"]) > 10  # type: ignore[index]
-        and int(s["echo"]["info"]["echoed"]) > 10,  # type: ignore[index]
+        lambda s: (
+            {"pinger", "echo"} <= set(s)
+            and int(s["pinger"]["info"]["pongs"]) > 10  # type: ignore[index]
+            and int(s["echo"]["info"]["echoed"]) > 10
+        ),  # type: ignore[index]
     )
     pids = [int(status[n]["pid"]) for n in ("pinger", "echo")]  # type: ignore[call-overload]
     assert status["pinger"]["rates_hz"]["out:test/ping"] > 5  # type: ignore[index]
@@ -90,8 +98,11 @@ def test_killed_agent_is_restarted_under_on_failure(
         team,
         child_env,
         tmp_path,
-        lambda s: "echo" in s and int(s["echo"]["pid"]) != old_pid  # type: ignore[call-overload]
-        and int(s["echo"]["info"]["echoed"]) > 0,  # type: ignore[index]
+        lambda s: (
+            "echo" in s
+            and int(s["echo"]["pid"]) != old_pid  # type: ignore[call-overload]
+            and int(s["echo"]["info"]["echoed"]) > 0
+        ),  # type: ignore[index]
     )
     assert team.stop() == 0
 
@@ -105,8 +116,16 @@ def test_launcher_refuses_an_endpoint_in_use(
         blocker.bind(("127.0.0.1", port))
         blocker.listen()
         proc = TeamProcess(
-            ["--config", str(CONFIG), "--set", f'zenoh.listen=["tcp/127.0.0.1:{port}"]',
-             "--set", f'launcher.runs_dir="{tmp_path}"', "--duration", "5"],
+            [
+                "--config",
+                str(CONFIG),
+                "--set",
+                f'zenoh.listen=["tcp/127.0.0.1:{port}"]',
+                "--set",
+                f'launcher.runs_dir="{tmp_path}"',
+                "--duration",
+                "5",
+            ],
             child_env,
             cwd=tmp_path,
         )
@@ -120,8 +139,16 @@ def test_duration_stops_everything_cleanly(
     tmp_path: Path, port: int, child_env: dict[str, str]
 ) -> None:
     proc = TeamProcess(
-        ["--config", str(CONFIG), "--set", f'zenoh.listen=["tcp/127.0.0.1:{port}"]',
-         "--set", f'launcher.runs_dir="{tmp_path}"', "--duration", "4"],
+        [
+            "--config",
+            str(CONFIG),
+            "--set",
+            f'zenoh.listen=["tcp/127.0.0.1:{port}"]',
+            "--set",
+            f'launcher.runs_dir="{tmp_path}"',
+            "--duration",
+            "4",
+        ],
         child_env,
         cwd=tmp_path,
     )
