@@ -1,0 +1,117 @@
+"""Parameters of the gestalt relations (DESIGN §5) and the factor set used for ablation."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Final, Literal, get_args
+
+Factor = Literal["common_fate", "proximity", "continuity", "similarity"]
+
+#: The four gestalt factors of DESIGN §5, in the order the paper introduces them.
+FACTORS: Final[tuple[Factor, ...]] = get_args(Factor)
+ALL_FACTORS: Final[frozenset[Factor]] = frozenset(FACTORS)
+GEOMETRIC_FACTORS: Final[frozenset[Factor]] = frozenset(("common_fate", "proximity", "continuity"))
+
+
+@dataclass(frozen=True)
+class RelationParams:
+    """Constants of DESIGN §5; the defaults are the ones DESIGN gives."""
+
+    # Common fate: |v_ro| / |v_r| at most this counts as moving together.
+    delta: float = 0.25
+    # Below this robot speed (m/s) velocities are noise: no new common fate, no continuity.
+    v_min: float = 0.05
+    # A latched common fate survives while the relative offset moves less than this (m).
+    eps_cf: float = 0.05
+    # The depth camera's range (m); R_d = d_max / 2 scales proximity.
+    d_max: float = 3.5
+    # Weight of proximity against continuity inside E_g.
+    lambda_g: float = 0.7
+    # Weight of E_g against E_s in E.
+    lam: float = 0.75
+    # What the end effector handles; E_s takes the best match among them. DESIGN gives no
+    # default, so this one is its worked example (hand_tool vs valve); scenarios set their own.
+    tool_names: tuple[str, ...] = ("hand_tool",)
+
+    def __post_init__(self) -> None:
+        positive = {
+            "delta": self.delta,
+            "v_min": self.v_min,
+            "eps_cf": self.eps_cf,
+            "d_max": self.d_max,
+        }
+        for name, value in positive.items():
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"RelationParams.{name} must be finite and > 0, got {value!r}")
+        for name, value in {"lambda_g": self.lambda_g, "lam": self.lam}.items():
+            if not (math.isfinite(value) and 0.0 <= value <= 1.0):
+                raise ValueError(f"RelationParams.{name} must lie in [0, 1], got {value!r}")
+        if not isinstance(self.tool_names, tuple) or not all(
+            isinstance(name, str) and name.strip() for name in self.tool_names
+        ):
+            raise ValueError(
+                f"RelationParams.tool_names must be a tuple of non-empty names, "
+                f"got {self.tool_names!r}"
+            )
+
+
+def check_factors(kept: Iterable[str]) -> frozenset[Factor]:
+    """Validate a set of kept factors: a non-empty subset of FACTORS."""
+    kept_set = frozenset(kept)
+    unknown = sorted(kept_set - ALL_FACTORS)
+    if unknown:
+        raise ValueError(f"unknown gestalt factors {unknown}; expected a subset of {FACTORS}")
+    if not kept_set:
+        raise ValueError(f"keep at least one of {FACTORS}")
+    return frozenset(factor for factor in FACTORS if factor in kept_set)
+
+
+@dataclass(frozen=True)
+class FactorWeights:
+    """How much each factor counts once some are dropped (a dropped factor gets no weight).
+
+    E_g = 1 if use_common_fate and CF; otherwise exp(-(w_proximity D + w_continuity Φ)) when
+    use_distance, else 0 (common fate alone: carried or not). E = w_geometric E_g +
+    w_semantic E_s. With every factor kept these are DESIGN §5's λ_g, 1 − λ_g, λ, 1 − λ.
+    """
+
+    use_common_fate: bool
+    # Proximity or continuity kept (their weights may still be 0 when λ_g is 0 or 1).
+    use_distance: bool
+    w_proximity: float
+    w_continuity: float
+    w_geometric: float
+    w_semantic: float
+
+
+def factor_weights(kept: Iterable[str], *, lambda_g: float, lam: float) -> FactorWeights:
+    """Weights of the kept factors, renormalised among the kept ones within each group.
+
+    Inside E_g, proximity and continuity share the weight: both kept → λ_g and 1 − λ_g, one
+    kept → it alone (weight 1). Common fate is an override, not a weight: it applies only when
+    kept. Between groups: geometry (any of the three) and similarity both kept → λ and 1 − λ;
+    one group dropped → the other alone.
+    """
+    kept_set = check_factors(kept)
+    proximity_kept = "proximity" in kept_set
+    continuity_kept = "continuity" in kept_set
+    if proximity_kept and continuity_kept:
+        w_proximity, w_continuity = lambda_g, 1.0 - lambda_g
+    else:
+        w_proximity, w_continuity = float(proximity_kept), float(continuity_kept)
+    geometric_kept = bool(kept_set & GEOMETRIC_FACTORS)
+    similarity_kept = "similarity" in kept_set
+    if geometric_kept and similarity_kept:
+        w_geometric, w_semantic = lam, 1.0 - lam
+    else:
+        w_geometric, w_semantic = float(geometric_kept), float(similarity_kept)
+    return FactorWeights(
+        use_common_fate="common_fate" in kept_set,
+        use_distance=proximity_kept or continuity_kept,
+        w_proximity=w_proximity,
+        w_continuity=w_continuity,
+        w_geometric=w_geometric,
+        w_semantic=w_semantic,
+    )
