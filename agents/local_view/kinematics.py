@@ -53,12 +53,12 @@ class OmniGeometry:
         """J with wheel speeds ω = J · (v_x, v_y, ω_z)."""
         theta = np.asarray(self.wheel_angles, dtype=np.float64)
         rows = np.stack([-np.sin(theta), np.cos(theta), np.full(3, self.base_radius)], axis=1)
-        jac: FloatArray = rows / self.wheel_radius
+        jac: FloatArray = np.asarray(rows / self.wheel_radius, dtype=np.float64)
         return jac
 
     @cached_property
     def jacobian_inverse(self) -> FloatArray:
-        inv: FloatArray = np.linalg.inv(self.jacobian)
+        inv: FloatArray = np.asarray(np.linalg.inv(self.jacobian), dtype=np.float64)
         return inv
 
 

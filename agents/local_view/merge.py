@@ -129,8 +129,8 @@ def merge_roi(
     p = params or MergeParams()
     own = select_roi({obj.id: obj.value for obj in local})
     if proposal is None or is_stale(proposal_wall, now_wall, p.proposal_timeout_s):
-        members = [_local_member(obj) for obj in local if obj.id in own.members]
-        return MergeResult(members, -1, own.threshold, "own_roi", own.threshold, {})
+        own_members = [_local_member(obj) for obj in local if obj.id in own.members]
+        return MergeResult(own_members, -1, own.threshold, "own_roi", own.threshold, {})
 
     # Everything the wide view sees, members first so their proposal positions win.
     wide_ids: list[int] = [m.id for m in proposal.members]
