@@ -1,0 +1,202 @@
+"""Object classifier: a small CNN over fixed-size object crops, top-3 with open-set rejection.
+
+Input per object: a square crop around its segment, resized to CROP x CROP,
+with 5 channels (RGB and the height above the floor, both zeroed outside the
+segment's mask, and the mask itself) plus the log of its metric size (the crop
+is scale-free; the size is not). Output: the learned classes plus one internal
+class, `robot_part`, for the pieces of the working robot the segmentation cuts
+out; they are handed to the robot, never reported as objects. An object whose
+best learned-class softmax falls below the calibrated threshold is `unknown`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch import nn
+
+from agents.perception.segmentation import Segment
+from agents.perception.weights import (
+    DEFAULT_MODEL_DIR,
+    WeightsError,
+    load_card,
+    load_into,
+    load_state,
+    remedy,
+)
+
+CROP = 32
+CHANNELS = 5
+SIZE_FEATURES = 3
+ROBOT_PART = "robot_part"
+UNKNOWN = "unknown"
+TOP_K = 3
+HEIGHT_SCALE = 0.25  # m per unit of the height channel
+CROP_MARGIN = 0.15  # of the segment box's longer side, on each side
+
+
+class ObjectClassifierNet(nn.Module):
+    def __init__(self, n_outputs: int, width: int = 24) -> None:
+        super().__init__()
+        w = width
+
+        def block(cin: int, cout: int, stride: int) -> nn.Sequential:
+            return nn.Sequential(
+                nn.Conv2d(cin, cout, 3, stride=stride, padding=1, bias=False),
+                nn.BatchNorm2d(cout),
+                nn.ReLU(),
+            )
+
+        # strided convolutions, no pooling: max-pool is slow on one CPU thread
+        self.features = nn.Sequential(
+            block(CHANNELS, w, 2),  # 16x16
+            block(w, 2 * w, 2),  # 8x8
+            block(2 * w, 3 * w, 1),
+            block(3 * w, 4 * w, 2),  # 4x4
+            nn.AdaptiveAvgPool2d(1),
+            nn.Flatten(),
+        )
+        self.size_embed = nn.Sequential(nn.Linear(SIZE_FEATURES, 16), nn.ReLU())
+        self.head = nn.Sequential(
+            nn.Linear(4 * w + 16, 64), nn.ReLU(), nn.Dropout(0.2), nn.Linear(64, n_outputs)
+        )
+
+    def forward(self, crops: torch.Tensor, sizes: torch.Tensor) -> torch.Tensor:
+        f = self.features(crops)
+        return self.head(torch.cat([f, self.size_embed(sizes)], dim=1))
+
+
+def size_features(size: tuple[float, float, float]) -> NDArray[np.float32]:
+    return np.log(np.asarray(size, dtype=np.float32) + 0.01)
+
+
+def crop_window(box: tuple[int, int, int, int], scale: float = 1.0) -> tuple[int, int, int]:
+    """Square window (x0, y0, side) around a segment box, with the margin."""
+    x0, y0, x1, y1 = box
+    side = max(x1 - x0, y1 - y0)
+    side = max(4, int(round(side * (1 + 2 * CROP_MARGIN) * scale)))
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    return int(round(cx - side / 2)), int(round(cy - side / 2)), side
+
+
+def make_crop(
+    rgb: NDArray[np.uint8],
+    heights: NDArray[np.floating],
+    labels: NDArray[np.int32],
+    label: int,
+    window: tuple[int, int, int],
+) -> NDArray[np.float32]:
+    """(CHANNELS, CROP, CROP) network input of segment `label` in a square window.
+
+    The window may leave the image (zero padding); `heights` is metres above
+    the floor, NaN allowed.
+    """
+    x0, y0, side = window
+    h, w = labels.shape
+    ax0, ay0 = max(0, x0), max(0, y0)
+    ax1, ay1 = min(w, x0 + side), min(h, y0 + side)
+    win = np.zeros((side, side, 5), dtype=np.float32)
+    if ax1 > ax0 and ay1 > ay0:
+        sy, sx = slice(ay0 - y0, ay1 - y0), slice(ax0 - x0, ax1 - x0)
+        win[sy, sx, :3] = rgb[ay0:ay1, ax0:ax1] * (1.0 / 255.0)
+        hh = np.nan_to_num(heights[ay0:ay1, ax0:ax1], nan=0.0)
+        win[sy, sx, 3] = np.clip(hh / HEIGHT_SCALE, 0.0, 8.0)
+        win[sy, sx, 4] = labels[ay0:ay1, ax0:ax1] == label
+    interp = cv2.INTER_AREA if side > CROP else cv2.INTER_LINEAR
+    out = np.asarray(cv2.resize(win, (CROP, CROP), interpolation=interp), dtype=np.float32)
+    m = out[..., 4:5]
+    out[..., :3] = (out[..., :3] - 0.5) * m
+    out[..., 3:4] *= m
+    return np.ascontiguousarray(out.transpose(2, 0, 1))
+
+
+def make_crops(
+    rgb: NDArray[np.uint8],
+    heights: NDArray[np.floating],
+    labels: NDArray[np.int32],
+    segments: list[Segment],
+) -> NDArray[np.float32]:
+    out = np.empty((len(segments), CHANNELS, CROP, CROP), dtype=np.float32)
+    for i, seg in enumerate(segments):
+        out[i] = make_crop(rgb, heights, labels, seg.label, crop_window(seg.box))
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class Classification:
+    names: list[tuple[str, float]]  # top-3 learned names, or [("unknown", 1.0)]
+    is_robot: bool  # the piece is part of the working robot
+    known_score: float  # best learned-class softmax (the open-set score)
+    probabilities: NDArray[np.float32]  # over the learned classes, sums to 1
+
+
+class ObjectClassifier:
+    """The trained classifier with its classes and open-set threshold (from the model card)."""
+
+    NAME = "classifier"
+
+    def __init__(self, net: ObjectClassifierNet, card: dict[str, Any]) -> None:
+        self.net = net.eval()
+        self.card = card
+        self.classes: list[str] = list(card["classes"])
+        self.outputs: list[str] = [*self.classes, ROBOT_PART]
+        self.threshold = float(card.get("reject_threshold", 0.0))
+        self.temperature = float(card.get("temperature", 1.0))
+
+    @classmethod
+    def load(cls, model_dir: Path = DEFAULT_MODEL_DIR) -> ObjectClassifier:
+        card = load_card(model_dir, cls.NAME)
+        path = Path(model_dir) / f"{cls.NAME}.pt"
+        try:
+            classes = list(card["classes"])
+            width = int(card["architecture"]["width"])
+            assert card["architecture"]["crop"] == CROP
+            assert all(isinstance(c, str) for c in classes) and classes
+        except (KeyError, TypeError, ValueError, AssertionError) as exc:
+            raise WeightsError(
+                f"{Path(model_dir) / 'classifier.json'}: card lacks classes or architecture "
+                f"({exc!r}); {remedy(cls.NAME)}"
+            ) from exc
+        net = ObjectClassifierNet(len(classes) + 1, width=width)
+        load_into(net, load_state(model_dir, cls.NAME), path, cls.NAME)
+        return cls(net, card)
+
+    def logits(self, crops: NDArray[np.float32], sizes: NDArray[np.float32]) -> NDArray[np.float32]:
+        if len(crops) == 0:
+            return np.zeros((0, len(self.outputs)), dtype=np.float32)
+        with torch.inference_mode():
+            out = self.net(torch.from_numpy(crops), torch.from_numpy(sizes))
+        return out.numpy()
+
+    def classify(
+        self, crops: NDArray[np.float32], sizes: NDArray[np.float32]
+    ) -> list[Classification]:
+        """One forward pass over all crops (N, CHANNELS, CROP, CROP) and sizes (N, 3)."""
+        return self.decide(self.logits(crops, sizes))
+
+    def decide(self, logits: NDArray[np.float32]) -> list[Classification]:
+        n_cls = len(self.classes)
+        full = _softmax(logits)
+        known = _softmax(logits[:, :n_cls] / self.temperature)
+        out = []
+        for i in range(len(logits)):
+            is_robot = int(np.argmax(full[i])) == n_cls
+            score = float(known[i].max())
+            if score < self.threshold:
+                names = [(UNKNOWN, 1.0)]
+            else:
+                order = np.argsort(-known[i])[:TOP_K]
+                names = [(self.classes[j], float(known[i, j])) for j in order]
+            out.append(Classification(names, is_robot, score, known[i].astype(np.float32)))
+        return out
+
+
+def _softmax(x: NDArray[np.float32]) -> NDArray[np.float32]:
+    e = np.exp(x - x.max(axis=1, keepdims=True))
+    return e / e.sum(axis=1, keepdims=True)

@@ -1,0 +1,414 @@
+"""The wide view's perception pipeline: one RGB-D frame in, tracked objects and the robot out.
+
+validate -> floor -> segment -> measure -> classify (one batch) -> detect robot
+-> track. `WidePerception.perceive` is the per-frame part (no state but the
+cached floor), `WidePerception.step` adds the tracker and gives what the wide
+view publishes on P/wide/objects. A frame that cannot be used raises
+`FrameRejected` with the reason and leaves every state untouched.
+
+Frames wider than `work_width` are processed at an integer stride (depth and
+colour subsampled, K scaled), which keeps the cost and the classifier's input
+resolution the same for any camera; boxes are reported in the frame's pixels.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from agents.perception.classifier import (
+    UNKNOWN,
+    Classification,
+    ObjectClassifier,
+    make_crops,
+    size_features,
+)
+from agents.perception.detector import RobotDetection, RobotDetector
+from agents.perception.floor import FloorModel, FloorNotFoundError, Plane
+from agents.perception.geometry import FloatArray, backproject
+from agents.perception.measure import ObjectGeometry, measure_object
+from agents.perception.segmentation import Segmentation, SegmentationParams, segment_objects
+from agents.perception.tracker import (
+    ConstantVelocityFilter,
+    Tracker,
+    TrackerParams,
+    TrackState,
+)
+from agents.perception.weights import DEFAULT_MODEL_DIR
+from team.messages import NameProbability, RobotTrack, TrackedObject
+
+
+class FrameRejected(ValueError):  # noqa: N818 - the name the team uses
+    """A frame the pipeline cannot use; the text is one log line saying why."""
+
+
+class FrameLike(Protocol):
+    @property
+    def stamp(self) -> float: ...
+    @property
+    def K(self) -> NDArray[np.float64]: ...  # noqa: N802
+    @property
+    def world_T_camera(self) -> NDArray[np.float64]: ...  # noqa: N802
+    @property
+    def rgb(self) -> NDArray[np.uint8]: ...
+    @property
+    def depth(self) -> NDArray[np.float32]: ...
+
+
+@dataclass(frozen=True, slots=True)
+class PerceptionParams:
+    work_width: int = 320  # px: wider frames are processed at an integer stride
+    depth_range: tuple[float, float] = (0.2, 8.0)  # m; outside is no return
+    min_valid_fraction: float = 0.05  # of pixels with depth; fewer and the frame is dropped
+    min_object_pixels: int = 8  # at work resolution; fewer is noise
+    robot_box_margin: float = 0.1  # of the box size: robot parts just outside still count
+    robot_max_height: float = 0.35  # m: points below this give the robot's floor centre
+    name_smoothing: float = 0.35  # weight of the newest classification in a track's names
+    publish_coast_s: float = 0.5  # s a missed track is still reported (predicted)
+    segmentation: SegmentationParams = field(default_factory=SegmentationParams)
+    tracker: TrackerParams = field(default_factory=TrackerParams)
+
+
+@dataclass(frozen=True, slots=True)
+class DetectedObject:
+    box: tuple[float, float, float, float]  # x0, y0, x1, y1 in the frame's pixels
+    geometry: ObjectGeometry
+    classification: Classification
+    pixels: int  # at work resolution
+    on_floor: bool
+
+    @property
+    def position(self) -> tuple[float, float, float]:
+        return self.geometry.position
+
+
+@dataclass(frozen=True, slots=True)
+class RobotObservation:
+    box: tuple[float, float, float, float]  # frame pixels
+    score: float
+    position: tuple[float, float, float] | None  # world, floor-projected centre; None: no depth
+
+
+@dataclass(frozen=True, slots=True)
+class Perception:
+    stamp: float
+    objects: list[DetectedObject]
+    robot: RobotObservation | None
+    segmentation: Segmentation  # at work resolution
+    stride: int
+    timings_ms: dict[str, float]
+
+
+@dataclass(frozen=True, slots=True)
+class ValidFrame:
+    rgb: NDArray[np.uint8]
+    depth: NDArray[np.float32]
+    valid: NDArray[np.bool_]
+    K: FloatArray
+    world_T_camera: FloatArray
+    stamp: float
+
+
+def validate_frame(frame: FrameLike, params: PerceptionParams | None = None) -> ValidFrame:
+    """Check shapes, camera model and depth; the frame's arrays, a validity mask."""
+    p = params or PerceptionParams()
+    rgb, depth = np.asarray(frame.rgb), np.asarray(frame.depth)
+    if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+        raise FrameRejected(f"rgb must be HxWx3 uint8, got {rgb.shape} {rgb.dtype}")
+    if depth.ndim != 2 or depth.shape != rgb.shape[:2]:
+        raise FrameRejected(f"depth must be HxW matching rgb {rgb.shape[:2]}, got {depth.shape}")
+    if min(depth.shape) < 16:
+        raise FrameRejected(f"image {depth.shape[1]}x{depth.shape[0]} too small")
+    K = np.asarray(frame.K, dtype=np.float64)
+    T = np.asarray(frame.world_T_camera, dtype=np.float64)
+    if K.shape != (3, 3) or not np.isfinite(K).all() or K[0, 0] <= 0 or K[1, 1] <= 0:
+        raise FrameRejected("K must be a finite 3x3 with positive focal lengths")
+    if T.shape != (4, 4) or not np.isfinite(T).all():
+        raise FrameRejected("world_T_camera must be a finite 4x4")
+    R = T[:3, :3]
+    if not np.allclose(R @ R.T, np.eye(3), atol=1e-3) or np.linalg.det(R) < 0:
+        raise FrameRejected("world_T_camera's rotation is not a rotation")
+    stamp = float(frame.stamp)
+    if not math.isfinite(stamp):
+        raise FrameRejected("stamp is not finite")
+    depth = depth.astype(np.float32, copy=False)
+    finite = np.isfinite(depth)
+    if not finite.any():
+        raise FrameRejected("depth is all NaN/inf")
+    lo, hi = p.depth_range
+    with np.errstate(invalid="ignore"):
+        valid = finite & (depth > lo) & (depth < hi)
+    frac = float(valid.mean())
+    if frac == 0.0:
+        raise FrameRejected("depth is empty (no return in range)")
+    if frac < p.min_valid_fraction:
+        raise FrameRejected(f"depth nearly empty: {frac:.1%} valid pixels")
+    return ValidFrame(rgb, depth, valid, K, T, stamp)
+
+
+@dataclass(slots=True)
+class _TrackInfo:
+    probabilities: NDArray[np.float32]
+    unknown: float
+    size: NDArray[np.float64]
+    box: tuple[float, float, float, float]
+
+
+class WidePerception:
+    """Per-frame perception and tracking for one fixed (or posed) RGB-D camera."""
+
+    def __init__(
+        self,
+        classifier: ObjectClassifier,
+        detector: RobotDetector,
+        *,
+        params: PerceptionParams | None = None,
+        floor: FloorModel | None = None,
+    ) -> None:
+        self.classifier = classifier
+        self.detector = detector
+        self.params = params or PerceptionParams()
+        self.floor = floor or FloorModel()
+        self.tracker = Tracker(self.params.tracker)
+        self.robot_filter: ConstantVelocityFilter | None = None
+        self._robot_last: RobotObservation | None = None
+        self._robot_seen = -math.inf
+        self._info: dict[int, _TrackInfo] = {}
+
+    @classmethod
+    def from_model_dir(
+        cls,
+        model_dir: Path = DEFAULT_MODEL_DIR,
+        *,
+        params: PerceptionParams | None = None,
+        floor: FloorModel | None = None,
+    ) -> WidePerception:
+        """Load both networks (WeightsError names the path and `team train ...`)."""
+        return cls(
+            ObjectClassifier.load(model_dir),
+            RobotDetector.load(model_dir),
+            params=params,
+            floor=floor,
+        )
+
+    # --- per frame -------------------------------------------------------
+
+    def perceive(self, frame: FrameLike) -> Perception:
+        p = self.params
+        t0 = time.perf_counter()
+        f = validate_frame(frame, p)
+        h, w = f.depth.shape
+        stride = max(1, math.ceil(w / p.work_width))
+        rgb_full = f.rgb
+        if stride > 1:
+            rgb, depth, valid = (
+                f.rgb[::stride, ::stride],
+                f.depth[::stride, ::stride],
+                f.valid[::stride, ::stride],
+            )
+            K = f.K.copy()
+            K[:2] /= stride
+        else:
+            rgb, depth, valid, K = f.rgb, f.depth, f.valid, f.K
+        rgb = np.ascontiguousarray(rgb)
+        t1 = time.perf_counter()
+        points = backproject(np.where(valid, depth, 0.0), K)
+        try:
+            plane = self.floor.update(points, valid, f.world_T_camera)
+        except FloorNotFoundError as exc:
+            raise FrameRejected(f"no floor in view: {exc}") from exc
+        heights = plane.height(points)
+        heights[~valid] = np.nan
+        t2 = time.perf_counter()
+        seg = segment_objects(rgb, depth, heights, valid, K, p.segmentation)
+        segments = [s for s in seg.segments if len(s.pixels) >= p.min_object_pixels]
+        t3 = time.perf_counter()
+        flat_pts = points.reshape(-1, 3)
+        geoms = [
+            measure_object(
+                flat_pts[s.pixels], plane, f.world_T_camera, on_floor=s.floor_contact > 0
+            )
+            for s in segments
+        ]
+        t4 = time.perf_counter()
+        crops = make_crops(rgb, heights, seg.labels, segments)
+        sizes = np.stack([size_features(g.size) for g in geoms]) if geoms else np.zeros((0, 3))
+        classes = self.classifier.classify(crops, sizes.astype(np.float32))
+        t5 = time.perf_counter()
+        dets = self.detector.detect(rgb_full)
+        t6 = time.perf_counter()
+        robot_det = dets[0] if dets else None
+        objects: list[DetectedObject] = []
+        robot_pixels: list[NDArray[np.int64]] = []
+        for s, g, c in zip(segments, geoms, classes, strict=True):
+            if c.is_robot:
+                robot_pixels.append(s.pixels)
+                continue
+            x0, y0, x1, y1 = s.box
+            box = (
+                float(x0 * stride),
+                float(y0 * stride),
+                float(x1 * stride),
+                float(y1 * stride),
+            )
+            objects.append(DetectedObject(box, g, c, len(s.pixels), s.on_floor))
+        robot = None
+        if robot_det is not None:
+            pos = self._robot_position(
+                robot_det, robot_pixels, seg, flat_pts, plane, f.world_T_camera, stride
+            )
+            robot = RobotObservation(robot_det.box, robot_det.score, pos)
+        t7 = time.perf_counter()
+        timings = {
+            "validate": (t1 - t0) * 1e3,
+            "floor": (t2 - t1) * 1e3,
+            "segment": (t3 - t2) * 1e3,
+            "measure": (t4 - t3) * 1e3,
+            "classify": (t5 - t4) * 1e3,
+            "detect": (t6 - t5) * 1e3,
+            "robot": (t7 - t6) * 1e3,
+        }
+        return Perception(f.stamp, objects, robot, seg, stride, timings)
+
+    def _robot_position(
+        self,
+        det: RobotDetection,
+        robot_pixels: list[NDArray[np.int64]],
+        seg: Segmentation,
+        flat_pts: FloatArray,
+        plane: Plane,
+        world_T_camera: FloatArray,
+        stride: int,
+    ) -> tuple[float, float, float] | None:
+        """Floor-projected centre of the robot's low points inside the detector's box."""
+        p = self.params
+        h, w = seg.labels.shape
+        x0, y0, x1, y1 = (v / stride for v in det.box)
+        mx, my = p.robot_box_margin * (x1 - x0), p.robot_box_margin * (y1 - y0)
+        if robot_pixels:
+            pix = np.concatenate(robot_pixels)
+        else:  # no piece classified as robot: everything above the floor in the box
+            pix = np.flatnonzero(seg.labels.ravel() >= 0)
+        ys, xs = np.divmod(pix, w)
+        inside = (xs >= x0 - mx) & (xs < x1 + mx) & (ys >= y0 - my) & (ys < y1 + my)
+        pix = pix[inside]
+        if len(pix) < 10:
+            return None
+        pts = flat_pts[pix]
+        hts = plane.height(pts)
+        low = hts < p.robot_max_height
+        if low.sum() >= 10:
+            pts, hts = pts[low], hts[low]
+        foot = pts - hts[:, None] * plane.normal
+        foot_w = foot @ world_T_camera[:3, :3].T + world_T_camera[:3, 3]
+        lo = np.percentile(foot_w[:, :2], 2, axis=0)
+        hi = np.percentile(foot_w[:, :2], 98, axis=0)
+        c = (lo + hi) / 2
+        return (float(c[0]), float(c[1]), float(np.median(foot_w[:, 2])))
+
+    # --- with tracking ------------------------------------------------------
+
+    def step(self, frame: FrameLike) -> tuple[list[TrackedObject], RobotTrack | None, Perception]:
+        """Perceive and track: the objects and the robot as the wide view publishes them."""
+        per = self.perceive(frame)
+        t0 = time.perf_counter()
+        tracked = self.track(per)
+        robot = self._track_robot(per)
+        per.timings_ms["track"] = (time.perf_counter() - t0) * 1e3
+        return tracked, robot, per
+
+    def track(self, per: Perception) -> list[TrackedObject]:
+        p = self.params
+        positions = np.array([o.position for o in per.objects], dtype=np.float64).reshape(-1, 3)
+        extra = None
+        if self.tracker.tracks and per.objects:
+            # appearance disagreement: up to 0.1 m-equivalent, helps through crossings
+            probs = np.stack([o.classification.probabilities for o in per.objects])
+            tp = np.stack(
+                [
+                    self._info[t.id].probabilities
+                    if t.id in self._info
+                    else np.full(probs.shape[1], 1.0 / probs.shape[1], dtype=np.float32)
+                    for t in self.tracker.tracks
+                ]
+            )
+            extra = 0.1 * (1.0 - np.clip(tp @ probs.T, 0.0, 1.0))
+        ids = self.tracker.update(per.stamp, positions, extra)
+        a = p.name_smoothing
+        for tid, o in zip(ids, per.objects, strict=True):
+            c = o.classification
+            rejected = 1.0 if c.names[0][0] == UNKNOWN else 0.0
+            info = self._info.get(tid)
+            if info is None:
+                self._info[tid] = _TrackInfo(
+                    c.probabilities.copy(), rejected, np.array(o.geometry.size), o.box
+                )
+            else:
+                info.probabilities = (1 - a) * info.probabilities + a * c.probabilities
+                info.unknown = (1 - a) * info.unknown + a * rejected
+                info.size = (1 - a) * info.size + a * np.array(o.geometry.size)
+                info.box = o.box
+        live = {t.id for t in self.tracker.tracks}
+        for tid in list(self._info):
+            if tid not in live:
+                del self._info[tid]
+        out: list[TrackedObject] = []
+        for t in self.tracker.tracks:
+            if t.state is TrackState.TENTATIVE:
+                continue
+            if per.stamp - t.last_seen > p.publish_coast_s:
+                continue
+            info = self._info[t.id]
+            out.append(
+                TrackedObject(
+                    id=t.id,
+                    names=self._names(info),
+                    position=_vec3(t.position),
+                    velocity=_vec3(t.velocity),
+                    size=_vec3(info.size),
+                    box=info.box,
+                )
+            )
+        return out
+
+    def _names(self, info: _TrackInfo) -> list[NameProbability]:
+        if info.unknown > 0.5:
+            return [NameProbability(UNKNOWN, 1.0)]
+        probs = info.probabilities / max(float(info.probabilities.sum()), 1e-9)
+        order = np.argsort(-probs)[:3]
+        return [NameProbability(self.classifier.classes[i], float(probs[i])) for i in order]
+
+    def _track_robot(self, per: Perception) -> RobotTrack | None:
+        p = self.params
+        obs = per.robot
+        if obs is not None and obs.position is not None:
+            pos = np.array(obs.position)
+            f = self.robot_filter
+            if f is None or per.stamp - self._robot_seen > p.tracker.max_coast_s:
+                f = ConstantVelocityFilter.start(pos, per.stamp, p.tracker)
+                self.robot_filter = f
+            else:
+                f.predict(per.stamp, p.tracker)
+                f.correct(pos, p.tracker)
+            self._robot_seen = per.stamp
+            self._robot_last = obs
+        f = self.robot_filter
+        if f is None or self._robot_last is None:
+            return None
+        if per.stamp - self._robot_seen > p.publish_coast_s:
+            return None
+        pos, _ = f.predicted(per.stamp, p.tracker)
+        last = self._robot_last
+        return RobotTrack(
+            position=_vec3(pos), velocity=_vec3(f.velocity), box=last.box, confidence=last.score
+        )
+
+
+def _vec3(v: NDArray[np.floating]) -> tuple[float, float, float]:
+    return (float(v[0]), float(v[1]), float(v[2]))

@@ -1,0 +1,253 @@
+"""Object segmentation from depth and colour above the floor.
+
+Pixels higher than `min_height` above the floor plane are cut into pieces
+along depth discontinuities and colour edges, labelled by 4-connected
+components, and the cut pixels are given back to the neighbour they match.
+Small fragments that touch a bigger piece without a depth step (texture,
+highlights) are merged into it. A carried object therefore stays its own
+piece wherever its colour or depth differs from the gripper's; deciding which
+pieces are the robot is left to the caller (the classifier and the detector).
+
+Thresholds are metric (metres, square metres of visible surface), so the same
+parameters serve any image size.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from agents.perception.geometry import FloatArray
+
+IntImage = NDArray[np.int32]
+BoolImage = NDArray[np.bool_]
+
+
+@dataclass(frozen=True, slots=True)
+class SegmentationParams:
+    min_height: float = 0.012  # m above the floor plane; below it a pixel is floor
+    max_height: float = 2.5  # m; higher is not an object on this site (ceiling, camera rig)
+    depth_jump_abs: float = 0.025  # m between neighbours: a step, not a surface
+    depth_jump_rel: float = 0.015  # of the depth; slanted surfaces far away step more per pixel
+    chroma_jump: float = 0.12  # L1 difference of rgb/(r+g+b) between neighbours: another hue
+    brightness_ratio: float = 2.5  # brighter/darker neighbour: another surface, not shading
+    dark: float = 45.0  # r+g+b below this has no reliable hue
+    min_area_m2: float = 3e-4  # visible surface; a smaller piece is noise or a fragment
+    blur: bool = False  # 3x3 box blur before colour edges (noisy cameras); it opens corners
+
+
+@dataclass(frozen=True, slots=True)
+class Segment:
+    label: int
+    pixels: NDArray[np.int64]  # flat indices into the image
+    box: tuple[int, int, int, int]  # x0, y0, x1, y1 (exclusive), pixels
+    area_m2: float
+    floor_contact: int  # pixels where it meets the floor without a depth step
+
+    @property
+    def on_floor(self) -> bool:
+        return self.floor_contact > 0
+
+
+@dataclass(frozen=True, slots=True)
+class Segmentation:
+    labels: IntImage  # (H, W), -1 = floor, background or unassigned
+    segments: list[Segment]
+    foreground: BoolImage
+
+
+def segment_objects(
+    rgb: NDArray[np.uint8],
+    depth: NDArray[np.floating],
+    heights: FloatArray,
+    valid: BoolImage,
+    K: FloatArray,
+    params: SegmentationParams | None = None,
+) -> Segmentation:
+    """Cut the above-floor pixels into objects. `heights` above the floor, NaN where invalid."""
+    p = params or SegmentationParams()
+    h, w = depth.shape
+    z = np.where(valid, depth, 0.0).astype(np.float32)
+    with np.errstate(invalid="ignore"):
+        fg = valid & (heights > p.min_height) & (heights < p.max_height)
+
+    # A cut between 4-neighbours marks one pixel of the pair: the farther one for a
+    # depth step (the near object keeps its outline), the lower/right one for colour.
+    # Every cut pair then has a marked pixel, so no 4-path crosses a cut.
+    marked = np.zeros((h, w), dtype=bool)
+    # Colour edges compare hue (chromaticity), not intensity: the faces of one object
+    # differ in shading, two objects in hue (or by far in brightness).
+    colour = (cv2.blur(rgb, (3, 3)) if p.blur else rgb).astype(np.float32)
+    bright = colour.sum(axis=-1) + 1.0
+    chroma = colour[..., :2] / bright[..., None]  # r and g; b = 1 - r - g
+    for axis in (0, 1):
+        za, zb = _pairs(z, axis)
+        step = np.abs(za - zb) > np.maximum(p.depth_jump_abs, p.depth_jump_rel * np.maximum(za, zb))
+        ca, cb = _pairs(chroma, axis)
+        ba, bb = _pairs(bright, axis)
+        dc = ca - cb
+        # L1 over r, g, b chromaticity; the b difference is -(dr + dg)
+        d_chroma = np.abs(dc[..., 0]) + np.abs(dc[..., 1]) + np.abs(dc[..., 0] + dc[..., 1])
+        hue = (d_chroma > p.chroma_jump) & (np.minimum(ba, bb) > p.dark)
+        ratio = np.maximum(ba, bb) > p.brightness_ratio * np.minimum(ba, bb)
+        cedge = hue | ratio
+        ma, mb = _pairs(marked, axis)
+        # views into `marked`: writing through them marks the pixels
+        ma |= step & (za > zb)
+        mb |= (step & (zb >= za)) | (cedge & ~step)
+
+    # An object standing on the floor meets it without a depth step along its
+    # contact line; a lifted (carried) one is ringed by steps.
+    contact = np.zeros((h, w), dtype=bool)
+    floor = valid & ~fg
+    for axis in (0, 1):
+        fa, fb = _pairs(fg, axis)
+        la, lb = _pairs(floor, axis)
+        za, zb = _pairs(z, axis)
+        smooth = _continuous(za, zb, p)
+        ca, cb = _pairs(contact, axis)
+        ca |= fa & lb & smooth
+        cb |= fb & la & smooth
+
+    core = fg & ~marked
+    n, labels_cv = cv2.connectedComponents(core.astype(np.uint8), connectivity=4, ltype=cv2.CV_32S)
+    labels: IntImage = (labels_cv - 1).astype(np.int32)  # background 0 -> -1
+    labels[~core] = -1
+    labels = _reassign_cut_pixels(labels, fg & marked, z, p, passes=2)
+    labels = _merge_fragments(labels, z, n - 1, K, p)
+    return _collect(labels, z, K, p, fg, contact)
+
+
+def _pairs(a: NDArray, axis: int) -> tuple[NDArray, NDArray]:
+    if axis == 0:
+        return a[:-1], a[1:]
+    return a[:, :-1], a[:, 1:]
+
+
+def _continuous(za: NDArray, zb: NDArray, p: SegmentationParams) -> NDArray[np.bool_]:
+    return np.abs(za - zb) <= np.maximum(p.depth_jump_abs, p.depth_jump_rel * np.maximum(za, zb))
+
+
+def _reassign_cut_pixels(
+    labels: IntImage, todo: BoolImage, z: NDArray[np.float32], p: SegmentationParams, passes: int
+) -> IntImage:
+    """Give each cut foreground pixel the label of its depth-closest labelled 4-neighbour."""
+    h, w = labels.shape
+    for _ in range(passes):
+        ys, xs = np.nonzero(todo & (labels < 0))
+        if len(ys) == 0:
+            break
+        best = np.full(len(ys), -1, dtype=np.int32)
+        best_dz = np.full(len(ys), np.inf, dtype=np.float32)
+        for dy, dx in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+            ny, nx = ys + dy, xs + dx
+            inside = (ny >= 0) & (ny < h) & (nx >= 0) & (nx < w)
+            ny, nx = np.clip(ny, 0, h - 1), np.clip(nx, 0, w - 1)
+            lab = labels[ny, nx]
+            dz = np.abs(z[ny, nx] - z[ys, xs])
+            ok = inside & (lab >= 0) & _continuous(z[ny, nx], z[ys, xs], p) & (dz < best_dz)
+            best[ok], best_dz[ok] = lab[ok], dz[ok]
+        if not (best >= 0).any():
+            break
+        labels = labels.copy()
+        labels[ys, xs] = best
+    return labels
+
+
+def _areas(labels: IntImage, z: NDArray[np.float32], K: FloatArray, n: int) -> FloatArray:
+    """Visible surface per label, m^2: a pixel at depth z covers (z/fx)(z/fy) facing the camera."""
+    sel = labels >= 0
+    zz = z[sel].astype(np.float64)
+    return np.bincount(labels[sel], weights=zz * zz, minlength=n) / (K[0, 0] * K[1, 1])
+
+
+def _merge_fragments(
+    labels: IntImage, z: NDArray[np.float32], n: int, K: FloatArray, p: SegmentationParams
+) -> IntImage:
+    """Merge pieces below `min_area_m2` into the neighbour with the longest smooth border."""
+    if n <= 1:
+        return labels
+    area = _areas(labels, z, K, n)
+    small = area < p.min_area_m2
+    if not small.any():
+        return labels
+    a_list, b_list = [], []
+    for axis in (0, 1):
+        la, lb = _pairs(labels, axis)
+        za, zb = _pairs(z, axis)
+        sel = (la >= 0) & (lb >= 0) & (la != lb) & _continuous(za, zb, p)
+        a_list.append(la[sel])
+        b_list.append(lb[sel])
+    a = np.concatenate(a_list)
+    b = np.concatenate(b_list)
+    if len(a) == 0:
+        return labels
+    pair = np.concatenate([a, b]).astype(np.int64) * n + np.concatenate([b, a])
+    keys, counts = np.unique(pair, return_counts=True)
+    src, dst = keys // n, keys % n
+    parent = np.arange(n)
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = int(parent[i])
+        return i
+
+    # smallest fragments first, each into its longest-border neighbour
+    for frag in np.argsort(area):
+        if not small[frag]:
+            break
+        sel = src == frag
+        if not sel.any():
+            continue
+        target = int(dst[sel][np.argmax(counts[sel])])
+        ra, rb = find(int(frag)), find(target)
+        if ra != rb:
+            parent[ra] = rb
+            area[rb] += area[ra]
+    roots = np.array([find(i) for i in range(n)])
+    out = labels.copy()
+    sel = out >= 0
+    out[sel] = roots[out[sel]]
+    return out
+
+
+def _collect(
+    labels: IntImage,
+    z: NDArray[np.float32],
+    K: FloatArray,
+    p: SegmentationParams,
+    fg: BoolImage,
+    contact: BoolImage,
+) -> Segmentation:
+    h, w = labels.shape
+    flat = labels.ravel()
+    idx = np.flatnonzero(flat >= 0)
+    lab = flat[idx]
+    order = np.argsort(lab, kind="stable")
+    idx, lab = idx[order], lab[order]
+    _, starts = np.unique(lab, return_index=True)
+    ends = np.append(starts[1:], len(lab))
+    zf = z.ravel()
+    cf = contact.ravel()
+    scale = 1.0 / (K[0, 0] * K[1, 1])
+    out = np.full((h, w), -1, dtype=np.int32)
+    out_flat = out.ravel()
+    segments: list[Segment] = []
+    for s, e in zip(starts, ends, strict=True):
+        pix = idx[s:e]
+        zz = zf[pix].astype(np.float64)
+        area = float((zz * zz).sum() * scale)
+        if area < p.min_area_m2:
+            continue
+        ys, xs = np.divmod(pix, w)
+        new = len(segments)
+        out_flat[pix] = new
+        box = (int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1)
+        segments.append(
+            Segment(label=new, pixels=pix, box=box, area_m2=area, floor_contact=int(cf[pix].sum()))
+        )
+    return Segmentation(labels=out, segments=segments, foreground=fg)
