@@ -24,6 +24,14 @@ from agents.relations.params import (
     factor_weights,
 )
 from agents.relations.roi import RoiSelection, select_roi
+from agents.relations.semantic import (
+    UNKNOWN,
+    expected_semantic_relation,
+    names_missing_from_wordnet,
+    semantic_similarity,
+    similarity_from_path_length,
+    wordnet_path_length,
+)
 from agents.relations.table import (
     RelationTable,
     common_fate_array,
@@ -33,10 +41,17 @@ from agents.relations.table import (
     relation_value_array,
     relations_for_objects,
 )
+from agents.relations.wordnet import (
+    WordNet,
+    WordNetUnavailable,
+    load_wordnet,
+    prepare_wordnet,
+)
 
 __all__ = [
     "ALL_FACTORS",
     "FACTORS",
+    "UNKNOWN",
     "CommonFateLatch",
     "Factor",
     "FactorWeights",
@@ -44,15 +59,21 @@ __all__ = [
     "RelationTable",
     "RoiSelection",
     "Vector2",
+    "WordNet",
+    "WordNetUnavailable",
     "check_factors",
     "common_fate",
     "common_fate_array",
     "common_fate_step",
     "continuity",
     "continuity_array",
+    "expected_semantic_relation",
     "factor_weights",
     "geometric_relation",
     "geometric_relation_array",
+    "load_wordnet",
+    "names_missing_from_wordnet",
+    "prepare_wordnet",
     "proximity",
     "proximity_array",
     "relation_value",
@@ -60,4 +81,7 @@ __all__ = [
     "relation_value_with_factors",
     "relations_for_objects",
     "select_roi",
+    "semantic_similarity",
+    "similarity_from_path_length",
+    "wordnet_path_length",
 ]
