@@ -78,6 +78,7 @@ class _Registered:
     cls: type
     encode_fields: Callable[[Any, bool], dict[str, Any]]
     decode_fields: Callable[[Mapping[Any, Any], str], Any]
+    has_blobs: bool
 
 
 registry: dict[str, _Registered] = {}
@@ -97,7 +98,7 @@ def message(schema: str, version: int) -> Callable[[type[M]], type[M]]:
         cls.SCHEMA = schema  # type: ignore[attr-defined]
         cls.VERSION = version  # type: ignore[attr-defined]
         enc, dec = _compile_struct(cls)
-        registry[schema] = _Registered(cls, enc, dec)
+        registry[schema] = _Registered(cls, enc, dec, _holds_arrays(cls))
         return cls
 
     return wrap
@@ -111,7 +112,52 @@ def encode(msg: Any, *, compress: bool = False) -> bytes:
     body = registry[schema].encode_fields(msg, compress)
     body["_schema"] = schema
     body["_v"] = type(msg).VERSION
-    return msgpack.packb(body, use_bin_type=True)
+    if not registry[schema].has_blobs:
+        return msgpack.packb(body, use_bin_type=True)
+    chunks: list[Any] = []
+    _pack_into(body, chunks)
+    return b"".join(chunks)
+
+
+class _Blob:
+    """Array bytes that the encoder writes as one msgpack bin without an extra copy."""
+
+    __slots__ = ("view",)
+
+    def __init__(self, view: memoryview) -> None:
+        self.view = view
+
+
+def _pack_into(value: Any, chunks: list[Any]) -> None:
+    """msgpack for a tree that holds _Blobs: the same bytes packb would give, one copy.
+
+    msgpack's packer grows its buffer by doubling, so a multi-megabyte frame
+    was copied several times; joining pre-packed parts copies each byte once.
+    """
+    if isinstance(value, _Blob):
+        n = value.view.nbytes
+        header = (
+            b"\xc4" + n.to_bytes(1, "big")
+            if n < 256
+            else b"\xc5" + n.to_bytes(2, "big")
+            if n < 65536
+            else b"\xc6" + n.to_bytes(4, "big")
+        )
+        chunks.append(header)
+        chunks.append(value.view)
+    elif isinstance(value, dict):
+        n = len(value)
+        chunks.append(bytes([0x80 | n]) if n < 16 else b"\xde" + n.to_bytes(2, "big"))
+        for k, v in value.items():
+            chunks.append(msgpack.packb(k, use_bin_type=True))
+            _pack_into(v, chunks)
+    elif isinstance(value, list) and any(isinstance(v, _Blob | dict | list) for v in value):
+        n = len(value)
+        chunks.append(_container_header(n, 0x90, b"\xdc", b"\xdd"))
+        for v in value:
+            _pack_into(v, chunks)
+    else:
+        chunks.append(msgpack.packb(value, use_bin_type=True))
 
 
 def decode(payload: bytes | bytearray | memoryview) -> Any:
@@ -156,7 +202,27 @@ def _decode_body(reg: _Registered, body: Mapping[Any, Any]) -> Any:
     return reg.decode_fields(body, reg.cls.SCHEMA)  # type: ignore[attr-defined]
 
 
+def _container_header(n: int, fix: int, head16: bytes, head32: bytes) -> bytes:
+    if n < 16:
+        return bytes([fix | n])
+    if n < 65536:
+        return head16 + n.to_bytes(2, "big")
+    return head32 + n.to_bytes(4, "big")
+
+
 # --- compiling per-type encoders and decoders -------------------------------
+
+
+def _holds_arrays(tp: Any) -> bool:
+    """Whether any field, at any depth, is an ndarray (then encode takes the blob path)."""
+    if get_origin(tp) is typing.Annotated:
+        return any(isinstance(e, ArraySpec) for e in get_args(tp)[1:]) or _holds_arrays(
+            get_args(tp)[0]
+        )
+    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
+        hints = get_type_hints(tp, include_extras=True)
+        return any(_holds_arrays(hints[f.name]) for f in dataclasses.fields(tp))
+    return any(_holds_arrays(a) for a in get_args(tp) if a is not Ellipsis)
 
 
 def _compile_struct(
@@ -407,7 +473,8 @@ def _compile_array(spec: ArraySpec) -> tuple[Callable[[Any, bool], Any], _Decode
             mm = np.nan_to_num(arr, nan=0.0, posinf=0.0, neginf=0.0) * 1000.0
             data = np.clip(np.rint(mm), 0, 65535).astype("<u2").tobytes()
             return {"codec": "mm16", "shape": list(arr.shape), "data": data}
-        return {"dtype": dtype.str, "shape": list(arr.shape), "data": arr.data}
+        view = memoryview(arr.data).cast("B")
+        return {"dtype": dtype.str, "shape": list(arr.shape), "data": _Blob(view)}
 
     def dec(value: Any, where: str) -> np.ndarray:
         if not isinstance(value, dict):

@@ -52,8 +52,9 @@ class ZenohConfig:
     multicast_scouting: bool = False
     # Frames between processes on one host go through shared memory (DESIGN §2).
     shared_memory: bool = True
-    # Size of each publisher process's shared-memory pool.
-    shm_pool_mb: int = 64
+    # Each process's shared-memory pool: 7 frames of 640x480 in flight. Larger pools
+    # measured slower here (more pages to keep warm).
+    shm_pool_mb: int = 16
 
     def __post_init__(self) -> None:
         for endpoint in (*self.listen, *self.connect, *self.agent_listen):
