@@ -14,12 +14,12 @@ $(BIN)/python:
 
 $(VENV)/.installed-run: pyproject.toml | $(BIN)/python
 	$(BIN)/pip install --quiet -e .
-	$(BIN)/python -m agents.relations.wordnet --prepare
+	$(BIN)/team prepare
 	touch $@
 
 $(VENV)/.installed-dev: pyproject.toml | $(BIN)/python
 	$(BIN)/pip install --quiet -e '.[dev]'
-	$(BIN)/python -m agents.relations.wordnet --prepare
+	$(BIN)/team prepare
 	touch $@ $(VENV)/.installed-run
 
 up: $(VENV)/.installed-run

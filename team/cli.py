@@ -81,6 +81,10 @@ def build_parser() -> argparse.ArgumentParser:
     echo.add_argument("--timeout", type=float, help="exit after S seconds")
     echo.add_argument("--full", action="store_true", help="do not shorten long lines")
 
+    sub.add_parser(
+        "prepare", help="prepare what runs need once per machine (WordNet for nltk)"
+    )
+
     bench = sub.add_parser("bench", help="benchmarks")
     bench_sub = bench.add_subparsers(dest="bench", required=True)
     bus = bench_sub.add_parser("bus", help="typed bus against raw zenoh, between two processes")
@@ -169,6 +173,8 @@ def _dispatch(args: argparse.Namespace) -> int:
             timeout_s=args.timeout,
             full=args.full,
         )
+    if args.command == "prepare":
+        return cmd_prepare()
     if args.command == "bench":
         from team import bench
 
@@ -184,6 +190,21 @@ def _dispatch(args: argparse.Namespace) -> int:
             print(json.dumps(result, indent=None if args.json else 2, default=float))
         return 0
     raise AssertionError(args.command)
+
+
+def cmd_prepare() -> int:
+    from agents.relations import WordNetUnavailable, load_wordnet
+
+    try:
+        wordnet = load_wordnet()
+    except WordNetUnavailable as exc:
+        print(f"team prepare: {exc}", file=sys.stderr)
+        return 1
+    print(
+        f"WordNet 3.0 ready for nltk ({wordnet.origin} at {wordnet.root}; "
+        f"prepared in {wordnet.prepare_seconds:.2f} s, loaded in {wordnet.load_seconds:.1f} s)"
+    )
+    return 0
 
 
 def _client_bus(team: TeamConfig, connect: tuple[str, ...] | None) -> Any:
