@@ -1,0 +1,437 @@
+"""Viewpoint selection of DESIGN §7: candidates around the merged ROI, scored by composition.
+
+Candidates sit on rings around the ROI centroid (radii within the camera's useful range, many
+bearings), each facing the centroid. Candidates inside the safety distance of an object or the
+working robot, or outside the site, are discarded. The rest are scored:
+
+- visibility: every member inside the field of view (with a margin), within the depth range,
+  and its lines of sight (to its centre and both sides) not blocked by another object or the
+  working robot. Obstacles are vertical cylinders over their footprints (2.5-D: a line of sight
+  passes over a low box); an obstacle whose footprint contains the sighted point does not block
+  it (a carried object inside the robot's footprint is not hidden by the robot's own disc);
+- framing: the ROI's angular extent as a share of the horizontal field of view;
+- centring: how far the ROI centroid projects from the image centre;
+- side: the viewing direction perpendicular to the line from the robot to the ROI (a side
+  view of the robot–target interaction);
+- travel: how far the base has to go.
+
+`ViewpointSelector` keeps the current target and switches only when the best candidate beats
+it by a margin (no jitter). A target is a place relative to the ROI (ring, bearing), so while
+the ROI moves the target moves with it without counting as a switch.
+
+Pure numpy, vectorised over candidates × members × sight lines × obstacles; no bus, no clock.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from team.messages import Pose2, Vec2, Vec3, ViewCandidate
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+#: The score's parts, in the order they are reported.
+COMPONENTS = ("visibility", "framing", "centring", "side", "travel")
+
+
+@dataclass(frozen=True, slots=True)
+class SceneObject:
+    id: int
+    position: Vec3  # centre, world, m
+    size: Vec3  # extent along x, y, z, m
+
+    @property
+    def footprint_radius(self) -> float:
+        # The circumscribed circle: conservative for both clearance and occlusion.
+        return 0.5 * math.hypot(self.size[0], self.size[1])
+
+
+@dataclass(frozen=True, slots=True)
+class WorkingRobot:
+    position: Vec2  # floor, world
+    velocity: Vec2 = (0.0, 0.0)  # world, m/s
+    radius: float = 0.35  # footprint circle, m
+    height: float = 0.9  # top of the cylinder that hides things behind it, m
+
+
+@dataclass(frozen=True, slots=True)
+class Scene:
+    members: Sequence[SceneObject]  # the merged ROI
+    others: Sequence[SceneObject] = ()  # every other object the monitors know of
+    robot: WorkingRobot | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class CameraModel:
+    """The local robot's camera as far as composition needs it."""
+
+    hfov: float = math.radians(60.0)  # horizontal field of view, rad
+    vfov: float = math.radians(46.8)  # vertical field of view, rad
+    height: float = 0.6  # optical centre above the floor, m
+    pitch: float = math.radians(15.0)  # downward tilt of the optical axis, rad
+    forward: float = 0.0  # optical centre ahead of the base centre, m
+    depth_range: tuple[float, float] = (0.5, 3.5)  # m; outside it the depth has no return
+
+    @staticmethod
+    def fov_from_intrinsics(K: FloatArray, width: int, height: int) -> tuple[float, float]:
+        """(hfov, vfov) of a pinhole with intrinsics K and that image size."""
+        return (
+            2.0 * math.atan(0.5 * width / float(K[0, 0])),
+            2.0 * math.atan(0.5 * height / float(K[1, 1])),
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class ViewpointParams:
+    radii: tuple[float, ...] = (1.0, 1.5, 2.0)  # m from the ROI centroid
+    bearings: int = 24  # candidates per ring
+    fov_margin: float = 0.15  # fraction of each half field of view kept free at the edges
+    safety_distance_m: float = 0.3  # between footprints; closer candidates are discarded
+    base_radius: float = 0.25  # the local robot's footprint circle, m
+    # The site's floor (x_min, y_min, x_max, y_max), m; the whole base must stay inside.
+    site: tuple[float, float, float, float] = (0.0, -2.0, 4.5, 2.0)
+    framing_share: float = 0.5  # the ROI's best share of the horizontal field of view
+    travel_scale_m: float = 2.0  # travel score exp(-d / scale)
+    weights: dict[str, float] = field(
+        default_factory=lambda: {
+            "visibility": 0.45,
+            "framing": 0.15,
+            "centring": 0.15,
+            "side": 0.15,
+            "travel": 0.10,
+        }
+    )
+    hysteresis: float = 0.08  # the best must beat the current target by this to win
+    top_k: int = 5  # candidates reported with the choice
+
+    def __post_init__(self) -> None:
+        if not self.radii or any(not (math.isfinite(r) and r > 0) for r in self.radii):
+            raise ValueError(f"radii must be positive, got {self.radii!r}")
+        if self.bearings < 1:
+            raise ValueError("bearings must be >= 1")
+        if not 0.0 <= self.fov_margin < 1.0:
+            raise ValueError("fov_margin must lie in [0, 1)")
+        if set(self.weights) != set(COMPONENTS) or any(w < 0 for w in self.weights.values()):
+            raise ValueError(f"weights must give each of {COMPONENTS} a weight >= 0")
+        x0, y0, x1, y1 = self.site
+        if not (x1 > x0 and y1 > y0):
+            raise ValueError(f"site {self.site!r} must be (x_min, y_min, x_max, y_max)")
+
+
+@dataclass(frozen=True, slots=True)
+class Scores:
+    """Scores of K poses: the total, each component, validity and clearance."""
+
+    poses: FloatArray  # (K, 3) x, y, yaw of the base
+    total: FloatArray  # (K,); −inf where invalid
+    components: dict[str, FloatArray]  # name -> (K,)
+    all_visible: BoolArray  # (K,)
+    clearance: FloatArray  # (K,) m between footprints, the nearest obstacle
+    valid: BoolArray  # (K,)
+
+    def breakdown(self, k: int) -> dict[str, float]:
+        out = {name: round(float(self.components[name][k]), 4) for name in COMPONENTS}
+        out["all_visible"] = float(self.all_visible[k])
+        out["clearance_m"] = round(float(self.clearance[k]), 4)
+        return out
+
+
+def roi_centroid(members: Sequence[SceneObject]) -> FloatArray:
+    return np.mean(np.array([m.position for m in members], dtype=np.float64), axis=0)
+
+
+def candidate_poses(
+    centroid_xy: FloatArray, params: ViewpointParams
+) -> tuple[FloatArray, list[tuple[int, int]]]:
+    """(K, 3) base poses on the rings, each facing the centroid, and their (ring, bearing)."""
+    n = params.bearings
+    keys = [(i, b) for i in range(len(params.radii)) for b in range(n)]
+    radius = np.array([params.radii[i] for i, _ in keys])
+    bearing = np.array([2.0 * math.pi * b / n for _, b in keys])
+    poses = np.stack(
+        [
+            centroid_xy[0] + radius * np.cos(bearing),
+            centroid_xy[1] + radius * np.sin(bearing),
+            np.arctan2(-np.sin(bearing), -np.cos(bearing)),  # facing back at the centre
+        ],
+        axis=1,
+    )
+    return poses, keys
+
+
+def pose_at(centroid_xy: FloatArray, key: tuple[int, int], params: ViewpointParams) -> FloatArray:
+    ring, b = key
+    bearing = 2.0 * math.pi * b / params.bearings
+    r = params.radii[ring]
+    return np.array(
+        [
+            centroid_xy[0] + r * math.cos(bearing),
+            centroid_xy[1] + r * math.sin(bearing),
+            math.atan2(-math.sin(bearing), -math.cos(bearing)),
+        ]
+    )
+
+
+def _obstacles(scene: Scene) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, NDArray]:
+    """Footprint centres (J, 2), radii, z ranges, and the member index of each (−1: not one)."""
+    objs = [*scene.members, *scene.others]
+    xy = [(o.position[0], o.position[1]) for o in objs]
+    radius = [o.footprint_radius for o in objs]
+    z_lo = [o.position[2] - 0.5 * o.size[2] for o in objs]
+    z_hi = [o.position[2] + 0.5 * o.size[2] for o in objs]
+    owner = list(range(len(scene.members))) + [-1] * len(scene.others)
+    if scene.robot is not None:
+        xy.append(scene.robot.position)
+        radius.append(scene.robot.radius)
+        z_lo.append(0.0)
+        z_hi.append(scene.robot.height)
+        owner.append(-1)
+    return (
+        np.array(xy, dtype=np.float64).reshape(-1, 2),
+        np.array(radius, dtype=np.float64),
+        np.array(z_lo, dtype=np.float64),
+        np.array(z_hi, dtype=np.float64),
+        np.array(owner, dtype=np.int64),
+    )
+
+
+def clearance_of(xy: FloatArray, scene: Scene, base_radius: float) -> FloatArray:
+    """(K,) free distance between the base's footprint at each xy and the nearest obstacle's."""
+    o_xy, o_r, _, _, _ = _obstacles(scene)
+    points = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    if len(o_xy) == 0:
+        return np.full(len(points), np.inf)
+    gap = np.linalg.norm(points[:, None, :] - o_xy[None], axis=2) - o_r[None] - base_radius
+    result: FloatArray = gap.min(axis=1)
+    return result
+
+
+def sight_blocked(
+    cam: FloatArray,
+    point: FloatArray,
+    o_xy: FloatArray,
+    o_r: FloatArray,
+    z_lo: FloatArray,
+    z_hi: FloatArray,
+) -> BoolArray:
+    """Whether each obstacle blocks each line of sight from `cam` to `point`.
+
+    cam, point: (..., 3); obstacles (J,). Returns (..., J). A line of sight is blocked where
+    its floor projection crosses the footprint circle at a height inside the cylinder's z
+    range. An obstacle whose footprint contains the sighted point is ignored (see module doc).
+    """
+    c2 = cam[..., None, :2]
+    d = point[..., None, :2] - c2  # (..., 1, 2)
+    f = c2 - o_xy  # (..., J, 2)
+    a = np.maximum(np.sum(d * d, axis=-1), 1e-12)
+    b = 2.0 * np.sum(f * d, axis=-1)
+    c = np.sum(f * f, axis=-1) - o_r * o_r
+    disc = b * b - 4.0 * a * c
+    hit = disc > 0.0
+    root = np.sqrt(np.where(hit, disc, 0.0))
+    t0 = np.clip((-b - root) / (2.0 * a), 0.0, 1.0)
+    t1 = np.clip((-b + root) / (2.0 * a), 0.0, 1.0)
+    hit &= t1 > t0
+    zc = cam[..., None, 2]
+    zp = point[..., None, 2]
+    za = zc + t0 * (zp - zc)
+    zb = zc + t1 * (zp - zc)
+    hit &= (np.maximum(za, zb) >= z_lo) & (np.minimum(za, zb) <= z_hi)
+    contains = np.sum((point[..., None, :2] - o_xy) ** 2, axis=-1) <= o_r * o_r
+    result: BoolArray = hit & ~contains
+    return result
+
+
+def score_poses(
+    poses: FloatArray,
+    scene: Scene,
+    base_xy: Vec2,
+    camera: CameraModel,
+    params: ViewpointParams,
+) -> Scores:
+    """Composition scores of K base poses (K, 3) for the scene's ROI (DESIGN §7)."""
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    k = len(poses)
+    members = list(scene.members)
+    if not members:
+        raise ValueError("no ROI members to look at")
+    yaw = poses[:, 2]
+    heading = np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
+    cam = np.concatenate(
+        [poses[:, :2] + camera.forward * heading, np.full((k, 1), camera.height)], axis=1
+    )
+    centre = np.array([m.position for m in members], dtype=np.float64)  # (M, 3)
+    half_w = np.array([0.5 * max(m.size[0], m.size[1]) for m in members])
+    half_h = np.array([0.5 * m.size[2] for m in members])
+
+    # Sight lines: centre and both sides of each member, across the view direction.
+    view = centre[None, :, :2] - cam[:, None, :2]  # (K, M, 2)
+    dist = np.maximum(np.linalg.norm(view, axis=2), 1e-9)
+    across = np.stack([-view[..., 1], view[..., 0]], axis=2) / dist[..., None]
+    offsets = np.array([0.0, -1.0, 1.0])  # (S,)
+    points = np.repeat(centre[None, :, None, :], 3, axis=2).repeat(k, axis=0)  # (K, M, S, 3)
+    points[..., :2] += (
+        offsets[None, None, :, None] * half_w[None, :, None, None] * across[:, :, None, :]
+    )
+
+    # Field of view (with the margin) and depth range.
+    rel = points[..., :2] - cam[:, None, None, :2]
+    bearing = _wrap(np.arctan2(rel[..., 1], rel[..., 0]) - yaw[:, None, None])
+    ground = np.linalg.norm(rel, axis=3)
+    half_h_fov = 0.5 * camera.hfov * (1.0 - params.fov_margin)
+    half_v_fov = 0.5 * camera.vfov * (1.0 - params.fov_margin)
+    in_h = np.abs(bearing) <= half_h_fov  # (K, M, S)
+    top = centre[None, :, 2] + half_h[None, :]
+    bottom = centre[None, :, 2] - half_h[None, :]
+    elev_top = np.arctan2(top - camera.height, dist) + camera.pitch
+    elev_bottom = np.arctan2(bottom - camera.height, dist) + camera.pitch
+    in_v = (np.abs(elev_top) <= half_v_fov) & (np.abs(elev_bottom) <= half_v_fov)  # (K, M)
+    depth = ground * np.cos(bearing)  # along the optical axis, floor-projected
+    lo, hi = camera.depth_range
+    in_range = (depth >= lo) & (depth <= hi)
+
+    o_xy, o_r, z_lo, z_hi, owner = _obstacles(scene)
+    blocked = sight_blocked(
+        np.broadcast_to(cam[:, None, None, :], points.shape), points, o_xy, o_r, z_lo, z_hi
+    )  # (K, M, S, J)
+    member_index = np.arange(len(members))[None, :, None, None]
+    blocked &= owner[None, None, None, :] != member_index  # a member does not hide itself
+    clear = ~blocked.any(axis=3)
+    seen = in_h & in_v[..., None] & in_range & clear  # (K, M, S)
+    member_frac = seen.mean(axis=2)  # (K, M)
+    member_visible = seen[..., 0] & (member_frac >= 2.0 / 3.0)
+    all_visible = member_visible.all(axis=1)
+    visibility = 0.5 * member_frac.mean(axis=1) + 0.5 * all_visible
+
+    # Framing: the ROI's angular extent over the horizontal field of view.
+    ang_half = np.arctan2(half_w[None, :], dist)
+    centre_bearing = _wrap(np.arctan2(view[..., 1], view[..., 0]) - yaw[:, None])
+    span = (centre_bearing + ang_half).max(axis=1) - (centre_bearing - ang_half).min(axis=1)
+    share = span / camera.hfov
+    ideal = params.framing_share
+    framing = np.where(
+        share <= ideal, share / ideal, np.clip(1.0 - (share - ideal) / (1.0 - ideal), 0.0, 1.0)
+    )
+
+    # Centring: where the centroid projects, as a fraction of the half image.
+    roi_c = centre.mean(axis=0)
+    rc = roi_c[None, :2] - cam[:, :2]
+    rc_dist = np.maximum(np.linalg.norm(rc, axis=1), 1e-9)
+    h_off = _wrap(np.arctan2(rc[:, 1], rc[:, 0]) - yaw) / (0.5 * camera.hfov)
+    v_off = (np.arctan2(roi_c[2] - camera.height, rc_dist) + camera.pitch) / (0.5 * camera.vfov)
+    centring = np.clip(1.0 - np.maximum(np.abs(h_off), np.abs(v_off)), 0.0, 1.0)
+
+    # Side view of the robot–target interaction.
+    side = np.full(k, 0.5)
+    if scene.robot is not None:
+        line = roi_c[:2] - np.asarray(scene.robot.position, dtype=np.float64)
+        if np.linalg.norm(line) < 0.15:  # ROI on the robot (carried): its motion is the line
+            line = np.asarray(scene.robot.velocity, dtype=np.float64)
+        norm = float(np.linalg.norm(line))
+        if norm > 1e-3:
+            u = line / norm
+            side = np.abs(u[0] * rc[:, 1] - u[1] * rc[:, 0]) / rc_dist
+
+    travel_d = np.linalg.norm(poses[:, :2] - np.asarray(base_xy, dtype=np.float64), axis=1)
+    travel = np.exp(-travel_d / params.travel_scale_m)
+
+    # Safety and the site: the whole base footprint inside, clear of everything.
+    clearance = clearance_of(poses[:, :2], scene, params.base_radius)
+    x0, y0, x1, y1 = params.site
+    r = params.base_radius
+    inside = (
+        (poses[:, 0] >= x0 + r)
+        & (poses[:, 0] <= x1 - r)
+        & (poses[:, 1] >= y0 + r)
+        & (poses[:, 1] <= y1 - r)
+    )
+    valid = inside & (clearance >= params.safety_distance_m)
+
+    components = {
+        "visibility": visibility,
+        "framing": framing,
+        "centring": centring,
+        "side": side,
+        "travel": travel,
+    }
+    total = sum(params.weights[name] * components[name] for name in COMPONENTS)
+    total = np.where(valid, total, -np.inf)
+    return Scores(poses, total, components, all_visible, clearance, valid)
+
+
+@dataclass(frozen=True, slots=True)
+class Selection:
+    target: Pose2
+    score: float
+    breakdown: dict[str, float]
+    candidates: list[ViewCandidate]  # the best few, best first
+    key: tuple[int, int]  # (ring, bearing) of the target
+    switched: bool  # the target moved to another candidate this time
+
+
+class ViewpointSelector:
+    """The current viewpoint with hysteresis; `select` once per tick."""
+
+    def __init__(self, params: ViewpointParams, camera: CameraModel) -> None:
+        self.params = params
+        self.camera = camera
+        self.current: tuple[int, int] | None = None
+        self.switches = 0
+
+    def reset(self) -> None:
+        self.current = None
+
+    def select(self, scene: Scene, base_pose: Pose2) -> Selection | None:
+        """The target for this tick, or None when there is no ROI or no valid candidate."""
+        if not scene.members:
+            return None
+        p = self.params
+        centroid = roi_centroid(scene.members)
+        poses, keys = candidate_poses(centroid[:2], p)
+        scores = score_poses(poses, scene, (base_pose[0], base_pose[1]), self.camera, p)
+        order = [int(i) for i in np.argsort(-scores.total, kind="stable") if scores.valid[i]]
+        if not order:
+            return None
+        best = order[0]
+        chosen = best
+        switched = False  # the first target is an acquisition, not a switch
+        if self.current is not None:
+            current = keys.index(self.current) if self.current in keys else None
+            if (
+                current is None
+                or not scores.valid[current]
+                or scores.total[best] > scores.total[current] + p.hysteresis
+            ):
+                switched = self.current != keys[best]
+            else:
+                chosen = current
+        if switched:
+            self.switches += 1
+        self.current = keys[chosen]
+        candidates = [
+            ViewCandidate(_pose2(scores.poses[i]), float(scores.total[i]), scores.breakdown(i))
+            for i in order[: p.top_k]
+        ]
+        return Selection(
+            target=_pose2(scores.poses[chosen]),
+            score=float(scores.total[chosen]),
+            breakdown=scores.breakdown(chosen),
+            candidates=candidates,
+            key=keys[chosen],
+            switched=switched,
+        )
+
+
+def _pose2(row: FloatArray) -> Pose2:
+    return (float(row[0]), float(row[1]), float(row[2]))
+
+
+def _wrap(angle: FloatArray) -> FloatArray:
+    wrapped: FloatArray = (angle + np.pi) % (2.0 * np.pi) - np.pi
+    return wrapped

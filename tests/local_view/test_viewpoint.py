@@ -1,0 +1,145 @@
+"""Viewpoint scoring and selection on hand-made scenes whose best view is known."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from agents.local_view.viewpoint import (
+    CameraModel,
+    Scene,
+    SceneObject,
+    ViewpointParams,
+    ViewpointSelector,
+    WorkingRobot,
+    candidate_poses,
+    score_poses,
+    sight_blocked,
+)
+
+PARAMS = ViewpointParams()
+CAMERA = CameraModel()  # 60° x 46.8°, 0.6 m high, pitched 15° down
+
+TARGET = SceneObject(1, (2.0, 0.0, 0.05), (0.1, 0.1, 0.1))
+# A tall box 1 m west of the target hides it from every western candidate.
+WALL = SceneObject(2, (1.0, 0.0, 0.3), (0.3, 0.3, 0.6))
+# The working robot 0.8 m north of the target, reaching for it along −y.
+ROBOT = WorkingRobot((2.0, 0.8), (0.0, 0.0))
+SCENE = Scene(members=[TARGET], others=[WALL], robot=ROBOT)
+
+
+def test_best_view_of_a_hand_made_scene() -> None:
+    # The robot->target line runs along y, so the side views look along ±x. West is hidden
+    # by the wall; north is the robot; so east. The ring: the camera, 0.6 m high and pitched
+    # 15° down, has the target (0.05 m high) on its axis at 0.55 / tan 15° = 2.05 m: the
+    # 2.0 m ring centres it best. The base starts on the target's centroid, so travel is the
+    # same for every candidate of a ring. Expected: (4.0, 0.0), facing west (yaw π).
+    selection = ViewpointSelector(PARAMS, CAMERA).select(SCENE, (2.0, 0.0, 0.0))
+    assert selection is not None
+    x, y, yaw = selection.target
+    assert (x, y) == pytest.approx((4.0, 0.0), abs=1e-9)
+    assert abs(math.cos(yaw) + 1.0) < 1e-9
+    assert selection.breakdown["all_visible"] == 1.0
+    assert selection.breakdown["side"] == pytest.approx(1.0)
+    assert selection.candidates[0].pose == selection.target
+    assert len(selection.candidates) == PARAMS.top_k
+    assert selection.candidates[0].score >= selection.candidates[-1].score
+
+
+def test_the_occluded_side_and_the_robots_side() -> None:
+    poses, keys = candidate_poses(np.array([2.0, 0.0]), PARAMS)
+    scores = score_poses(poses, SCENE, (2.0, 0.0), CAMERA, PARAMS)
+    west = [i for i, (_, b) in enumerate(keys) if b == 12]
+    assert not scores.all_visible[west].any()
+    assert (scores.components["visibility"][west] == 0.0).all()
+    # The 1.0 m ring due north sits 0.2 m from the robot's centre: inside its footprint.
+    north_near = keys.index((0, 6))
+    assert not scores.valid[north_near]
+    assert scores.total[north_near] == -math.inf
+
+
+def test_candidates_outside_the_site_are_discarded() -> None:
+    # Shrinking the site to x <= 3.5 removes every candidate beyond x = 3.25 (base radius 0.25).
+    params = ViewpointParams(site=(0.0, -2.0, 3.5, 2.0))
+    poses, _ = candidate_poses(np.array([2.0, 0.0]), params)
+    scores = score_poses(poses, SCENE, (2.0, 0.0), CAMERA, params)
+    assert not scores.valid[poses[:, 0] > 3.25].any()
+
+
+def test_a_low_box_does_not_hide_what_lies_beyond() -> None:
+    # Camera at 0.6 m, target at 0.05 m, 2 m apart; a 0.1 m box half-way sees the line of
+    # sight pass at about 0.33 m: clear. A 0.6 m box there blocks it.
+    cam = np.array([0.0, 0.0, 0.6])
+    point = np.array([2.0, 0.0, 0.05])
+    centres = np.array([[1.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
+    radii = np.array([0.15, 0.15, 0.15])
+    z_lo = np.array([0.0, 0.0, 0.0])
+    z_hi = np.array([0.1, 0.6, 0.6])
+    assert sight_blocked(cam, point, centres, radii, z_lo, z_hi).tolist() == [False, True, False]
+
+
+def test_an_obstacle_containing_the_point_does_not_hide_it() -> None:
+    # A carried object inside the robot's footprint disc is not hidden by that disc.
+    cam = np.array([0.0, 0.0, 0.6])
+    point = np.array([2.0, 0.0, 0.3])
+    blocked = sight_blocked(
+        cam, point, np.array([[2.1, 0.0]]), np.array([0.35]), np.zeros(1), np.array([0.9])
+    )
+    assert not blocked[0]
+
+
+def test_members_hide_each_other() -> None:
+    # Two tall members in a row along x: from the east the near one hides the far one.
+    a = SceneObject(1, (2.0, 0.0, 0.3), (0.2, 0.2, 0.6))
+    b = SceneObject(2, (2.5, 0.0, 0.3), (0.2, 0.2, 0.6))
+    scene = Scene(members=[a, b])
+    poses, keys = candidate_poses(np.array([2.25, 0.0]), PARAMS)
+    scores = score_poses(poses, scene, (2.25, 0.0), CAMERA, PARAMS)
+    east, north = keys.index((1, 0)), keys.index((1, 6))
+    assert not scores.all_visible[east]
+    assert scores.all_visible[north]
+
+
+def test_hysteresis_keeps_the_target_until_beaten_by_the_margin() -> None:
+    selector = ViewpointSelector(PARAMS, CAMERA)
+    first = selector.select(SCENE, (2.0, 0.0, 0.0))
+    assert first is not None and first.key == (2, 0)
+    # From (3.93, -0.52) the neighbour (2, 23) costs no travel: it scores a little better
+    # (travel counts 0.1), but not by the 0.08 margin, so the target stays.
+    second = selector.select(SCENE, (3.93, -0.52, 0.0))
+    assert second is not None and second.key == (2, 0) and not second.switched
+    assert second.candidates[0].score > second.score
+    # The scene moves 0.3 m along −x: the target moves with it, which is no switch.
+    moved = Scene(
+        members=[SceneObject(1, (1.7, 0.0, 0.05), (0.1, 0.1, 0.1))],
+        others=[SceneObject(2, (0.7, 0.0, 0.3), (0.3, 0.3, 0.6))],
+        robot=WorkingRobot((1.7, 0.8)),
+    )
+    third = selector.select(moved, (3.9, 0.0, 0.0))
+    assert third is not None and third.key == (2, 0) and not third.switched
+    assert third.target[:2] == pytest.approx((3.7, 0.0))
+    # A tall box appears east of the target: the current view is hidden, so it switches.
+    blocked = Scene(
+        members=[TARGET],
+        others=[WALL, SceneObject(3, (3.0, 0.0, 0.3), (0.3, 0.3, 0.6))],
+        robot=ROBOT,
+    )
+    fourth = selector.select(blocked, (4.0, 0.0, 0.0))
+    assert fourth is not None and fourth.switched and fourth.key != (2, 0)
+    assert fourth.breakdown["all_visible"] == 1.0
+    assert selector.switches == 1
+
+
+def test_no_members_no_viewpoint() -> None:
+    assert ViewpointSelector(PARAMS, CAMERA).select(Scene(members=[]), (0.0, 0.0, 0.0)) is None
+
+
+def test_fov_from_intrinsics() -> None:
+    # fx = 320 / (2 tan 30°) gives a 60° horizontal field of view over 320 px.
+    fx = 160.0 / math.tan(math.radians(30.0))
+    K = np.array([[fx, 0.0, 159.5], [0.0, fx, 119.5], [0.0, 0.0, 1.0]])
+    hfov, vfov = CameraModel.fov_from_intrinsics(K, 320, 240)
+    assert math.degrees(hfov) == pytest.approx(60.0)
+    assert math.degrees(vfov) == pytest.approx(2 * math.degrees(math.atan(120 / fx)))
