@@ -58,6 +58,11 @@ class SectionTimer:
             with self._lock:
                 self._samples[name].append(elapsed_ms)
 
+    def record(self, name: str, elapsed_ms: float) -> None:
+        """A section timed elsewhere (e.g. inside a pure pipeline)."""
+        with self._lock:
+            self._samples[name].append(elapsed_ms)
+
     def means_ms(self) -> dict[str, float]:
         with self._lock:
             return {k: round(sum(v) / len(v), 3) for k, v in self._samples.items() if v}

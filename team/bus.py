@@ -274,12 +274,14 @@ class Bus:
         self._declared.append(token)
         return token
 
-    def declare_queryable(self, key_expr: str, reply: Callable[[], bytes]) -> Any:
-        """Answer every query on `key_expr` with `reply()` (which must be quick)."""
+    def declare_queryable(self, key_expr: str, reply: Callable[[], bytes | None]) -> Any:
+        """Answer every query on `key_expr` with `reply()` (quick; None: nothing to say)."""
 
         def on_query(query: zenoh.Query) -> None:
             try:
-                query.reply(key_expr, reply())
+                payload = reply()
+                if payload is not None:
+                    query.reply(key_expr, payload)
             except Exception as exc:
                 self.stats.dropped(key_expr, "query", f"{type(exc).__name__}: {exc}")
 

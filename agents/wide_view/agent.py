@@ -1,0 +1,150 @@
+"""The wide-view monitor: RGB-D frames in; objects, relations, ROI, situation, warnings out.
+
+Subscribes P/cam/wide/rgbd (latest only: a late frame is worth nothing) and
+P/local/roi; publishes P/wide/objects, P/wide/relations, P/wide/roi (and
+answers queries for the latest proposal, for a local view that joins late),
+P/wide/situation and P/warning. When frames stop it publishes `stale`, never
+a silent green.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from agents.relations import RelationParams, load_wordnet
+from agents.situation import SituationModel, SituationModelError
+from agents.wide_view.config import WideViewConfig
+from agents.wide_view.pipeline import WideViewPipeline
+from team import codec, keys
+from team.agent import Agent
+from team.config import REPO_ROOT
+from team.messages import DangerWarning, RgbdFrame, RoiProposal, WarningLevel
+
+
+class ModelMissing(RuntimeError):  # noqa: N818 - reads as the condition it reports
+    pass
+
+
+def resolve_model_dir(model_dir: str) -> Path:
+    path = Path(model_dir)
+    return path if path.is_absolute() else REPO_ROOT / path
+
+
+class WideView(Agent[WideViewConfig]):
+    Config = WideViewConfig
+    idle_s = 0.05
+
+    def setup(self) -> None:
+        import torch
+
+        from agents.perception.pipeline import WidePerception
+
+        torch.set_num_threads(self.config.torch_threads)
+        model_dir = resolve_model_dir(self.config.model_dir)
+        perception = WidePerception.from_model_dir(model_dir)
+        try:
+            situation_model = SituationModel.load(model_dir / "situation")
+        except SituationModelError as exc:
+            raise ModelMissing(f"{exc} (make it with `team train situation`)") from None
+        load_wordnet()  # once, here, not in the loop (about 2 s)
+        c = self.config
+        params = RelationParams(
+            delta=c.delta,
+            v_min=c.v_min,
+            eps_cf=c.eps_cf,
+            d_max=c.d_max,
+            lambda_g=c.lambda_g,
+            lam=c.lam,
+            tool_names=c.tool_names,
+        )
+        self.pipeline = WideViewPipeline(
+            perception, situation_model, params=params, warning_valid_s=c.warning_valid_s
+        )
+        self.frames = self.bus.subscribe(keys.CAM_WIDE, mode="latest")
+        self.merged = self.bus.subscribe(keys.LOCAL_ROI, mode="latest")
+        self.pub_objects = self.bus.publisher(keys.WIDE_OBJECTS)
+        self.pub_relations = self.bus.publisher(keys.WIDE_RELATIONS)
+        self.pub_roi = self.bus.publisher(keys.WIDE_ROI)
+        self.pub_situation = self.bus.publisher(keys.WIDE_SITUATION)
+        self.pub_warning = self.bus.publisher(keys.WARNING)
+        self.latest_roi: RoiProposal | None = None
+        self.bus.declare_queryable(keys.key(self.team.team, keys.WIDE_ROI), self._latest_roi)
+        self.last_frame_wall = time.time()
+        self.last_warning: DangerWarning | None = None
+        self.frames_processed = 0
+        self.frames_rejected = 0
+
+    def _latest_roi(self) -> bytes | None:
+        roi = self.latest_roi
+        return None if roi is None else codec.encode(roi)
+
+    def step(self) -> None:
+        from agents.perception.pipeline import FrameRejected
+
+        merged = self.merged.take()
+        if merged is not None:
+            self.pipeline.merged = merged
+        frame: RgbdFrame | None = self.frames.take()
+        now = time.time()
+        if frame is None:
+            if now - self.last_frame_wall > self.config.frame_timeout_s:
+                self._publish_stale(now)
+            return
+        self.last_frame_wall = now
+        try:
+            out = self.pipeline.process(frame, now)
+        except FrameRejected as exc:
+            self.frames_rejected += 1
+            self.bus.stats.dropped("cam/wide/rgbd", "frame_rejected", str(exc))
+            return
+        for name, ms in out.timings_ms.items():
+            self.sections.record(name, ms)
+        with self.sections.section("publish"):
+            self.pub_objects.put(out.objects)
+            if out.relations is not None:
+                self.pub_relations.put(out.relations)
+            if out.roi is not None:
+                self.latest_roi = out.roi
+                self.pub_roi.put(out.roi)
+            if out.situation is not None:
+                self.pub_situation.put(out.situation)
+            if out.warning is not None:
+                warning = _sent(out.warning)
+                self.last_warning = warning
+                self.pub_warning.put(warning)
+        self.frames_processed += 1
+
+    def _publish_stale(self, now: float) -> None:
+        """Frames stopped: say so, at most every 0.2 s (DESIGN §6: never a silent green)."""
+        last = self.last_warning
+        if last is not None and last.level is WarningLevel.STALE and now - last.sent_wall < 0.2:
+            return
+        age = now - self.last_frame_wall
+        warning = DangerWarning(
+            stamp=last.stamp if last is not None else 0.0,
+            level=WarningLevel.STALE,
+            theta_danger=last.theta_danger if last is not None else 0.0,
+            dangerous=last.dangerous if last is not None else [],
+            sentence=f"no camera frame for {age:.1f} s",
+            expires_wall=now + self.config.warning_valid_s,
+            sent_wall=now,
+        )
+        self.last_warning = warning
+        self.pub_warning.put(warning)
+
+    def info(self) -> dict[str, str]:
+        roi = self.latest_roi
+        level = self.last_warning.level.value if self.last_warning else "none"
+        return {
+            "frames": str(self.frames_processed),
+            "rejected": str(self.frames_rejected),
+            "roi": ", ".join(m.name for m in roi.members) if roi else "",
+            "level": level,
+        }
+
+
+def _sent(warning: DangerWarning) -> DangerWarning:
+    import dataclasses
+
+    return dataclasses.replace(warning, sent_wall=time.time())

@@ -1,0 +1,215 @@
+"""One wide-view frame in, everything the wide view publishes out (DESIGN §4–§6).
+
+perceive (objects, robot, tracks) -> relate (gestalt factors, E) -> select the
+ROI -> interpret (sentences, LDA θ) -> warn. Pure: no Zenoh, no clock read
+(wall time comes in as `now`). The agent runs it per frame; the evaluations
+run the very same object in-process.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from agents.relations import (
+    ALL_FACTORS,
+    CommonFateLatch,
+    Factor,
+    RelationParams,
+    expected_semantic_relation,
+    relations_for_objects,
+    select_roi,
+)
+from agents.situation import GestaltSample, SituationModel, SituationTracker, assess_frame
+from team.messages import (
+    DangerWarning,
+    MergedRoi,
+    NameProbability,
+    RelationEntry,
+    Relations,
+    RgbdFrame,
+    RobotTrack,
+    RoiMember,
+    RoiOther,
+    RoiProposal,
+    SituationReport,
+    TrackedObject,
+    WideObjects,
+)
+
+
+class PerceptionStep(Protocol):
+    """What the wide view needs of perception: a frame in, tracks and the robot out."""
+
+    def step(self, frame: Any) -> tuple[list[TrackedObject], RobotTrack | None, Any]: ...
+
+
+@dataclass(frozen=True, slots=True)
+class WideViewOutput:
+    objects: WideObjects
+    relations: Relations | None  # None when the robot is not in view: nothing to relate to
+    roi: RoiProposal | None
+    situation: SituationReport | None
+    warning: DangerWarning | None
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+
+class WideViewPipeline:
+    def __init__(
+        self,
+        perception: PerceptionStep,
+        situation_model: SituationModel,
+        *,
+        params: RelationParams | None = None,
+        factors: frozenset[Factor] = ALL_FACTORS,
+        warning_valid_s: float = 0.5,
+    ) -> None:
+        self.perception = perception
+        self.situation_model = situation_model
+        self.params = params or RelationParams()
+        self.factors = factors
+        self.warning_valid_s = warning_valid_s
+        self.latch: CommonFateLatch[int] = CommonFateLatch.from_params(self.params)
+        self.situations = SituationTracker(situation_model.config)
+        self.roi_seq = 0
+        self.merged: MergedRoi | None = None
+        self._semantic_cache: dict[tuple[tuple[str, float], ...], float] = {}
+
+    def semantic(self, obj: TrackedObject) -> float:
+        """E_s of an object's top-k names (cached: names change slowly)."""
+        key = tuple((n.name, round(n.probability, 2)) for n in obj.names)
+        value = self._semantic_cache.get(key)
+        if value is None:
+            if len(self._semantic_cache) > 4096:
+                self._semantic_cache.clear()
+            candidates = [(name, p) for name, p in key]
+            value = expected_semantic_relation(candidates, self.params.tool_names)
+            self._semantic_cache[key] = value
+        return value
+
+    def process(self, frame: RgbdFrame, now: float) -> WideViewOutput:
+        timings: dict[str, float] = {}
+        t0 = time.perf_counter()
+        objects, robot, _ = self.perception.step(frame)
+        t1 = time.perf_counter()
+        timings["perceive"] = (t1 - t0) * 1e3
+        reported = WideObjects(
+            stamp=frame.stamp,
+            frame_seq=frame.seq,
+            objects=[*objects, *self._local_only(objects)],
+            robot=robot,
+            frame_sent_wall=frame.sent_wall,
+        )
+        if robot is None:
+            # Nothing to relate to: no ROI and no fresh warning, so receivers go stale.
+            self.latch.retain({o.id for o in objects})
+            return WideViewOutput(reported, None, None, None, None, timings)
+        relations, roi = self._relate(frame, objects, robot)
+        t2 = time.perf_counter()
+        timings["relate"] = (t2 - t1) * 1e3
+        situation, warning = self._interpret(frame, objects, robot, relations, now)
+        timings["interpret"] = (time.perf_counter() - t2) * 1e3
+        return WideViewOutput(reported, relations, roi, situation, warning, timings)
+
+    def _relate(
+        self, frame: RgbdFrame, objects: Sequence[TrackedObject], robot: RobotTrack
+    ) -> tuple[Relations, RoiProposal]:
+        p = self.params
+        robot_xy = np.array(robot.position[:2])
+        robot_v = np.array(robot.velocity[:2])
+        ids = [o.id for o in objects]
+        xy = np.array([o.position[:2] for o in objects], dtype=np.float64).reshape(-1, 2)
+        v = np.array([o.velocity[:2] for o in objects], dtype=np.float64).reshape(-1, 2)
+        self.latch.retain(set(ids))
+        cf = self.latch.update_many(ids, robot_xy, robot_v, xy, v) if ids else np.zeros(0, bool)
+        e_s = np.array([self.semantic(o) for o in objects], dtype=np.float64)
+        table = relations_for_objects(robot_xy, robot_v, xy, v, cf, e_s, p, kept=self.factors)
+        entries = [
+            RelationEntry(
+                id=o.id,
+                name=o.name,
+                common_fate=bool(table.cf[i]),
+                proximity=float(table.D[i]),
+                continuity=float(table.phi[i]),
+                geometric=float(table.e_g[i]),
+                semantic=float(table.e_s[i]),
+                value=float(table.e[i]),
+            )
+            for i, o in enumerate(objects)
+        ]
+        members, threshold = select_roi({e.id: e.value for e in entries})
+        self.roi_seq += 1
+        by_id = {o.id: o for o in objects}
+        roi = RoiProposal(
+            roi_seq=self.roi_seq,
+            stamp=frame.stamp,
+            threshold=threshold,
+            members=[
+                RoiMember(e.id, e.name, by_id[e.id].position, by_id[e.id].size, e)
+                for e in entries
+                if e.id in members
+            ],
+            others=[RoiOther(e.id, e.value) for e in entries if e.id not in members],
+            robot=robot,
+            sent_wall=frame.sent_wall,
+        )
+        relations = Relations(frame.stamp, frame.seq, threshold, entries)
+        return relations, roi
+
+    def _interpret(
+        self,
+        frame: RgbdFrame,
+        objects: Sequence[TrackedObject],
+        robot: RobotTrack,
+        relations: Relations,
+        now: float,
+    ) -> tuple[SituationReport, DangerWarning]:
+        speed = math.hypot(robot.velocity[0], robot.velocity[1])
+        samples = {}
+        for obj, rel in zip(objects, relations.entries, strict=True):
+            distance = math.hypot(
+                obj.position[0] - robot.position[0], obj.position[1] - robot.position[1]
+            )
+            samples[obj.id] = GestaltSample(
+                stamp=frame.stamp,
+                robot_speed=speed,
+                distance=distance,
+                common_fate=rel.common_fate,
+                continuity=min(max(rel.continuity, 0.0), 4.0),
+                relation_value=min(max(rel.value, 0.0), 1.0),
+            )
+        names = {o.id: o.name for o in objects}
+        documents = self.situations.update(frame.stamp, samples, names)
+        assessment = assess_frame(
+            self.situation_model,
+            documents,
+            stamp=frame.stamp,
+            now=now,
+            valid_for_s=self.warning_valid_s,
+            frame_sent_wall=frame.sent_wall,
+        )
+        report = SituationReport(frame.stamp, frame.seq, assessment.entries())
+        return report, assessment.warning
+
+    def _local_only(self, objects: Sequence[TrackedObject]) -> list[TrackedObject]:
+        """Objects only the local view sees (DESIGN §7.3), from its latest merged ROI."""
+        if self.merged is None:
+            return []
+        return [
+            TrackedObject(
+                id=m.id,
+                names=[NameProbability(m.name, 1.0)],
+                position=m.position,
+                velocity=(0.0, 0.0, 0.0),
+                size=m.size,
+                box=(0.0, 0.0, 0.0, 0.0),
+                source="local",
+            )
+            for m in self.merged.members
+            if m.source == "local"
+        ]
