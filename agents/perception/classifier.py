@@ -101,19 +101,24 @@ def make_crop(
     h, w = labels.shape
     ax0, ay0 = max(0, x0), max(0, y0)
     ax1, ay1 = min(w, x0 + side), min(h, y0 + side)
-    win = np.zeros((side, side, 5), dtype=np.float32)
+    # two images: OpenCV resizes at most 4 channels with INTER_AREA
+    win = np.zeros((side, side, 4), dtype=np.float32)  # r, g, b, mask
+    win_h = np.zeros((side, side), dtype=np.float32)
     if ax1 > ax0 and ay1 > ay0:
         sy, sx = slice(ay0 - y0, ay1 - y0), slice(ax0 - x0, ax1 - x0)
         win[sy, sx, :3] = rgb[ay0:ay1, ax0:ax1] * (1.0 / 255.0)
+        win[sy, sx, 3] = labels[ay0:ay1, ax0:ax1] == label
         hh = np.nan_to_num(heights[ay0:ay1, ax0:ax1], nan=0.0)
-        win[sy, sx, 3] = np.clip(hh / HEIGHT_SCALE, 0.0, 8.0)
-        win[sy, sx, 4] = labels[ay0:ay1, ax0:ax1] == label
+        win_h[sy, sx] = np.clip(hh / HEIGHT_SCALE, 0.0, 8.0)
     interp = cv2.INTER_AREA if side > CROP else cv2.INTER_LINEAR
-    out = np.asarray(cv2.resize(win, (CROP, CROP), interpolation=interp), dtype=np.float32)
-    m = out[..., 4:5]
-    out[..., :3] = (out[..., :3] - 0.5) * m
-    out[..., 3:4] *= m
-    return np.ascontiguousarray(out.transpose(2, 0, 1))
+    small = cv2.resize(win, (CROP, CROP), interpolation=interp)
+    small_h = cv2.resize(win_h, (CROP, CROP), interpolation=interp)
+    out = np.empty((CHANNELS, CROP, CROP), dtype=np.float32)
+    m = small[..., 3]
+    out[:3] = ((small[..., :3] - 0.5) * m[..., None]).transpose(2, 0, 1)
+    out[3] = small_h * m
+    out[4] = m
+    return out
 
 
 def make_crops(

@@ -95,3 +95,93 @@ def render_boxes(
         K=K,
         world_T_camera=world_T_camera,
     )
+
+
+@dataclass(frozen=True, slots=True)
+class SyntheticInstance:
+    instance_id: int
+    cls: str
+    learned: bool
+    box: tuple[float, float, float, float] | None
+    visible_px: int
+    position: tuple[float, float, float]
+    size: tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class SyntheticScene:
+    """Shaped like the simulator's labelled scenes, for training smoke tests without it."""
+
+    rgb: NDArray[np.uint8]
+    depth: NDArray[np.float32]
+    K: FloatArray
+    world_T_camera: FloatArray
+    seg: NDArray[np.int32]
+    instances: list[SyntheticInstance]
+    robot_box: tuple[float, float, float, float] | None
+    robot_instance_ids: list[int]
+    carried_id: int | None = None
+
+
+# name -> (size range low, size range high, base colour); sizes along x, y, z in m
+SYNTHETIC_CLASSES: dict[str, tuple[tuple[float, ...], tuple[float, ...], tuple[int, int, int]]] = {
+    "crate": ((0.18, 0.18, 0.15), (0.25, 0.25, 0.22), (150, 100, 50)),
+    "plank": ((0.4, 0.06, 0.03), (0.6, 0.1, 0.05), (200, 180, 120)),
+    "pillar": ((0.06, 0.06, 0.3), (0.09, 0.09, 0.45), (70, 160, 70)),
+}
+SYNTHETIC_UNLEARNED = ("slab", ((0.3, 0.3, 0.02), (0.35, 0.35, 0.04), (160, 40, 160)))
+
+
+def synthetic_scenes(
+    n_scenes: int, seed: int, *, width: int = 320, height: int = 240, include_unlearned: bool = True
+) -> list[SyntheticScene]:
+    """Random layouts of the synthetic classes around a two-box "robot"."""
+    rng = np.random.default_rng(seed)
+    K, T = wide_camera(width, height)
+    scenes = []
+    for _ in range(n_scenes):
+        boxes: list[SyntheticBox] = []
+        kinds: list[tuple[str, bool]] = []
+        rx, ry = float(rng.uniform(1.2, 2.4)), float(rng.uniform(-0.8, 0.8))
+        boxes.append(SyntheticBox((rx, ry, 0.15), (0.5, 0.4, 0.3), 0.0, (60, 60, 190)))
+        boxes.append(SyntheticBox((rx, ry, 0.45), (0.1, 0.1, 0.3), 0.0, (230, 130, 20)))
+        kinds += [("robot", True), ("robot", True)]
+        entries = list(SYNTHETIC_CLASSES.items())
+        if include_unlearned:
+            entries.append(SYNTHETIC_UNLEARNED)
+        taken = [(rx, ry, 0.45)]
+        for _ in range(int(rng.integers(4, 9))):
+            name, (lo, hi, colour) = entries[int(rng.integers(len(entries)))]
+            for _attempt in range(20):
+                x, y = float(rng.uniform(0.8, 3.0)), float(rng.uniform(-1.3, 1.3))
+                if all(np.hypot(x - a, y - b) > r + 0.3 for a, b, r in taken):
+                    break
+            else:
+                continue
+            size = tuple(float(v) for v in rng.uniform(lo, hi))
+            shade = rng.uniform(0.8, 1.2, size=3)
+            col = tuple(int(c) for c in np.clip(np.array(colour) * shade, 0, 255))
+            yaw = float(rng.uniform(0, np.pi))
+            boxes.append(SyntheticBox((x, y, size[2] / 2), size, yaw, col))  # type: ignore[arg-type]
+            kinds.append((name, name in SYNTHETIC_CLASSES))
+            taken.append((x, y, 0.5 * max(size[:2])))
+        f = render_boxes(K, T, width, height, boxes)
+        instances = []
+        for i, ((name, learned), b) in enumerate(zip(kinds, boxes, strict=True)):
+            if name == "robot":
+                continue
+            ys, xs = np.nonzero(f.seg == i)
+            box = (
+                (float(xs.min()), float(ys.min()), float(xs.max() + 1), float(ys.max() + 1))
+                if len(xs)
+                else None
+            )
+            instances.append(SyntheticInstance(i, name, learned, box, len(xs), b.centre, b.size))
+        ys, xs = np.nonzero((f.seg == 0) | (f.seg == 1))
+        robot_box = (
+            (float(xs.min()), float(ys.min()), float(xs.max() + 1), float(ys.max() + 1))
+            if len(xs)
+            else None
+        )
+        scenes.append(SyntheticScene(f.rgb, f.depth, K, T, f.seg, instances, robot_box, [0, 1]))
+    return scenes

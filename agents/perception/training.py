@@ -1,0 +1,692 @@
+"""Training and evaluation of the classifier and the robot detector on simulator renders.
+
+Data comes from `agents.worker_sim.dataset.render_dataset` (labels from the
+simulator's segmentation, which the monitors never see at run time). The
+classifier learns from the pieces *our own* segmentation cuts out (so training
+sees what run time sees), each labelled by the ground-truth instance that
+covers most of it: a learned class, `robot_part`, or unlearned (held out of
+training entirely; evaluation uses them as the unknowns). The detector learns
+the robot's box from the segmentation's robot pixels.
+
+`train_*` seed everything, show a tqdm bar on stderr, write `<name>.pt` and the
+model card `<name>.json`, and return the card. `eval_*` render a fresh set
+with a new seed and return the scores as one dict (the CLI prints it as JSON).
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import random
+import sys
+import time
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import cv2
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch.nn import functional as nnf
+from tqdm import tqdm
+
+from agents.perception.classifier import (
+    CROP,
+    ROBOT_PART,
+    UNKNOWN,
+    ObjectClassifier,
+    ObjectClassifierNet,
+    crop_window,
+    make_crop,
+    size_features,
+)
+from agents.perception.detector import (
+    ANCHOR,
+    GRID_H,
+    GRID_W,
+    INPUT_H,
+    INPUT_W,
+    STRIDE,
+    RobotDetector,
+    RobotDetectorNet,
+    box_iou,
+    decode_boxes,
+)
+from agents.perception.floor import FloorModel, FloorNotFoundError
+from agents.perception.geometry import backproject
+from agents.perception.measure import measure_object
+from agents.perception.pipeline import PerceptionParams
+from agents.perception.segmentation import segment_objects
+from agents.perception.weights import save_model
+
+TRAIN_THREADS = 2  # the machine is shared; more threads gain little on small nets
+
+
+class LabelledInstance(Protocol):
+    @property
+    def instance_id(self) -> int: ...
+    @property
+    def cls(self) -> str: ...
+    @property
+    def learned(self) -> bool: ...
+
+
+class LabelledScene(Protocol):
+    @property
+    def rgb(self) -> NDArray[np.uint8]: ...
+    @property
+    def depth(self) -> NDArray[np.float32]: ...
+    @property
+    def K(self) -> NDArray[np.float64]: ...  # noqa: N802
+    @property
+    def world_T_camera(self) -> NDArray[np.float64]: ...  # noqa: N802
+    @property
+    def seg(self) -> NDArray[np.int32]: ...
+    @property
+    def instances(self) -> Sequence[LabelledInstance]: ...
+    @property
+    def robot_box(self) -> tuple[float, float, float, float] | None: ...
+    @property
+    def robot_instance_ids(self) -> Sequence[int]: ...
+
+
+def render_scenes(
+    n_scenes: int, seed: int, *, include_unlearned: bool = True
+) -> Iterator[LabelledScene]:
+    """Labelled renders from the simulator (imported here: only training needs it)."""
+    dataset = importlib.import_module("agents.worker_sim.dataset")
+    yield from dataset.render_dataset(n_scenes, seed, include_unlearned=include_unlearned)
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+
+
+def _progress(it: Iterable[Any], total: int | None, desc: str, enabled: bool) -> Iterable[Any]:
+    return tqdm(it, total=total, desc=desc, file=sys.stderr, disable=not enabled, leave=False)
+
+
+# --- classifier data ------------------------------------------------------------
+
+
+@dataclass(slots=True)
+class CropSet:
+    crops: NDArray[np.float16]  # (N, 5, CROP, CROP)
+    sizes: NDArray[np.float32]  # (N, 3) size features
+    names: list[str]  # per crop: a class name, ROBOT_PART, or "unlearned:<cls>"
+    scene: NDArray[np.int64]  # which scene each crop came from
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+
+MIN_PURITY = 0.7  # of a segment's pixels from one ground-truth instance, or it is mixed
+UNLEARNED = "unlearned:"
+
+
+def segment_crops(
+    scenes: Iterable[LabelledScene],
+    *,
+    params: PerceptionParams | None = None,
+    jitter: int = 0,
+    rng: np.random.Generator | None = None,
+    progress: bool = True,
+    total: int | None = None,
+) -> CropSet:
+    """Crops of every piece our segmentation finds, labelled by the ground truth under it.
+
+    `jitter` > 0 adds that many extra crops per piece with a randomly shifted and
+    scaled window (augmentation).
+    """
+    p = params or PerceptionParams()
+    rng = rng or np.random.default_rng(0)
+    crops: list[NDArray[np.float16]] = []
+    sizes: list[NDArray[np.float32]] = []
+    names: list[str] = []
+    scene_ids: list[int] = []
+    for k, sc in enumerate(_progress(scenes, total, "segmenting scenes", progress)):
+        for crop, size, name in _scene_crops(sc, p, jitter, rng):
+            crops.append(crop.astype(np.float16))
+            sizes.append(size)
+            names.append(name)
+            scene_ids.append(k)
+    return CropSet(
+        crops=np.stack(crops) if crops else np.zeros((0, 5, CROP, CROP), np.float16),
+        sizes=np.stack(sizes) if sizes else np.zeros((0, 3), np.float32),
+        names=names,
+        scene=np.asarray(scene_ids, dtype=np.int64),
+    )
+
+
+def _scene_crops(
+    sc: LabelledScene, p: PerceptionParams, jitter: int, rng: np.random.Generator
+) -> Iterator[tuple[NDArray[np.float32], NDArray[np.float32], str]]:
+    depth = np.asarray(sc.depth, dtype=np.float32)
+    lo, hi = p.depth_range
+    with np.errstate(invalid="ignore"):
+        valid = np.isfinite(depth) & (depth > lo) & (depth < hi)
+    K, T = np.asarray(sc.K), np.asarray(sc.world_T_camera)
+    points = backproject(np.where(valid, depth, 0.0), K)
+    try:
+        plane = FloorModel().update(points, valid, T)
+    except FloorNotFoundError:
+        return
+    heights = plane.height(points)
+    heights[~valid] = np.nan
+    seg = segment_objects(sc.rgb, depth, heights, valid, K, p.segmentation)
+    truth = np.asarray(sc.seg).ravel()
+    robot_ids = set(int(i) for i in sc.robot_instance_ids)
+    by_id = {int(inst.instance_id): inst for inst in sc.instances}
+    flat = points.reshape(-1, 3)
+    for s in seg.segments:
+        if len(s.pixels) < p.min_object_pixels:
+            continue
+        ids, counts = np.unique(truth[s.pixels], return_counts=True)
+        j = int(np.argmax(counts))
+        if counts[j] < MIN_PURITY * len(s.pixels):
+            continue
+        tid = int(ids[j])
+        if tid in robot_ids:
+            name = ROBOT_PART
+        elif tid in by_id:
+            inst = by_id[tid]
+            name = inst.cls if inst.learned else UNLEARNED + inst.cls
+        else:
+            continue  # floor or scenery under the piece: not an object
+        g = measure_object(flat[s.pixels], plane, T, on_floor=s.on_floor)
+        size = size_features(g.size)
+        yield make_crop(sc.rgb, heights, seg.labels, s.label, crop_window(s.box)), size, name
+        for _ in range(jitter):
+            x0, y0, side = crop_window(s.box, scale=float(rng.uniform(0.85, 1.2)))
+            dx, dy = rng.integers(-side // 10, side // 10 + 1, size=2)
+            win = (int(x0 + dx), int(y0 + dy), side)
+            yield make_crop(sc.rgb, heights, seg.labels, s.label, win), size, name
+
+
+# --- classifier training -------------------------------------------------------
+
+
+def _augment_crops(x: torch.Tensor, sizes: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
+    """Random horizontal flips and per-crop brightness / colour gain inside the mask."""
+    n = x.shape[0]
+    flip = torch.rand(n, generator=gen) < 0.5
+    x = torch.where(flip[:, None, None, None], x.flip(-1), x)
+    gain = 1.0 + 0.15 * (torch.rand(n, 3, 1, 1, generator=gen) - 0.5)
+    gain = gain * (1.0 + 0.3 * (torch.rand(n, 1, 1, 1, generator=gen) - 0.5))
+    mask = x[:, 4:5]
+    rgb = ((x[:, :3] + 0.5) * gain).clamp(0.0, 1.0) - 0.5
+    return torch.cat([rgb * mask, x[:, 3:]], dim=1)
+
+
+def _class_index(names: list[str], outputs: list[str]) -> NDArray[np.int64]:
+    lookup = {n: i for i, n in enumerate(outputs)}
+    return np.array([lookup.get(n, -1) for n in names], dtype=np.int64)
+
+
+def train_classifier(
+    out_dir: Path,
+    *,
+    n_scenes: int = 600,
+    seed: int = 0,
+    epochs: int = 12,
+    batch_size: int = 128,
+    lr: float = 3e-3,
+    width: int = 24,
+    jitter: int = 1,
+    val_fraction: float = 0.15,
+    target_learned_rejected: float = 0.025,
+    scenes: Iterable[LabelledScene] | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Render `n_scenes`, train, calibrate the open-set threshold, write classifier.pt/.json."""
+    torch.set_num_threads(TRAIN_THREADS)
+    seed_everything(seed)
+    t_start = time.time()
+    source = render_scenes(n_scenes, seed) if scenes is None else scenes
+    data = segment_crops(
+        source, jitter=jitter, rng=np.random.default_rng(seed), progress=progress, total=n_scenes
+    )
+    t_data = time.time() - t_start
+    classes = sorted({n for n in data.names if n != ROBOT_PART and not n.startswith(UNLEARNED)})
+    if not classes:
+        raise RuntimeError("no learned objects in the rendered data")
+    outputs = [*classes, ROBOT_PART]
+    y_all = _class_index(data.names, outputs)
+    n_scenes_seen = int(data.scene.max()) + 1 if len(data) else 0
+    # split by scene: crops of one scene never sit on both sides
+    rng = np.random.default_rng(seed)
+    val_scenes = set(
+        rng.permutation(n_scenes_seen)[: max(1, int(round(val_fraction * n_scenes_seen)))].tolist()
+    )
+    in_val = np.array([s in val_scenes for s in data.scene], dtype=bool)
+    learned = y_all >= 0
+    tr = np.flatnonzero(learned & ~in_val)
+    va = np.flatnonzero(learned & in_val)
+    net = ObjectClassifierNet(len(outputs), width=width)
+    counts = np.bincount(y_all[tr], minlength=len(outputs)).astype(np.float64)
+    weights = torch.tensor(
+        (counts.sum() / np.maximum(counts, 1.0) / len(outputs)) ** 0.5, dtype=torch.float32
+    )
+    opt = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=1e-4)
+    steps = epochs * math.ceil(len(tr) / batch_size)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=max(1, steps))
+    gen = torch.Generator().manual_seed(seed)
+    X = torch.from_numpy(data.crops.astype(np.float32))
+    S = torch.from_numpy(data.sizes)
+    Y = torch.from_numpy(y_all)
+    bar = tqdm(total=steps, desc="training classifier", file=sys.stderr, disable=not progress)
+    for _epoch in range(epochs):
+        net.train()
+        perm = torch.from_numpy(tr)[torch.randperm(len(tr), generator=gen)]
+        for i in range(0, len(perm), batch_size):
+            idx = perm[i : i + batch_size]
+            x = _augment_crops(X[idx], S[idx], gen)
+            s = S[idx] + 0.03 * torch.randn(len(idx), 3, generator=gen)
+            loss = nnf.cross_entropy(net(x, s), Y[idx], weight=weights, label_smoothing=0.05)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            sched.step()
+            bar.update(1)
+            bar.set_postfix(loss=f"{loss.item():.3f}")
+    bar.close()
+    t_train = time.time() - t_start - t_data
+    net.eval()
+    card: dict[str, Any] = {
+        "classes": classes,
+        "internal_classes": [ROBOT_PART],
+        "architecture": {
+            "kind": "cnn",
+            "crop": CROP,
+            "channels": ["r", "g", "b", "height", "mask"],
+            "width": width,
+            "size_features": "log(length, width, height + 0.01 m)",
+            "parameters": sum(p.numel() for p in net.parameters()),
+        },
+        "data": {
+            "source": "agents.worker_sim.dataset.render_dataset",
+            "n_scenes": n_scenes_seen,
+            "seed": seed,
+            "crops_train": int(len(tr)),
+            "crops_val": int(len(va)),
+            "jitter_crops_per_piece": jitter,
+            "per_class_train": {outputs[i]: int(c) for i, c in enumerate(counts)},
+            "unlearned_used": "none (unlearned pieces are never trained on)",
+        },
+        "training": {
+            "epochs": epochs,
+            "batch_size": batch_size,
+            "lr": lr,
+            "optimizer": "AdamW + OneCycle",
+            "seconds_data": round(t_data, 1),
+            "seconds_train": round(t_train, 1),
+            "threads": TRAIN_THREADS,
+        },
+    }
+    # open-set threshold: a fraction `target_learned_rejected` of held-out learned object
+    # pieces (never robot parts) fall below it
+    clf = ObjectClassifier(net, {**card, "reject_threshold": 0.0})
+    val_obj = va[y_all[va] < len(classes)]
+    scores = _known_scores(clf, X[val_obj].numpy(), S[val_obj].numpy())
+    threshold = float(np.quantile(scores, target_learned_rejected)) if len(scores) else 0.0
+    card["reject_threshold"] = threshold
+    card["open_set"] = {
+        "score": "max softmax over the learned classes",
+        "calibration": f"{target_learned_rejected:.1%} quantile on held-out learned pieces",
+    }
+    clf = ObjectClassifier(net, card)
+    card["held_out"] = {
+        "split": "scenes of the training seed held out from training",
+        **_classifier_scores(clf, X[va].numpy(), S[va].numpy(), [data.names[i] for i in va]),
+    }
+    save_model(out_dir, ObjectClassifier.NAME, net, card)
+    return card
+
+
+def _known_scores(
+    clf: ObjectClassifier, crops: NDArray[np.float32], sizes: NDArray[np.float32]
+) -> NDArray[np.float64]:
+    out = [c.known_score for c in _classify_batched(clf, crops, sizes)]
+    return np.asarray(out, dtype=np.float64)
+
+
+def _classify_batched(
+    clf: ObjectClassifier, crops: NDArray[np.float32], sizes: NDArray[np.float32]
+) -> list[Any]:
+    out = []
+    for i in range(0, len(crops), 512):
+        out.extend(
+            clf.classify(
+                np.ascontiguousarray(crops[i : i + 512], dtype=np.float32),
+                np.ascontiguousarray(sizes[i : i + 512], dtype=np.float32),
+            )
+        )
+    return out
+
+
+def _classifier_scores(
+    clf: ObjectClassifier,
+    crops: NDArray[np.floating],
+    sizes: NDArray[np.floating],
+    names: list[str],
+) -> dict[str, Any]:
+    """DESIGN §9 classifier scores over labelled pieces.
+
+    top-k over learned-object pieces: the true class among the k best names
+    (an object taken for a robot part or rejected as unknown counts as a miss).
+    unknown_rejected: unlearned pieces named `unknown`; learned_rejected: learned
+    pieces named `unknown`. robot_part_accuracy: robot pieces handed to the robot.
+    """
+    results = _classify_batched(clf, crops.astype(np.float32), sizes.astype(np.float32))
+    hits = np.zeros(3)
+    n_learned = 0
+    learned_rej = 0
+    unk_rej = 0
+    n_unk = 0
+    robot_ok = 0
+    n_robot = 0
+    per_class: dict[str, list[int]] = {c: [0, 0] for c in clf.classes}
+    for r, name in zip(results, names, strict=True):
+        if name == ROBOT_PART:
+            n_robot += 1
+            robot_ok += int(r.is_robot)
+            continue
+        if name.startswith(UNLEARNED):
+            n_unk += 1
+            unk_rej += int(r.names[0][0] == UNKNOWN)
+            continue
+        n_learned += 1
+        top = [] if r.is_robot else [n for n, _ in r.names]
+        learned_rej += int(not r.is_robot and top[0] == UNKNOWN)
+        for k in range(3):
+            hits[k] += int(name in top[: k + 1])
+        per_class[name][0] += int(bool(top) and top[0] == name)
+        per_class[name][1] += 1
+    n = max(n_learned, 1)
+    return {
+        "top1": hits[0] / n,
+        "top2": hits[1] / n,
+        "top3": hits[2] / n,
+        "per_class": {c: (v[0] / v[1] if v[1] else None) for c, v in per_class.items()},
+        "unknown_rejected": unk_rej / n_unk if n_unk else None,
+        "learned_rejected": learned_rej / n,
+        "robot_part_accuracy": robot_ok / n_robot if n_robot else None,
+        "n_learned": n_learned,
+        "n_unknown": n_unk,
+        "n_robot_parts": n_robot,
+    }
+
+
+def eval_classifier(
+    model_dir: Path,
+    *,
+    n_scenes: int = 150,
+    seed: int = 1_000_003,
+    scenes: Iterable[LabelledScene] | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Scores of the shipped classifier on a fresh render (a seed training never used)."""
+    torch.set_num_threads(TRAIN_THREADS)
+    clf = ObjectClassifier.load(model_dir)
+    source = render_scenes(n_scenes, seed) if scenes is None else scenes
+    data = segment_crops(source, progress=progress, total=n_scenes)
+    out = _classifier_scores(clf, data.crops, data.sizes, data.names)
+    return {**out, "n_scenes": int(data.scene.max()) + 1 if len(data) else 0, "seed": seed}
+
+
+# --- detector data and training -----------------------------------------------------
+
+
+@dataclass(slots=True)
+class DetectorSet:
+    images: NDArray[np.uint8]  # (N, INPUT_H, INPUT_W, 3)
+    boxes: NDArray[np.float32]  # (N, 4) at input size, NaN where no robot is in view
+    sizes: NDArray[np.int64]  # (N, 2) original width, height
+
+    def __len__(self) -> int:
+        return len(self.images)
+
+
+def detector_samples(
+    scenes: Iterable[LabelledScene], *, progress: bool = True, total: int | None = None
+) -> DetectorSet:
+    images, boxes, sizes = [], [], []
+    for sc in _progress(scenes, total, "rendering detector set", progress):
+        h, w = sc.rgb.shape[:2]
+        interp = cv2.INTER_AREA if w > INPUT_W else cv2.INTER_LINEAR
+        images.append(cv2.resize(sc.rgb, (INPUT_W, INPUT_H), interpolation=interp))
+        b = sc.robot_box
+        if b is None:
+            boxes.append(np.full(4, np.nan, np.float32))
+        else:
+            sx, sy = INPUT_W / w, INPUT_H / h
+            boxes.append(np.array([b[0] * sx, b[1] * sy, b[2] * sx, b[3] * sy], np.float32))
+        sizes.append((w, h))
+    return DetectorSet(
+        np.stack(images), np.stack(boxes), np.asarray(sizes, dtype=np.int64).reshape(-1, 2)
+    )
+
+
+def _detector_targets(boxes: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Per image: the responsible cell's flat index (-1: none) and its box targets."""
+    has = torch.isfinite(boxes).all(dim=1)
+    cx = (boxes[:, 0] + boxes[:, 2]) / 2
+    cy = (boxes[:, 1] + boxes[:, 3]) / 2
+    gx = torch.nan_to_num(cx / STRIDE).floor().clamp(0, GRID_W - 1)
+    gy = torch.nan_to_num(cy / STRIDE).floor().clamp(0, GRID_H - 1)
+    cell = torch.where(has, (gy * GRID_W + gx).long(), torch.full_like(gx, -1).long())
+    return cell, has, torch.nan_to_num(boxes)
+
+
+def _giou(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    x0 = torch.maximum(a[:, 0], b[:, 0])
+    y0 = torch.maximum(a[:, 1], b[:, 1])
+    x1 = torch.minimum(a[:, 2], b[:, 2])
+    y1 = torch.minimum(a[:, 3], b[:, 3])
+    inter = (x1 - x0).clamp(min=0) * (y1 - y0).clamp(min=0)
+    area_a = (a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1])
+    area_b = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
+    union = area_a + area_b - inter
+    iou = inter / union.clamp(min=1e-6)
+    cw = torch.maximum(a[:, 2], b[:, 2]) - torch.minimum(a[:, 0], b[:, 0])
+    ch = torch.maximum(a[:, 3], b[:, 3]) - torch.minimum(a[:, 1], b[:, 1])
+    hull = (cw * ch).clamp(min=1e-6)
+    return iou - (hull - union) / hull
+
+
+def detector_loss(raw: torch.Tensor, boxes: torch.Tensor) -> torch.Tensor:
+    """Objectness BCE over all cells + (1 - GIoU) and L1 on the responsible cell's box."""
+    b = raw.shape[0]
+    cell, has, tgt = _detector_targets(boxes)
+    obj = raw[:, 0].reshape(b, -1)
+    target = torch.zeros_like(obj)
+    rows = torch.nonzero(has).squeeze(1)
+    target[rows, cell[rows]] = 1.0
+    loss = nnf.binary_cross_entropy_with_logits(obj, target, reduction="sum") / b
+    if len(rows):
+        _, pred = decode_boxes(raw)
+        pb = pred[rows, cell[rows]]
+        tb = tgt[rows]
+        loss = loss + 5.0 * (1.0 - _giou(pb, tb)).mean()
+        flat = raw.reshape(b, 5, -1)[rows, :, cell[rows]]  # (R, 5)
+        w = (tb[:, 2] - tb[:, 0]).clamp(min=1.0)
+        h = (tb[:, 3] - tb[:, 1]).clamp(min=1.0)
+        log_wh = torch.stack([torch.log(w / ANCHOR), torch.log(h / ANCHOR)], dim=1)
+        loss = loss + nnf.smooth_l1_loss(flat[:, 3:5], log_wh)
+    return loss
+
+
+def _augment_images(
+    x: torch.Tensor, boxes: torch.Tensor, gen: torch.Generator
+) -> tuple[torch.Tensor, torch.Tensor]:
+    n = x.shape[0]
+    flip = torch.rand(n, generator=gen) < 0.5
+    x = torch.where(flip[:, None, None, None], x.flip(-1), x)
+    flipped = torch.stack(
+        [INPUT_W - boxes[:, 2], boxes[:, 1], INPUT_W - boxes[:, 0], boxes[:, 3]], dim=1
+    )
+    boxes = torch.where(flip[:, None], flipped, boxes)
+    gain = 1.0 + 0.3 * (torch.rand(n, 1, 1, 1, generator=gen) - 0.5)
+    tint = 1.0 + 0.1 * (torch.rand(n, 3, 1, 1, generator=gen) - 0.5)
+    return (x * gain * tint).clamp(0.0, 1.0), boxes
+
+
+def train_detector(
+    out_dir: Path,
+    *,
+    n_scenes: int = 1200,
+    seed: int = 0,
+    epochs: int = 30,
+    batch_size: int = 32,
+    lr: float = 3e-3,
+    width: int = 16,
+    val_fraction: float = 0.1,
+    scenes: Iterable[LabelledScene] | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    torch.set_num_threads(TRAIN_THREADS)
+    seed_everything(seed)
+    t_start = time.time()
+    source = render_scenes(n_scenes, seed) if scenes is None else scenes
+    data = detector_samples(source, progress=progress, total=n_scenes)
+    t_data = time.time() - t_start
+    n = len(data)
+    rng = np.random.default_rng(seed)
+    perm = rng.permutation(n)
+    n_val = max(1, int(round(val_fraction * n))) if n > 1 else 0
+    va, tr = perm[:n_val], perm[n_val:]
+    net = RobotDetectorNet(width=width)
+    opt = torch.optim.AdamW(net.parameters(), lr=lr, weight_decay=1e-4)
+    steps = epochs * math.ceil(len(tr) / batch_size)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=max(1, steps))
+    gen = torch.Generator().manual_seed(seed)
+    X = torch.from_numpy(data.images)  # uint8 NHWC; converted per batch
+    B = torch.from_numpy(data.boxes)
+    bar = tqdm(total=steps, desc="training detector", file=sys.stderr, disable=not progress)
+    for _epoch in range(epochs):
+        net.train()
+        order = torch.from_numpy(tr)[torch.randperm(len(tr), generator=gen)]
+        for i in range(0, len(order), batch_size):
+            idx = order[i : i + batch_size]
+            x = X[idx].permute(0, 3, 1, 2).float() / 255.0
+            x, bx = _augment_images(x, B[idx], gen)
+            loss = detector_loss(net(x), bx)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            sched.step()
+            bar.update(1)
+            bar.set_postfix(loss=f"{loss.item():.3f}")
+    bar.close()
+    t_train = time.time() - t_start - t_data
+    net.eval()
+    card: dict[str, Any] = {
+        "classes": ["robot"],
+        "architecture": {
+            "kind": "yolo-style single-shot, one anchor per cell",
+            "input_w": INPUT_W,
+            "input_h": INPUT_H,
+            "stride": STRIDE,
+            "anchor_px": ANCHOR,
+            "width": width,
+            "parameters": sum(p.numel() for p in net.parameters()),
+        },
+        "score_threshold": 0.5,
+        "nms_iou": 0.4,
+        "data": {
+            "source": "agents.worker_sim.dataset.render_dataset",
+            "n_scenes": n,
+            "seed": seed,
+            "images_train": int(len(tr)),
+            "images_val": int(len(va)),
+            "with_robot": int(np.isfinite(data.boxes).all(axis=1).sum()),
+        },
+        "training": {
+            "epochs": epochs,
+            "batch_size": batch_size,
+            "lr": lr,
+            "optimizer": "AdamW + OneCycle",
+            "seconds_data": round(t_data, 1),
+            "seconds_train": round(t_train, 1),
+            "threads": TRAIN_THREADS,
+        },
+    }
+    det = RobotDetector(net, card)
+    card["held_out"] = {
+        "split": "images of the training seed held out from training",
+        **_detector_scores(det, data.images[va], data.boxes[va], data.sizes[va]),
+    }
+    save_model(out_dir, RobotDetector.NAME, net, card)
+    return card
+
+
+def _detector_scores(
+    det: RobotDetector,
+    images: NDArray[np.uint8],
+    boxes: NDArray[np.float32],
+    sizes: NDArray[np.int64],
+) -> dict[str, Any]:
+    """mean IoU of the best box with the true one (0 if none) and VOC all-point AP@0.5.
+
+    `images` are at input size and `boxes` in input pixels; the detector's boxes come
+    back in the pixels of what it was given, so the two compare directly.
+    """
+    del sizes  # boxes are compared at input size; IoU does not depend on the scale
+    ious: list[float] = []
+    scored: list[tuple[float, bool]] = []
+    n_gt = 0
+    for i in range(0, len(images), 64):
+        batch = det.detect_batch(images[i : i + 64], score_threshold=0.05)
+        for dets, gt in zip(batch, boxes[i : i + 64], strict=True):
+            has = bool(np.isfinite(gt).all())
+            n_gt += int(has)
+            if has:
+                best = [d for d in dets if d.score >= det.score_threshold][:1]
+                ious.append(
+                    float(box_iou(np.array([best[0].box]), gt[None])[0, 0]) if best else 0.0
+                )
+            matched = False
+            for d in dets:
+                tp = has and not matched and box_iou(np.array([d.box]), gt[None])[0, 0] >= 0.5
+                matched = matched or tp
+                scored.append((d.score, tp))
+    scored.sort(key=lambda s: -s[0])
+    tps = np.cumsum([s[1] for s in scored]) if scored else np.zeros(0)
+    fps = np.cumsum([not s[1] for s in scored]) if scored else np.zeros(0)
+    ap = 0.0
+    if n_gt and len(scored):
+        recall = tps / n_gt
+        precision = tps / np.maximum(tps + fps, 1)
+        mrec = np.concatenate([[0.0], recall, [1.0]])
+        mpre = np.concatenate([[1.0], precision, [0.0]])
+        mpre = np.maximum.accumulate(mpre[::-1])[::-1]
+        ap = float(np.sum((mrec[1:] - mrec[:-1]) * mpre[1:]))
+    return {
+        "mean_iou": float(np.mean(ious)) if ious else None,
+        "map50": ap,
+        "n_images": int(len(images)),
+        "n_with_robot": n_gt,
+    }
+
+
+def eval_detector(
+    model_dir: Path,
+    *,
+    n_scenes: int = 200,
+    seed: int = 1_000_003,
+    scenes: Iterable[LabelledScene] | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    torch.set_num_threads(TRAIN_THREADS)
+    det = RobotDetector.load(model_dir)
+    source = render_scenes(n_scenes, seed) if scenes is None else scenes
+    data = detector_samples(source, progress=progress, total=n_scenes)
+    return {
+        **_detector_scores(det, data.images, data.boxes, data.sizes),
+        "n_scenes": len(data),
+        "seed": seed,
+    }
