@@ -1,0 +1,109 @@
+"""Timing of the wide-view perception pipeline on one core (DESIGN §9: 640x480, 20 objects).
+
+`python -m agents.perception.bench [--objects 5 20 50] [--width 640]` prints one
+JSON object: per object count, the median and p90 of a whole `step` and of each
+section, in ms. Frames are analytic (agents.perception.synthetic) so the object
+count is exact; the networks are the shipped ones when present, else untrained
+ones of the same shape (the cost is the same).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from agents.perception.classifier import ObjectClassifier, ObjectClassifierNet
+from agents.perception.detector import (
+    INPUT_H,
+    INPUT_W,
+    STRIDE,
+    RobotDetector,
+    RobotDetectorNet,
+)
+from agents.perception.pipeline import WidePerception
+from agents.perception.synthetic import SyntheticBox, render_boxes, wide_camera
+from agents.perception.weights import WeightsError
+
+
+@dataclass(frozen=True)
+class _Frame:
+    stamp: float
+    K: NDArray[np.float64]
+    world_T_camera: NDArray[np.float64]
+    rgb: NDArray[np.uint8]
+    depth: NDArray[np.float32]
+
+
+def _networks() -> tuple[ObjectClassifier, RobotDetector, str]:
+    try:
+        return ObjectClassifier.load(), RobotDetector.load(), "shipped"
+    except WeightsError:
+        classes = [f"class{i}" for i in range(8)]
+        clf = ObjectClassifier(ObjectClassifierNet(len(classes) + 1), {"classes": classes})
+        arch = {"width": 16, "input_w": INPUT_W, "input_h": INPUT_H, "stride": STRIDE}
+        det = RobotDetector(RobotDetectorNet(width=16), {"architecture": arch})
+        return clf, det, "untrained (same shapes)"
+
+
+def scene(n_objects: int, seed: int = 0) -> list[SyntheticBox]:
+    rng = np.random.default_rng(seed)
+    side = int(np.ceil(np.sqrt(n_objects)))
+    boxes = []
+    for i in range(n_objects):
+        x = 0.9 + 2.2 * (i // side + 0.5) / side
+        y = -1.2 + 2.4 * (i % side + 0.5) / side
+        sz = rng.uniform(0.06, 0.18, size=3)
+        colour = tuple(int(c) for c in rng.integers(30, 255, size=3))
+        boxes.append(SyntheticBox((x, y, sz[2] / 2), tuple(sz), float(rng.uniform(0, 3)), colour))  # type: ignore[arg-type]
+    return boxes
+
+
+def run(counts: list[int], width: int, frames: int) -> dict[str, object]:
+    torch.set_num_threads(1)
+    clf, det, which = _networks()
+    height = width * 3 // 4
+    K, T = wide_camera(width, height)
+    out: dict[str, object] = {"width": width, "height": height, "networks": which, "threads": 1}
+    for n in counts:
+        f = render_boxes(K, T, width, height, scene(n))
+        perception = WidePerception(clf, det)
+        totals: list[float] = []
+        sections: dict[str, list[float]] = {}
+        for k in range(frames + 3):
+            frame = _Frame(0.1 * k, K, T, f.rgb, f.depth)
+            t0 = time.perf_counter()
+            _, _, per = perception.step(frame)
+            dt = (time.perf_counter() - t0) * 1e3
+            if k < 3:  # warm-up: first floor fit, lazy allocations
+                continue
+            totals.append(dt)
+            for name, ms in per.timings_ms.items():
+                sections.setdefault(name, []).append(ms)
+        out[str(n)] = {
+            "objects_found": len(per.objects),
+            "median_ms": round(float(np.median(totals)), 2),
+            "p90_ms": round(float(np.percentile(totals, 90)), 2),
+            "sections_median_ms": {k: round(float(np.median(v)), 2) for k, v in sections.items()},
+        }
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--objects", type=int, nargs="+", default=[5, 20, 50])
+    ap.add_argument("--width", type=int, default=640)
+    ap.add_argument("--frames", type=int, default=30)
+    args = ap.parse_args(argv)
+    print(json.dumps(run(args.objects, args.width, args.frames)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
