@@ -408,9 +408,9 @@ def _classifier_scores(
         per_class[name][1] += 1
     n = max(n_learned, 1)
     return {
-        "top1": hits[0] / n,
-        "top2": hits[1] / n,
-        "top3": hits[2] / n,
+        "top1": float(hits[0] / n),
+        "top2": float(hits[1] / n),
+        "top3": float(hits[2] / n),
         "per_class": {c: (v[0] / v[1] if v[1] else None) for c, v in per_class.items()},
         "unknown_rejected": unk_rej / n_unk if n_unk else None,
         "learned_rejected": learned_rej / n,

@@ -1,0 +1,49 @@
+"""`team train` smoke runs: a tiny data set, one epoch, to a temporary folder.
+
+The scenes are analytic (agents.perception.synthetic) so the smoke run needs
+no simulator; test_rendered.py covers the simulator's renders.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from agents.perception.classifier import ROBOT_PART, ObjectClassifier
+from agents.perception.detector import RobotDetector
+from agents.perception.synthetic import synthetic_scenes
+from agents.perception.training import (
+    eval_classifier,
+    eval_detector,
+    train_classifier,
+    train_detector,
+)
+
+CLASSIFIER_KEYS = {"top1", "top2", "top3", "per_class", "unknown_rejected", "learned_rejected"}
+
+
+def test_train_and_eval_classifier_smoke(tmp_path: Path) -> None:
+    scenes = synthetic_scenes(8, seed=0)
+    card = train_classifier(tmp_path, scenes=scenes, n_scenes=8, epochs=1, progress=False)
+    assert (tmp_path / "classifier.pt").stat().st_size < 2_000_000
+    on_disk = json.loads((tmp_path / "classifier.json").read_text())
+    assert on_disk["classes"] == ["crate", "pillar", "plank"] == card["classes"]
+    assert on_disk["data"]["seed"] == 0 and on_disk["training"]["epochs"] == 1
+    assert set(on_disk["held_out"]) >= CLASSIFIER_KEYS
+    clf = ObjectClassifier.load(tmp_path)
+    assert clf.outputs[-1] == ROBOT_PART
+    scores = eval_classifier(tmp_path, scenes=synthetic_scenes(3, seed=9), progress=False)
+    assert set(scores) >= CLASSIFIER_KEYS
+    json.dumps(scores)  # one JSON object
+
+
+def test_train_and_eval_detector_smoke(tmp_path: Path) -> None:
+    scenes = synthetic_scenes(8, seed=0)
+    train_detector(tmp_path, scenes=scenes, n_scenes=8, epochs=1, batch_size=4, progress=False)
+    assert (tmp_path / "detector.pt").stat().st_size < 3_000_000
+    card = json.loads((tmp_path / "detector.json").read_text())
+    assert {"mean_iou", "map50"} <= set(card["held_out"])
+    RobotDetector.load(tmp_path)
+    scores = eval_detector(tmp_path, scenes=synthetic_scenes(3, seed=9), progress=False)
+    assert {"mean_iou", "map50"} <= set(scores)
+    json.dumps(scores)
