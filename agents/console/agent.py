@@ -1,0 +1,344 @@
+"""The console agent: the team's keys, drained each step and logged to one rerun recording.
+
+Callbacks only decode into inboxes (latest-only for frames, FIFO for the rest);
+step() does the logging on the agent's thread, with images rate-limited and
+JPEG-compressed. The agents' status is asked for on a thread of its own, so a
+slow query never holds up the loop. One explicit `rr.RecordingStream`, no
+global rerun state; time is sim time ("sim_time") from each message's stamp.
+"""
+
+from __future__ import annotations
+
+import collections
+import datetime
+import os
+import threading
+import time
+import uuid
+from pathlib import Path
+from typing import Any
+
+import rerun as rr
+
+from agents.console import paths, scene, text
+from agents.console.blueprint import build_blueprint
+from agents.console.config import ConsoleConfig
+from agents.console.options import display_available, plan_sinks
+from agents.console.sinks import OpenedSinks, open_sinks
+from team import codec, keys
+from team.agent import Agent
+from team.bus import Inbox
+from team.messages import (
+    AgentStatus,
+    DangerWarning,
+    LocalOdometry,
+    MergedRoi,
+    Pose2,
+    Relations,
+    RgbdFrame,
+    RoiProposal,
+    SimTruth,
+    SituationReport,
+    Viewpoint,
+    WarningLevel,
+    WideObjects,
+    WorkerState,
+)
+
+APPLICATION_ID = "gestalt_team"
+TIMELINE = "sim_time"
+# How long teardown waits for rerun to write what it holds (the runner's stop deadline is 2 s).
+FLUSH_TIMEOUT_S = 1.0
+# Draw the wide image's frame at this size until a frame has told the real one.
+DEFAULT_IMAGE_SIZE = (640, 480)
+# Samples a FIFO inbox holds between two steps; a step drains them all.
+FIFO_DEPTH = 256
+# The status query's own timeout; short, so a stop never waits long for it.
+STATUS_QUERY_TIMEOUT_S = 0.5
+
+
+class Console(Agent[ConsoleConfig]):
+    Config = ConsoleConfig
+    idle_s = 0.1  # wakes on every sample; at least this often for the warning's expiry
+
+    def setup(self) -> None:
+        cfg = self.config
+        self.recording = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
+        # The display is a fact of this host, not a setting: read here, once.
+        plan = plan_sinks(
+            viewer=cfg.viewer,
+            serve=cfg.serve,
+            record_path=cfg.record_path,
+            default_record_path=self._default_record_path(),
+            display=display_available(os.environ),
+        )
+        self.sinks: OpenedSinks = open_sinks(self.recording, plan, cfg, self._default_record_path())
+        for line in self.sinks.lines:
+            print(f"console: {line}", flush=True)
+        self.recording.send_blueprint(build_blueprint(cfg))
+        self.recording.send_recording_name(f"team {self.team.team} · {self.team.scenario}")
+
+        bus = self.bus
+        self.cam_wide: Inbox[RgbdFrame] = bus.subscribe(keys.CAM_WIDE, mode="latest")
+        self.cam_local: Inbox[RgbdFrame] = bus.subscribe(keys.CAM_LOCAL, mode="latest")
+        self.objects: Inbox[WideObjects] = self._fifo(keys.WIDE_OBJECTS)
+        self.relations: Inbox[Relations] = self._fifo(keys.WIDE_RELATIONS)
+        self.rois: Inbox[RoiProposal] = self._fifo(keys.WIDE_ROI)
+        self.merged: Inbox[MergedRoi] = self._fifo(keys.LOCAL_ROI)
+        self.situations: Inbox[SituationReport] = self._fifo(keys.WIDE_SITUATION)
+        self.warnings: Inbox[DangerWarning] = self._fifo(keys.WARNING)
+        self.viewpoints: Inbox[Viewpoint] = self._fifo(keys.LOCAL_VIEWPOINT)
+        self.odometry: Inbox[LocalOdometry] = self._fifo(keys.LOCAL_ODOM)
+        self.worker: Inbox[WorkerState] = self._fifo(keys.WORKER_STATE)
+        # Ground truth is only drawn on the map: the newest is all it needs.
+        self.truth: Inbox[SimTruth] = bus.subscribe(keys.SIM_TRUTH, mode="latest")
+        self.statuses: Inbox[dict[str, AgentStatus]] = Inbox("latest")
+
+        # What the overlays need from other keys: the latest of each.
+        self.last_objects: WideObjects | None = None
+        self.last_roi: RoiProposal | None = None
+        self.last_merged: MergedRoi | None = None
+        self.last_local_frame: RgbdFrame | None = None
+        self.last_warning: DangerWarning | None = None
+        self.shown_level: WarningLevel | None = None
+        self.wide_size = DEFAULT_IMAGE_SIZE
+        self.last_stamp: float | None = None
+        self.image_due = {keys.CAM_WIDE.suffix: 0.0, keys.CAM_LOCAL.suffix: 0.0}
+        self.trail: collections.deque[Pose2] = collections.deque(maxlen=max(cfg.trail_length, 1))
+        self.series_named: set[int] = set()
+        self.known_agents: set[str] = set()
+        self.logged: collections.Counter[str] = collections.Counter()
+
+        self._log_static()
+        self._stop_status = threading.Event()
+        self._status_thread = threading.Thread(
+            target=self._poll_status, name="console-status", daemon=True
+        )
+        self._status_thread.start()
+
+    def _fifo(self, topic: keys.Topic) -> Inbox[Any]:
+        # Every sample of these matters (a warning, a ROI change); they are small.
+        return self.bus.subscribe(topic, mode="fifo", depth=FIFO_DEPTH)
+
+    def _default_record_path(self) -> Path:
+        if self.config.run_dir:
+            return Path(self.config.run_dir) / "team.rrd"
+        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+        return Path(self.team.launcher.runs_dir) / stamp / "team.rrd"
+
+    def _log_static(self) -> None:
+        rec = self.recording
+        rec.log(paths.MAP, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        for line in self.sinks.lines:
+            rec.log(paths.CONSOLE_LOG, rr.TextLog(line, level="INFO"))
+        self._log_all(scene.warning_signal(None, time.time(), *self.wide_size))
+        rec.log(paths.WARNING, scene.markdown(text.warning_markdown(None, time.time())))
+
+    # --- the loop --------------------------------------------------------------
+
+    def step(self) -> None:
+        now_wall = time.time()
+        with self.sections.section("images"):
+            self._images(time.monotonic())
+        with self.sections.section("wide"):
+            self._wide()
+        with self.sections.section("local"):
+            self._local()
+        with self.sections.section("warning"):
+            self._warning(now_wall)
+        with self.sections.section("map"):
+            self._map()
+        with self.sections.section("status"):
+            self._status()
+
+    def _at(self, stamp: float) -> None:
+        self.recording.set_time(TIMELINE, duration=stamp)
+        self.last_stamp = stamp
+
+    def _log_all(self, logs: list[scene.Log]) -> None:
+        for path, archetype in logs:
+            self.recording.log(path, archetype)
+            self.logged[path.split("/", 1)[0]] += 1
+
+    def _images(self, now: float) -> None:
+        period = 1.0 / self.config.image_rate_hz
+        for inbox, topic in ((self.cam_wide, keys.CAM_WIDE), (self.cam_local, keys.CAM_LOCAL)):
+            # Not due yet: leave the frame in its latest-only inbox (a newer one replaces it).
+            if now < self.image_due[topic.suffix]:
+                continue
+            frame = inbox.take()
+            if frame is None:
+                continue
+            self.image_due[topic.suffix] = now + period
+            self._frame(frame, topic)
+
+    def _frame(self, frame: RgbdFrame, topic: keys.Topic) -> None:
+        wide = topic is keys.CAM_WIDE
+        self._at(frame.stamp)
+        image_path = paths.WIDE_IMAGE if wide else paths.LOCAL_IMAGE
+        logs: list[scene.Log] = [(image_path, scene.image(frame, self.config.jpeg_quality))]
+        if self.config.log_depth:
+            logs.append((paths.WIDE_DEPTH if wide else paths.LOCAL_DEPTH, scene.depth(frame)))
+        camera = paths.MAP_WIDE_CAMERA if wide else paths.MAP_LOCAL_CAMERA
+        logs += scene.camera_on_map(camera, frame)
+        if wide:
+            if (frame.width, frame.height) != self.wide_size:
+                self.wide_size = (frame.width, frame.height)
+                logs += scene.warning_signal(self.last_warning, time.time(), *self.wide_size)
+        else:
+            self.last_local_frame = frame
+            if self.last_merged is not None:
+                logs += scene.merged_overlay(self.last_merged, frame)
+        self._log_all(logs)
+
+    def _wide(self) -> None:
+        for objects in self.objects.drain():
+            self.last_objects = objects
+            self._at(objects.stamp)
+            self._log_all(scene.wide_overlays(objects, self._roi_ids()))
+            self._log_all(scene.map_objects(objects, self._roi_ids()))
+            if self.last_roi is not None:
+                self._log_all(scene.roi_overlay(self.last_roi, objects))
+        for proposal in self.rois.drain():
+            self.last_roi = proposal
+            self._at(proposal.stamp)
+            self._log_all([(paths.ROI, scene.markdown(text.roi_markdown(proposal)))])
+            self._log_all(scene.roi_overlay(proposal, self.last_objects))
+            self._log_all(scene.map_roi(proposal))
+        for relations in self.relations.drain():
+            self._at(relations.stamp)
+            ids = self._roi_ids()
+            new_series = scene.series_styles(relations, self.series_named)
+            for path, style in new_series:
+                self.recording.log(path, style, static=True)
+            self.series_named.update(e.id for e in relations.entries)
+            self._log_all(scene.relation_chart(relations, ids))
+            self._log_all(scene.relation_series(relations))
+        for report in self.situations.drain():
+            self._at(report.stamp)
+            self._log_all([(paths.SITUATION, scene.markdown(text.situation_markdown(report)))])
+
+    def _local(self) -> None:
+        for merged in self.merged.drain():
+            self.last_merged = merged
+            self._at(merged.stamp)
+            self._log_all([(paths.LOCAL_ROI, scene.markdown(text.merged_markdown(merged)))])
+            self._log_all(scene.merged_overlay(merged, self.last_local_frame))
+            self._log_all(scene.map_merged_roi(merged))
+        for viewpoint in self.viewpoints.drain():
+            self._at(viewpoint.stamp)
+            self._log_all([(paths.VIEWPOINT, scene.markdown(text.viewpoint_markdown(viewpoint)))])
+            self._log_all(scene.map_viewpoint(viewpoint, self.config.max_candidates))
+
+    def _warning(self, now_wall: float) -> None:
+        fresh = self.warnings.drain()
+        for warning in fresh:
+            self.last_warning = warning
+            self._at(warning.stamp)
+            self.recording.log(paths.THETA_DANGER, rr.Scalars([warning.theta_danger]))
+        level = text.effective_level(self.last_warning, now_wall)
+        if not fresh and level is self.shown_level:
+            return
+        # A fresh warning redraws the panel; an expired one turns it stale, never silently green.
+        self._log_all(
+            [(paths.WARNING, scene.markdown(text.warning_markdown(self.last_warning, now_wall)))]
+        )
+        self._log_all(scene.warning_signal(self.last_warning, now_wall, *self.wide_size))
+        if level is not self.shown_level:
+            sentence = self.last_warning.sentence if self.last_warning is not None else ""
+            line = f"{level.value.upper()}" + (f": {sentence}" if sentence else "")
+            if level is WarningLevel.STALE and self.last_warning is not None:
+                line = "STALE: the warning expired without a newer one"
+            self.recording.log(
+                paths.WARNING_LOG,
+                rr.TextLog(line, level=scene.LEVEL_LOG[level], color=scene.LEVEL_RGB[level]),
+            )
+            self.shown_level = level
+
+    def _map(self) -> None:
+        for state in self.worker.drain():
+            self._at(state.stamp)
+            self._log_all(scene.map_worker(state, self.config.robot_size))
+            self._log_all([(paths.WORKER, scene.markdown(text.worker_markdown(state)))])
+        for odom in self.odometry.drain():
+            self._at(odom.stamp)
+            self.trail.append(odom.pose)
+            trail = list(self.trail) if self.config.trail_length else []
+            self._log_all(scene.map_local_robot(odom.pose, self.config.local_robot_size, trail))
+        truth = self.truth.take()
+        if truth is not None:
+            self._at(truth.stamp)
+            self._log_all(scene.map_truth(truth, self.config.robot_size))
+
+    def _status(self) -> None:
+        statuses = self.statuses.take()
+        if statuses is None:
+            return
+        if self.last_stamp is not None:
+            self._at(self.last_stamp)
+        self._log_all([(paths.AGENTS, scene.markdown(text.status_markdown(statuses)))])
+        names = set(statuses)
+        for name in sorted(names - self.known_agents):
+            self.recording.log(
+                paths.CONSOLE_LOG, rr.TextLog(f"agent {name} answered", level="INFO")
+            )
+        for name in sorted(self.known_agents - names):
+            self.recording.log(
+                paths.CONSOLE_LOG, rr.TextLog(f"agent {name} no longer answers", level="WARN")
+            )
+        self.known_agents = names
+
+    def _roi_ids(self) -> set[int]:
+        return {m.id for m in self.last_roi.members} if self.last_roi is not None else set()
+
+    # --- status polling, off the loop ----------------------------------------------
+
+    def _poll_status(self) -> None:
+        selector = keys.agent_status(self.team.team, "*")
+        period = self.config.status_period_s
+        while not self._stop_status.wait(period):
+            found: dict[str, AgentStatus] = {}
+            try:
+                for _key, payload in self.bus.get(selector, timeout_s=STATUS_QUERY_TIMEOUT_S):
+                    try:
+                        status = codec.decode_as(AgentStatus, payload)
+                    except codec.DecodeError as exc:
+                        self.bus.stats.dropped("agents/*/status", "malformed", str(exc))
+                        continue
+                    found[status.name] = status
+            except Exception as exc:  # the session closing under us at shutdown
+                if self._stop_status.is_set():
+                    return
+                self.bus.stats.dropped("agents/*/status", "query", f"{type(exc).__name__}: {exc}")
+                continue
+            self.statuses.put(found)
+
+    # --- lifecycle ------------------------------------------------------------------
+
+    def info(self) -> dict[str, str]:
+        info = {k: str(v) for k, v in sorted(self.logged.items())}
+        if self.sinks.record_path is not None:
+            info["record"] = str(self.sinks.record_path)
+        if self.sinks.web_url is not None:
+            info["web"] = self.sinks.web_url
+        if self.sinks.viewer_url is not None:
+            info["viewer"] = self.sinks.viewer_url
+        info["level"] = text.effective_level(self.last_warning, time.time()).value
+        return info
+
+    def teardown(self) -> None:
+        stop: threading.Event | None = getattr(self, "_stop_status", None)
+        if stop is not None:
+            stop.set()
+            self._status_thread.join(timeout=STATUS_QUERY_TIMEOUT_S + 0.1)
+        recording: Any = getattr(self, "recording", None)
+        sinks: OpenedSinks | None = getattr(self, "sinks", None)
+        if recording is None:
+            return
+        try:
+            recording.flush(timeout_sec=FLUSH_TIMEOUT_S)
+        finally:
+            # Closes the file with its footer (and the viewer connection / server).
+            recording.disconnect()
+        if sinks is not None and sinks.record_path is not None:
+            print(f"console: the run is in {sinks.record_path}", flush=True)

@@ -1,0 +1,63 @@
+"""The console's settings (`[agents.<name>.settings]` of a console agent)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True, slots=True)
+class ConsoleConfig:
+    # Spawn the native rerun viewer; without a display the console records instead and says so.
+    viewer: bool = False
+    # Serve rerun's web viewer (and the gRPC server it reads) on localhost.
+    serve: bool = False
+    # Write the run to this .rrd; "" records to <run_dir>/team.rrd unless a viewer or server is on.
+    record_path: str = ""
+    # The launcher's run directory (runs/<time>/); "" makes one under the team's runs_dir.
+    run_dir: str = ""
+    # Port of the spawned native viewer.
+    viewer_port: int = 9876
+    # Port of the gRPC server the web viewer reads from (--serve); not the viewer's, so both fit.
+    grpc_port: int = 9877
+    # Port of the web viewer's HTTP server (--serve).
+    web_port: int = 9090
+    # What the gRPC server keeps for viewers that connect late.
+    server_memory_limit: str = "1GiB"
+    # Camera images per second per camera at most: frames are big, the console must stay cheap.
+    image_rate_hz: float = 5.0
+    # JPEG quality of logged images; 0 logs them raw (larger files, no encoding cost).
+    jpeg_quality: int = 75
+    # Also log the depth images (at the image rate); off by default, they double the file size.
+    log_depth: bool = False
+    # How often the agents' status is asked for (a Zenoh query, off the logging loop).
+    status_period_s: float = 1.0
+    # The site map's camera: looks straight down at this floor point (world x, y), from this high.
+    map_centre: tuple[float, float] = (2.0, 0.0)
+    map_eye_height_m: float = 6.0
+    # The working robot's footprint on the map (length, width, height), m: its state has no size.
+    robot_size: tuple[float, float, float] = (0.6, 0.45, 0.5)
+    # The local robot's footprint on the map (diameter, height), m.
+    local_robot_size: tuple[float, float] = (0.35, 0.3)
+    # Poses of the local robot kept as its trail on the map.
+    trail_length: int = 200
+    # Candidate viewpoints drawn on the map, best first.
+    max_candidates: int = 30
+
+    def __post_init__(self) -> None:
+        for name in ("viewer_port", "grpc_port", "web_port"):
+            if not 1 <= getattr(self, name) <= 65535:
+                raise ValueError(f"{name} must be within 1..65535")
+        if not 0 < self.image_rate_hz <= 120:
+            raise ValueError("image_rate_hz must be within (0, 120]")
+        if not 0 <= self.jpeg_quality <= 100:
+            raise ValueError("jpeg_quality must be within 0..100 (0 = raw)")
+        if self.status_period_s <= 0:
+            raise ValueError("status_period_s must be > 0")
+        if self.map_eye_height_m <= 0:
+            raise ValueError("map_eye_height_m must be > 0")
+        if min(self.robot_size) <= 0 or min(self.local_robot_size) <= 0:
+            raise ValueError("robot sizes must be > 0")
+        if self.trail_length < 0 or self.max_candidates < 0:
+            raise ValueError("trail_length and max_candidates must be >= 0")
+        if self.record_path and not self.record_path.endswith(".rrd"):
+            raise ValueError(f"record_path {self.record_path!r} must end in .rrd")

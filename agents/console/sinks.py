@@ -1,0 +1,90 @@
+"""Open the rerun sinks a `SinkPlan` asks for: a native viewer, the web viewer, a file.
+
+A sink that cannot open (no `rerun` binary, a port in use) never stops the
+console: it says why and records to the file instead, so the run is kept.
+"""
+
+from __future__ import annotations
+
+import logging
+import shutil
+import sys
+import urllib.parse
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import rerun as rr
+
+from agents.console.config import ConsoleConfig
+from agents.console.options import SinkPlan
+
+log = logging.getLogger("console.sinks")
+
+
+@dataclass
+class OpenedSinks:
+    lines: list[str] = field(default_factory=list)  # what to tell the operator
+    record_path: Path | None = None
+    web_url: str | None = None
+    viewer_url: str | None = None
+
+
+def rerun_executable() -> str | None:
+    """The venv's `rerun` binary next to this interpreter, else one on PATH."""
+    beside = Path(sys.executable).with_name("rerun")
+    if beside.is_file():
+        return str(beside)
+    return shutil.which("rerun")
+
+
+def web_viewer_url(web_port: int, grpc_uri: str) -> str:
+    return f"http://127.0.0.1:{web_port}/?url={urllib.parse.quote(grpc_uri, safe='')}"
+
+
+def open_sinks(
+    recording: rr.RecordingStream,
+    plan: SinkPlan,
+    config: ConsoleConfig,
+    default_record_path: Path,
+) -> OpenedSinks:
+    opened = OpenedSinks(lines=list(plan.notes))
+    sinks: list[Any] = []
+    record_path = plan.record_path
+    if plan.viewer:
+        try:
+            executable = rerun_executable()
+            rr.spawn(
+                port=config.viewer_port,
+                connect=False,
+                executable_path=executable,
+                hide_welcome_screen=True,
+            )
+            url = f"rerun+http://127.0.0.1:{config.viewer_port}/proxy"
+            sinks.append(rr.GrpcSink(url))
+            opened.viewer_url = url
+            opened.lines.append(f"viewer spawned, streaming to {url}")
+        except Exception as exc:  # a missing binary or a busy port: keep the run in a file
+            opened.lines.append(f"cannot spawn a viewer ({type(exc).__name__}: {exc})")
+            record_path = record_path or default_record_path
+    if plan.serve:
+        try:
+            server = rr.GrpcServerSink(
+                bind_ip="127.0.0.1",
+                port=config.grpc_port,
+                server_memory_limit=config.server_memory_limit,
+            )
+            rr.serve_web_viewer(web_port=config.web_port, open_browser=False, connect_to=server.uri)
+            sinks.append(server)
+            opened.web_url = web_viewer_url(config.web_port, server.uri)
+            opened.lines.append(f"web viewer at {opened.web_url} (gRPC {server.uri})")
+        except Exception as exc:
+            opened.lines.append(f"cannot serve the web viewer ({type(exc).__name__}: {exc})")
+            record_path = record_path or default_record_path
+    if record_path is not None:
+        record_path.parent.mkdir(parents=True, exist_ok=True)
+        sinks.append(rr.FileSink(record_path))
+        opened.record_path = record_path
+        opened.lines.append(f"recording the run to {record_path}")
+    recording.set_sinks(*sinks)
+    return opened
