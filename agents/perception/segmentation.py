@@ -35,7 +35,9 @@ class SegmentationParams:
     chroma_jump: float = 0.12  # L1 difference of rgb/(r+g+b) between neighbours: another hue
     brightness_ratio: float = 2.5  # brighter/darker neighbour: another surface, not shading
     dark: float = 45.0  # r+g+b below this has no reliable hue
-    min_area_m2: float = 3e-4  # visible surface; a smaller piece is noise or a fragment
+    min_area_m2: float = 3e-4  # visible surface; a smaller piece is noise (1-2 px at 3 m)
+    fragment_area_m2: float = 0.01  # a piece this small may be texture on a bigger one ...
+    fragment_enclosed: float = 0.5  # ... if that one holds this much of its outline
     blur: bool = False  # 3x3 box blur before colour edges (noisy cameras); it opens corners
 
 
@@ -167,20 +169,33 @@ def _areas(labels: IntImage, z: NDArray[np.float32], K: FloatArray, n: int) -> F
 def _merge_fragments(
     labels: IntImage, z: NDArray[np.float32], n: int, K: FloatArray, p: SegmentationParams
 ) -> IntImage:
-    """Merge pieces below `min_area_m2` into the neighbour with the longest smooth border."""
+    """Merge texture fragments into the piece that encloses them.
+
+    A piece smaller than `fragment_area_m2` whose outline runs, for at least
+    `fragment_enclosed` of its length, along one bigger piece without a depth step
+    is a patch of that piece (a printed pattern, a highlight). A small object
+    touching another (a pencil in the gripper) shares only a little of its
+    outline, so it stays its own piece.
+    """
     if n <= 1:
         return labels
     area = _areas(labels, z, K, n)
-    small = area < p.min_area_m2
+    small = area < p.fragment_area_m2
     if not small.any():
         return labels
-    a_list, b_list = [], []
+    a_list, b_list, outline = [], [], np.zeros(n, dtype=np.int64)
     for axis in (0, 1):
         la, lb = _pairs(labels, axis)
+        differ = la != lb
+        outline += np.bincount(la[differ & (la >= 0)], minlength=n)
+        outline += np.bincount(lb[differ & (lb >= 0)], minlength=n)
         za, zb = _pairs(z, axis)
-        sel = (la >= 0) & (lb >= 0) & (la != lb) & _continuous(za, zb, p)
+        sel = differ & (la >= 0) & (lb >= 0) & _continuous(za, zb, p)
         a_list.append(la[sel])
         b_list.append(lb[sel])
+    # image borders count as outline too: a piece cut by the frame edge is not enclosed
+    for edge in (labels[0], labels[-1], labels[:, 0], labels[:, -1]):
+        outline += np.bincount(edge[edge >= 0], minlength=n)
     a = np.concatenate(a_list)
     b = np.concatenate(b_list)
     if len(a) == 0:
@@ -196,22 +211,24 @@ def _merge_fragments(
             i = int(parent[i])
         return i
 
-    # smallest fragments first, each into its longest-border neighbour
-    for frag in np.argsort(area):
+    for frag in np.argsort(area):  # smallest first
         if not small[frag]:
             break
         sel = src == frag
         if not sel.any():
             continue
-        target = int(dst[sel][np.argmax(counts[sel])])
+        k = int(np.argmax(counts[sel]))
+        target, shared = int(dst[sel][k]), int(counts[sel][k])
+        if shared < p.fragment_enclosed * outline[frag] or area[target] <= area[frag]:
+            continue
         ra, rb = find(int(frag)), find(target)
         if ra != rb:
             parent[ra] = rb
             area[rb] += area[ra]
     roots = np.array([find(i) for i in range(n)])
     out = labels.copy()
-    sel = out >= 0
-    out[sel] = roots[out[sel]]
+    sel_px = out >= 0
+    out[sel_px] = roots[out[sel_px]]
     return out
 
 
