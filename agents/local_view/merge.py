@@ -116,6 +116,7 @@ def merge_roi(
     now_wall: float,
     *,
     wide_positions: Mapping[int, Vec3] | None = None,
+    robot_footprint: tuple[tuple[float, float], float] | None = None,
     params: MergeParams | None = None,
 ) -> MergeResult:
     """Merge the proposal with the local view's objects (DESIGN §7, steps 2 and 4).
@@ -124,10 +125,21 @@ def merge_roi(
     clock offset cannot make it look fresh or stale). `wide_positions` are the positions of
     every object the wide view tracks (P/wide/objects), members or not: a local object near
     one of them is seen by the wide view, so it is not "local-only" even when it is outside
-    the wide view's ROI.
+    the wide view's ROI. `robot_footprint` ((x, y), radius) is the working robot's: a local
+    object inside it is a piece of the robot (or what it holds, which the wide view sees
+    better), never a local-only member.
     """
     p = params or MergeParams()
     own = select_roi({obj.id: obj.value for obj in local})
+    if robot_footprint is not None:
+        (rx, ry), radius = robot_footprint
+        outside = frozenset(
+            obj.id
+            for obj in local
+            if obj.id in own.members
+            and math.hypot(obj.position[0] - rx, obj.position[1] - ry) > radius
+        )
+        own = own._replace(members=outside)
     if proposal is None or is_stale(proposal_wall, now_wall, p.proposal_timeout_s):
         own_members = [_local_member(obj) for obj in local if obj.id in own.members]
         return MergeResult(own_members, -1, own.threshold, "own_roi", own.threshold, {})

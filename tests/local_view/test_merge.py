@@ -121,3 +121,35 @@ def test_association_is_gated_and_one_to_one() -> None:
     assert sorted(associate(wide, loc, 0.3)) == [(0, 0), (1, 1)]
     assert associate(wide, np.zeros((0, 2)), 0.3) == []
     assert associate(np.array([[0.0, 0.0]]), np.array([[0.31, 0.0]]), 0.3) == []
+
+
+def test_local_objects_inside_the_robots_footprint_are_never_local_only() -> None:
+    # Local 2 (E 0.85) sits 0.2 m from the robot's centre, inside its 0.35 m footprint:
+    # a piece of the robot the classifier did not reject, not a hidden object.
+    prop = proposal(member(10, "pipe", 1.1, 0.0, 0.8))
+    result = merge_roi(prop, 0.0, OWN, 0.1, robot_footprint=((2.0, 1.2), 0.35))
+    assert {m.id for m in result.members} == {10}
+    own = merge_roi(None, None, OWN, 0.1, robot_footprint=((2.0, 1.2), 0.35))
+    assert {m.id for m in own.members} == {LOCAL_ID_OFFSET + 1}
+
+
+def test_own_relations_hand_checked() -> None:
+    # A standing robot at the origin (no continuity, no common fate) and an `unknown` object
+    # 1 m away (E_s = 0): D = (1 / 1.75)² = 0.3265, E_g = exp(−0.7 D) = 0.7957,
+    # E = 0.75 E_g = 0.5968. Without a robot, E = 0.
+    from agents.local_view.own_view import OwnRelations
+    from team.messages import NameProbability, TrackedObject
+
+    obj = TrackedObject(
+        5,
+        [NameProbability("unknown", 1.0)],
+        (1.0, 0.0, 0.05),
+        (0.0, 0.0, 0.0),
+        (0.1,) * 3,
+        (0.0, 0.0, 1.0, 1.0),
+    )
+    relations = OwnRelations()
+    (seen,) = relations.evaluate([obj], (0.0, 0.0))
+    assert seen.id == 5 and seen.value == pytest.approx(0.5968, abs=1e-4)
+    (blind,) = relations.evaluate([obj], None)
+    assert blind.value == 0.0

@@ -1,0 +1,94 @@
+"""What the local view sees itself: its tracked objects and their relation values (DESIGN §7.2).
+
+The perception is the shared `agents.perception` pipeline run on the moving camera
+(P/cam/local/rgbd): the floor comes from the frame's known camera pose, not from RANSAC, and
+tracks live in the world frame, so the camera's motion does not move them. The relations are
+DESIGN §5's, evaluated from the local view's own measurements with the same parameters as
+the wide view (`agents.relations`), against the working robot as the local view knows it (its
+own detection when it has one, else the wide view's track).
+
+No bus and no clock here; the agent feeds frames in and takes `LocalObject`s out.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any, Protocol
+
+import numpy as np
+
+from agents.local_view.merge import LocalObject
+from agents.relations import (
+    CommonFateLatch,
+    RelationParams,
+    expected_semantic_relation,
+    relations_for_objects,
+)
+from team.messages import RobotTrack, TrackedObject, Vec2
+
+
+class PerceptionStep(Protocol):
+    """What the local view needs of perception: a frame in, tracks and the robot out."""
+
+    def step(self, frame: Any) -> tuple[list[TrackedObject], RobotTrack | None, Any]: ...
+
+
+def local_perception(model_dir: Any) -> PerceptionStep:
+    """The shared perception with a moving camera: the floor from the known camera pose."""
+    from agents.perception.floor import FloorModel
+    from agents.perception.pipeline import WidePerception
+
+    perception: PerceptionStep = WidePerception.from_model_dir(
+        model_dir, floor=FloorModel(mode="known_pose")
+    )
+    return perception
+
+
+class OwnRelations:
+    """DESIGN §5 relations of the local view's tracks, with its own common-fate latch."""
+
+    def __init__(self, params: RelationParams | None = None) -> None:
+        self.params = params or RelationParams()
+        self.latch: CommonFateLatch[int] = CommonFateLatch.from_params(self.params)
+        self._semantic: dict[tuple[tuple[str, float], ...], float] = {}
+
+    def semantic(self, obj: TrackedObject) -> float:
+        """E_s of the object's top-k names, cached (names change slowly)."""
+        key = tuple((n.name, round(n.probability, 2)) for n in obj.names)
+        value = self._semantic.get(key)
+        if value is None:
+            if len(self._semantic) > 4096:
+                self._semantic.clear()
+            value = expected_semantic_relation(list(key), self.params.tool_names)
+            self._semantic[key] = value
+        return value
+
+    def evaluate(
+        self,
+        objects: Sequence[TrackedObject],
+        robot_xy: Vec2 | None,
+        robot_velocity: Vec2 = (0.0, 0.0),
+    ) -> list[LocalObject]:
+        """Each object with its relation value E; without a robot there is nothing to relate
+        to, so every E is 0 (no object can pass the local threshold then)."""
+        ids = [o.id for o in objects]
+        self.latch.retain(set(ids))
+        if not objects:
+            return []
+        if robot_xy is None:
+            return [_local(o, 0.0) for o in objects]
+        xy = np.array([o.position[:2] for o in objects], dtype=np.float64)
+        v = np.array([o.velocity[:2] for o in objects], dtype=np.float64)
+        cf = self.latch.update_many(ids, robot_xy, robot_velocity, xy, v)
+        e_s = np.array([self.semantic(o) for o in objects], dtype=np.float64)
+        table = relations_for_objects(robot_xy, robot_velocity, xy, v, cf, e_s, self.params)
+        return [_local(o, float(table.e[i])) for i, o in enumerate(objects)]
+
+
+def _local(obj: TrackedObject, value: float) -> LocalObject:
+    return LocalObject(obj.id, obj.name, obj.position, obj.size, value)
+
+
+def near(xy: Vec2, centre: Vec2, radius: float) -> bool:
+    return math.hypot(xy[0] - centre[0], xy[1] - centre[1]) <= radius
