@@ -33,7 +33,12 @@ from agents.perception.detector import RobotDetection, RobotDetector
 from agents.perception.floor import FloorModel, FloorNotFoundError, Plane
 from agents.perception.geometry import FloatArray, backproject
 from agents.perception.measure import ObjectGeometry, measure_object
-from agents.perception.segmentation import Segmentation, SegmentationParams, segment_objects
+from agents.perception.segmentation import (
+    Segment,
+    Segmentation,
+    SegmentationParams,
+    segment_objects,
+)
 from agents.perception.tracker import (
     ConstantVelocityFilter,
     Tracker,
@@ -152,6 +157,84 @@ def validate_frame(frame: FrameLike, params: PerceptionParams | None = None) -> 
     return ValidFrame(rgb, depth, valid, K, T, stamp)
 
 
+@dataclass(frozen=True, slots=True)
+class Pieces:
+    """What the front end cuts out of one frame, at work resolution."""
+
+    stride: int
+    rgb: NDArray[np.uint8]
+    K: FloatArray  # scaled to the work resolution
+    world_T_camera: FloatArray
+    points: FloatArray  # (H, W, 3) camera frame
+    heights: FloatArray  # (H, W) above the floor, NaN where no depth
+    plane: Plane
+    segmentation: Segmentation
+    segments: list[Segment]  # the pieces big enough to be objects
+    geometry: list[ObjectGeometry]  # per piece, standing on the floor (see `lifted`)
+    crops: NDArray[np.float32]  # classifier input per piece
+    sizes: NDArray[np.float32]  # classifier size features per piece
+
+    def lifted(self, i: int) -> ObjectGeometry:
+        """Piece i measured as held off the floor: its lowest visible point is its bottom."""
+        s = self.segments[i]
+        return measure_object(
+            self.points.reshape(-1, 3)[s.pixels], self.plane, self.world_T_camera, on_floor=False
+        )
+
+
+def cut_pieces(
+    f: ValidFrame, floor: FloorModel, params: PerceptionParams | None = None
+) -> tuple[Pieces, dict[str, float]]:
+    """Floor, segmentation, measurement and classifier crops: the part training shares.
+
+    Every piece is first measured as standing on the floor (its bottom the floor);
+    from straight above, a lifted object and a standing one look alike, so the
+    pipeline re-measures as lifted only what the gripper may hold (`Pieces.lifted`).
+    """
+    p = params or PerceptionParams()
+    t0 = time.perf_counter()
+    w = f.depth.shape[1]
+    stride = max(1, math.ceil(w / p.work_width))
+    if stride > 1:
+        rgb = np.ascontiguousarray(f.rgb[::stride, ::stride])
+        depth, valid = f.depth[::stride, ::stride], f.valid[::stride, ::stride]
+        K = f.K.copy()
+        K[:2] /= stride
+    else:
+        rgb, depth, valid, K = f.rgb, f.depth, f.valid, f.K
+    points = backproject(np.where(valid, depth, 0.0), K)
+    try:
+        plane = floor.update(points, valid, f.world_T_camera)
+    except FloorNotFoundError as exc:
+        raise FrameRejected(f"no floor in view: {exc}") from exc
+    heights = plane.height(points)
+    heights[~valid] = np.nan
+    t1 = time.perf_counter()
+    seg = segment_objects(rgb, depth, heights, valid, K, p.segmentation)
+    segments = [s for s in seg.segments if len(s.pixels) >= p.min_object_pixels]
+    t2 = time.perf_counter()
+    flat = points.reshape(-1, 3)
+    geoms = [
+        measure_object(flat[s.pixels], plane, f.world_T_camera, on_floor=True) for s in segments
+    ]
+    t3 = time.perf_counter()
+    crops = make_crops(rgb, heights, seg.labels, segments)
+    sizes = np.zeros((len(geoms), 3), dtype=np.float32)
+    for i, g in enumerate(geoms):
+        sizes[i] = size_features(g.size)
+    t4 = time.perf_counter()
+    timings = {
+        "floor": (t1 - t0) * 1e3,
+        "segment": (t2 - t1) * 1e3,
+        "measure": (t3 - t2) * 1e3,
+        "crops": (t4 - t3) * 1e3,
+    }
+    pieces = Pieces(
+        stride, rgb, K, f.world_T_camera, points, heights, plane, seg, segments, geoms, crops, sizes
+    )
+    return pieces, timings
+
+
 @dataclass(slots=True)
 class _TrackInfo:
     probabilities: NDArray[np.float32]
@@ -203,53 +286,26 @@ class WidePerception:
         p = self.params
         t0 = time.perf_counter()
         f = validate_frame(frame, p)
-        h, w = f.depth.shape
-        stride = max(1, math.ceil(w / p.work_width))
-        rgb_full = f.rgb
-        if stride > 1:
-            rgb, depth, valid = (
-                f.rgb[::stride, ::stride],
-                f.depth[::stride, ::stride],
-                f.valid[::stride, ::stride],
-            )
-            K = f.K.copy()
-            K[:2] /= stride
-        else:
-            rgb, depth, valid, K = f.rgb, f.depth, f.valid, f.K
-        rgb = np.ascontiguousarray(rgb)
         t1 = time.perf_counter()
-        points = backproject(np.where(valid, depth, 0.0), K)
-        try:
-            plane = self.floor.update(points, valid, f.world_T_camera)
-        except FloorNotFoundError as exc:
-            raise FrameRejected(f"no floor in view: {exc}") from exc
-        heights = plane.height(points)
-        heights[~valid] = np.nan
+        pieces, timings = cut_pieces(f, self.floor, p)
         t2 = time.perf_counter()
-        seg = segment_objects(rgb, depth, heights, valid, K, p.segmentation)
-        segments = [s for s in seg.segments if len(s.pixels) >= p.min_object_pixels]
+        classes = self.classifier.classify(pieces.crops, pieces.sizes)
         t3 = time.perf_counter()
-        flat_pts = points.reshape(-1, 3)
-        geoms = [
-            measure_object(
-                flat_pts[s.pixels], plane, f.world_T_camera, on_floor=s.floor_contact > 0
-            )
-            for s in segments
-        ]
+        dets = self.detector.detect(f.rgb)
         t4 = time.perf_counter()
-        crops = make_crops(rgb, heights, seg.labels, segments)
-        sizes = np.stack([size_features(g.size) for g in geoms]) if geoms else np.zeros((0, 3))
-        classes = self.classifier.classify(crops, sizes.astype(np.float32))
-        t5 = time.perf_counter()
-        dets = self.detector.detect(rgb_full)
-        t6 = time.perf_counter()
-        robot_det = dets[0] if dets else None
+        stride = pieces.stride
+        robot_labels = {
+            s.label for s, c in zip(pieces.segments, classes, strict=True) if c.is_robot
+        }
+        neighbours = pieces.segmentation.neighbours
         objects: list[DetectedObject] = []
-        robot_pixels: list[NDArray[np.int64]] = []
-        for s, g, c in zip(segments, geoms, classes, strict=True):
+        for i, (s, g, c) in enumerate(zip(pieces.segments, pieces.geometry, classes, strict=True)):
             if c.is_robot:
-                robot_pixels.append(s.pixels)
                 continue
+            # a piece that touches the robot and nowhere meets the floor may be in the
+            # gripper: its own lowest point is its bottom
+            if not s.on_floor and neighbours.get(s.label, set()) & robot_labels:
+                g = pieces.lifted(i)
             x0, y0, x1, y1 = s.box
             box = (
                 float(x0 * stride),
@@ -259,36 +315,31 @@ class WidePerception:
             )
             objects.append(DetectedObject(box, g, c, len(s.pixels), s.on_floor))
         robot = None
-        if robot_det is not None:
-            pos = self._robot_position(
-                robot_det, robot_pixels, seg, flat_pts, plane, f.world_T_camera, stride
-            )
-            robot = RobotObservation(robot_det.box, robot_det.score, pos)
-        t7 = time.perf_counter()
+        if dets:
+            robot_pixels = [
+                s.pixels for s, c in zip(pieces.segments, classes, strict=True) if c.is_robot
+            ]
+            pos = self._robot_position(dets[0], robot_pixels, pieces)
+            robot = RobotObservation(dets[0].box, dets[0].score, pos)
+        t5 = time.perf_counter()
         timings = {
             "validate": (t1 - t0) * 1e3,
-            "floor": (t2 - t1) * 1e3,
-            "segment": (t3 - t2) * 1e3,
-            "measure": (t4 - t3) * 1e3,
-            "classify": (t5 - t4) * 1e3,
-            "detect": (t6 - t5) * 1e3,
-            "robot": (t7 - t6) * 1e3,
+            **timings,
+            "classify": (t3 - t2) * 1e3,
+            "detect": (t4 - t3) * 1e3,
+            "assemble": (t5 - t4) * 1e3,
         }
-        return Perception(f.stamp, objects, robot, seg, stride, timings)
+        return Perception(f.stamp, objects, robot, pieces.segmentation, stride, timings)
 
     def _robot_position(
-        self,
-        det: RobotDetection,
-        robot_pixels: list[NDArray[np.int64]],
-        seg: Segmentation,
-        flat_pts: FloatArray,
-        plane: Plane,
-        world_T_camera: FloatArray,
-        stride: int,
+        self, det: RobotDetection, robot_pixels: list[NDArray[np.int64]], pieces: Pieces
     ) -> tuple[float, float, float] | None:
         """Floor-projected centre of the robot's low points inside the detector's box."""
         p = self.params
-        h, w = seg.labels.shape
+        seg, stride, plane = pieces.segmentation, pieces.stride, pieces.plane
+        world_T_camera = pieces.world_T_camera
+        flat_pts = pieces.points.reshape(-1, 3)
+        w = seg.labels.shape[1]
         x0, y0, x1, y1 = (v / stride for v in det.box)
         mx, my = p.robot_box_margin * (x1 - x0), p.robot_box_margin * (y1 - y0)
         if robot_pixels:

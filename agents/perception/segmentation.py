@@ -59,6 +59,7 @@ class Segmentation:
     labels: IntImage  # (H, W), -1 = floor, background or unassigned
     segments: list[Segment]
     foreground: BoolImage
+    neighbours: dict[int, set[int]]  # label -> labels of the pieces it touches in the image
 
 
 def segment_objects(
@@ -267,4 +268,19 @@ def _collect(
         segments.append(
             Segment(label=new, pixels=pix, box=box, area_m2=area, floor_contact=int(cf[pix].sum()))
         )
-    return Segmentation(labels=out, segments=segments, foreground=fg)
+    return Segmentation(labels=out, segments=segments, foreground=fg, neighbours=_neighbours(out))
+
+
+def _neighbours(labels: IntImage) -> dict[int, set[int]]:
+    """Pieces that touch in the image (4-neighbours), with or without a depth step."""
+    pairs = []
+    for axis in (0, 1):
+        la, lb = _pairs(labels, axis)
+        sel = (la != lb) & (la >= 0) & (lb >= 0)
+        pairs.append(np.stack([la[sel], lb[sel]], axis=1))
+    both = np.unique(np.concatenate(pairs), axis=0)
+    out: dict[int, set[int]] = {}
+    for a, b in both.tolist():
+        out.setdefault(a, set()).add(b)
+        out.setdefault(b, set()).add(a)
+    return out

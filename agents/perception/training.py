@@ -40,7 +40,6 @@ from agents.perception.classifier import (
     ObjectClassifierNet,
     crop_window,
     make_crop,
-    size_features,
 )
 from agents.perception.detector import (
     ANCHOR,
@@ -54,11 +53,14 @@ from agents.perception.detector import (
     box_iou,
     decode_boxes,
 )
-from agents.perception.floor import FloorModel, FloorNotFoundError
-from agents.perception.geometry import backproject
-from agents.perception.measure import measure_object
-from agents.perception.pipeline import PerceptionParams
-from agents.perception.segmentation import segment_objects
+from agents.perception.floor import FloorModel
+from agents.perception.pipeline import (
+    FrameRejected,
+    PerceptionParams,
+    Pieces,
+    cut_pieces,
+    validate_frame,
+)
 from agents.perception.weights import save_model
 
 TRAIN_THREADS = 2  # the machine is shared; more threads gain little on small nets
@@ -162,49 +164,71 @@ def segment_crops(
     )
 
 
+@dataclass(frozen=True, slots=True)
+class _SceneFrame:
+    stamp: float
+    K: NDArray[np.float64]
+    world_T_camera: NDArray[np.float64]
+    rgb: NDArray[np.uint8]
+    depth: NDArray[np.float32]
+
+
+def scene_pieces(sc: LabelledScene, p: PerceptionParams) -> tuple[Pieces, NDArray[np.int32]] | None:
+    """The run-time front end on one scene, and the truth segmentation at work resolution."""
+    frame = _SceneFrame(0.0, sc.K, sc.world_T_camera, sc.rgb, sc.depth)
+    try:
+        pieces, _ = cut_pieces(validate_frame(frame, p), FloorModel(), p)
+    except FrameRejected:
+        return None
+    truth = np.asarray(sc.seg)[:: pieces.stride, :: pieces.stride]
+    return pieces, truth
+
+
+def piece_labels(sc: LabelledScene, pieces: Pieces, truth: NDArray[np.int32]) -> list[str | None]:
+    """Per piece: a learned class, ROBOT_PART, "unlearned:<cls>", or None (mixed / scenery)."""
+    flat = truth.ravel()
+    robot_ids = {int(i) for i in sc.robot_instance_ids}
+    by_id = {int(inst.instance_id): inst for inst in sc.instances}
+    out: list[str | None] = []
+    for s in pieces.segments:
+        ids, counts = np.unique(flat[s.pixels], return_counts=True)
+        j = int(np.argmax(counts))
+        tid = int(ids[j])
+        if counts[j] < MIN_PURITY * len(s.pixels):
+            out.append(None)
+        elif tid in robot_ids:
+            out.append(ROBOT_PART)
+        elif tid in by_id:
+            inst = by_id[tid]
+            out.append(inst.cls if inst.learned else UNLEARNED + inst.cls)
+        else:
+            out.append(None)  # floor or scenery under the piece: not an object
+    return out
+
+
 def _scene_crops(
     sc: LabelledScene, p: PerceptionParams, jitter: int, rng: np.random.Generator
 ) -> Iterator[tuple[NDArray[np.float32], NDArray[np.float32], str]]:
-    depth = np.asarray(sc.depth, dtype=np.float32)
-    lo, hi = p.depth_range
-    with np.errstate(invalid="ignore"):
-        valid = np.isfinite(depth) & (depth > lo) & (depth < hi)
-    K, T = np.asarray(sc.K), np.asarray(sc.world_T_camera)
-    points = backproject(np.where(valid, depth, 0.0), K)
-    try:
-        plane = FloorModel().update(points, valid, T)
-    except FloorNotFoundError:
+    got = scene_pieces(sc, p)
+    if got is None:
         return
-    heights = plane.height(points)
-    heights[~valid] = np.nan
-    seg = segment_objects(sc.rgb, depth, heights, valid, K, p.segmentation)
-    truth = np.asarray(sc.seg).ravel()
-    robot_ids = set(int(i) for i in sc.robot_instance_ids)
-    by_id = {int(inst.instance_id): inst for inst in sc.instances}
-    flat = points.reshape(-1, 3)
-    for s in seg.segments:
-        if len(s.pixels) < p.min_object_pixels:
+    pieces, truth = got
+    for i, (s, name) in enumerate(
+        zip(pieces.segments, piece_labels(sc, pieces, truth), strict=True)
+    ):
+        if name is None:
             continue
-        ids, counts = np.unique(truth[s.pixels], return_counts=True)
-        j = int(np.argmax(counts))
-        if counts[j] < MIN_PURITY * len(s.pixels):
-            continue
-        tid = int(ids[j])
-        if tid in robot_ids:
-            name = ROBOT_PART
-        elif tid in by_id:
-            inst = by_id[tid]
-            name = inst.cls if inst.learned else UNLEARNED + inst.cls
-        else:
-            continue  # floor or scenery under the piece: not an object
-        g = measure_object(flat[s.pixels], plane, T, on_floor=s.on_floor)
-        size = size_features(g.size)
-        yield make_crop(sc.rgb, heights, seg.labels, s.label, crop_window(s.box)), size, name
+        size = pieces.sizes[i]
+        yield pieces.crops[i], size, name
         for _ in range(jitter):
             x0, y0, side = crop_window(s.box, scale=float(rng.uniform(0.85, 1.2)))
             dx, dy = rng.integers(-side // 10, side // 10 + 1, size=2)
             win = (int(x0 + dx), int(y0 + dy), side)
-            yield make_crop(sc.rgb, heights, seg.labels, s.label, win), size, name
+            yield (
+                make_crop(pieces.rgb, pieces.heights, pieces.segmentation.labels, s.label, win),
+                size,
+                name,
+            )
 
 
 # --- classifier training -------------------------------------------------------
