@@ -107,7 +107,9 @@ class Console(Agent[ConsoleConfig]):
         self.trail: collections.deque[Pose2] = collections.deque(maxlen=max(cfg.trail_length, 1))
         self.series_named: set[int] = set()
         self.known_agents: set[str] = set()
+        # Archetypes logged per top-level entity (cam, wide, local, map, ...) and images per camera.
         self.logged: collections.Counter[str] = collections.Counter()
+        self.images_logged: collections.Counter[str] = collections.Counter()
 
         self._log_static()
         self._stop_status = threading.Event()
@@ -171,6 +173,7 @@ class Console(Agent[ConsoleConfig]):
                 continue
             self.image_due[topic.suffix] = now + period
             self._frame(frame, topic)
+            self.images_logged[topic.suffix] += 1
 
     def _frame(self, frame: RgbdFrame, topic: keys.Topic) -> None:
         wide = topic is keys.CAM_WIDE
@@ -317,6 +320,7 @@ class Console(Agent[ConsoleConfig]):
 
     def info(self) -> dict[str, str]:
         info = {k: str(v) for k, v in sorted(self.logged.items())}
+        info.update({f"images {k}": str(v) for k, v in sorted(self.images_logged.items())})
         if self.sinks.record_path is not None:
             info["record"] = str(self.sinks.record_path)
         if self.sinks.web_url is not None:

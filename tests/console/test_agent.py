@@ -1,0 +1,123 @@
+"""The console agent stepped by hand on a fake bus: scripted inputs in, a recording out."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from rerun.chunk import RrdReader
+
+from agents.console.agent import Console
+from agents.console.config import ConsoleConfig
+from team import keys
+from team.bus import BusStats, Inbox
+from team.config import TeamConfig
+from team.messages import WarningLevel
+from tests.console import synthetic
+
+
+class FakeBus:
+    """What the console uses of team.bus.Bus: inboxes per topic, stats, an empty query."""
+
+    def __init__(self) -> None:
+        self.team = "fake"
+        self.stats = BusStats()
+        self.inboxes: dict[str, Inbox[Any]] = {}
+
+    def subscribe(self, topic: keys.Topic, *, mode: Any = "latest", depth: int = 64) -> Inbox[Any]:
+        inbox: Inbox[Any] = Inbox(mode, depth)
+        self.inboxes[topic.suffix] = inbox
+        return inbox
+
+    def get(self, selector: str, timeout_s: float = 1.0) -> Iterator[tuple[str, bytes]]:
+        return iter(())
+
+    def feed(self, topic: keys.Topic, msg: object) -> None:
+        self.inboxes[topic.suffix].put(msg)
+
+
+def make_console(tmp_path: Path, **settings: Any) -> tuple[Console, FakeBus]:
+    bus = FakeBus()
+    config = ConsoleConfig(record_path=str(tmp_path / "console.rrd"), **settings)
+    console = Console("console", config, bus, TeamConfig(team="fake"))  # type: ignore[arg-type]
+    console.setup()
+    return console, bus
+
+
+def feed_everything(bus: FakeBus, stamp: float, seq: int) -> None:
+    s = synthetic
+    bus.feed(keys.CAM_WIDE, s.frame("wide", stamp, seq))
+    bus.feed(keys.CAM_LOCAL, s.frame("local", stamp, seq))
+    bus.feed(keys.WIDE_OBJECTS, s.objects(stamp, seq))
+    bus.feed(keys.WIDE_RELATIONS, s.relations(stamp, seq))
+    bus.feed(keys.WIDE_ROI, s.roi(stamp, seq))
+    bus.feed(keys.LOCAL_ROI, s.merged(stamp, seq))
+    bus.feed(keys.WIDE_SITUATION, s.situation(stamp, seq))
+    bus.feed(keys.WARNING, s.warning(stamp))
+    bus.feed(keys.LOCAL_VIEWPOINT, s.viewpoint(stamp))
+    bus.feed(keys.LOCAL_ODOM, s.odometry(stamp))
+    bus.feed(keys.WORKER_STATE, s.worker(stamp))
+    bus.feed(keys.SIM_TRUTH, s.truth(stamp))
+
+
+def test_one_step_logs_every_screen_and_close_leaves_a_complete_file(tmp_path: Path) -> None:
+    console, bus = make_console(tmp_path)
+    feed_everything(bus, 0.5, 1)
+    console.step()
+    info = console.info()
+    assert info["record"] == str(tmp_path / "console.rrd")
+    assert info["level"] == "red"
+    console.close()
+    console.close()  # safe twice
+
+    paths = set(RrdReader(tmp_path / "console.rrd").store().schema().entity_paths())
+    assert {"/cam/wide/rgbd", "/cam/local/rgbd/roi", "/wide/relations/E/bars", "/warning",
+            "/map/local/viewpoint/candidates", "/map/sim/truth/objects"} <= paths  # fmt: skip
+
+
+def test_images_are_rate_limited_and_the_newest_frame_wins(tmp_path: Path) -> None:
+    console, bus = make_console(tmp_path, image_rate_hz=1.0)
+    bus.feed(keys.CAM_WIDE, synthetic.frame("wide", 0.0, 0))
+    console.step()
+    for seq in (1, 2, 3):
+        bus.feed(keys.CAM_WIDE, synthetic.frame("wide", seq * 0.1, seq))
+        console.step()
+    # Only the first frame was due; the latest-only inbox holds the newest of the rest.
+    assert console.images_logged == {"cam/wide/rgbd": 1}
+    assert console.info()["images cam/wide/rgbd"] == "1"
+    waiting = bus.inboxes[keys.CAM_WIDE.suffix].take()
+    assert waiting is not None and waiting.seq == 3
+    console.close()
+
+
+def test_an_expired_warning_turns_the_console_stale_without_a_new_sample(tmp_path: Path) -> None:
+    console, bus = make_console(tmp_path)
+    warning = dataclasses.replace(
+        synthetic.warning(1.0, WarningLevel.GREEN), expires_wall=time.time() + 0.2
+    )
+    bus.feed(keys.WARNING, warning)
+    console.step()
+    assert console.shown_level is WarningLevel.GREEN
+    time.sleep(0.3)
+    console.step()
+    assert console.shown_level is WarningLevel.STALE
+    assert console.info()["level"] == "stale"
+    console.close()
+
+    reader = RrdReader(tmp_path / "console.rrd")
+    lines = [
+        text
+        for chunk in reader.store().stream()
+        if chunk.entity_path == "/warning/log"
+        for column in ("TextLog:text",)
+        if column in chunk.to_record_batch().schema.names
+        for batch in chunk.to_record_batch().column(column).to_pylist()
+        for text in batch
+    ]
+    assert lines == [
+        "GREEN: robot approaches valve",
+        "STALE: the warning expired without a newer one",
+    ]

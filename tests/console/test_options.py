@@ -1,0 +1,96 @@
+"""`team up --viewer / --record / --serve` as console settings, and the sinks they open."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from agents.console.config import ConsoleConfig
+from agents.console.options import console_overrides, display_available, plan_sinks
+from team.config import ConfigError, load_team_config
+from tests.conftest import FIXTURES
+
+WITH_CONSOLE = Path(__file__).with_name("console_team.toml")
+WITHOUT_CONSOLE = FIXTURES / "test_team.toml"
+
+
+def test_no_flags_and_no_run_dir_change_nothing() -> None:
+    team = load_team_config(WITH_CONSOLE)
+    assert console_overrides(False, None, False, team=team) == []
+
+
+def test_the_run_dir_reaches_the_console_as_an_absolute_path(tmp_path: Path) -> None:
+    team = load_team_config(WITH_CONSOLE)
+    items = console_overrides(False, None, False, team=team, run_dir=tmp_path / "runs" / "t")
+    loaded = load_team_config(WITH_CONSOLE, items)
+    assert loaded.agents["console"].settings == ConsoleConfig(
+        image_rate_hz=20.0, status_period_s=0.3, run_dir=str(tmp_path / "runs" / "t")
+    )
+
+
+def test_flags_become_settings_and_a_relative_record_path_becomes_absolute(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    team = load_team_config(WITH_CONSOLE)
+    items = console_overrides(True, "out/run.rrd", True, team=team)
+    settings = load_team_config(WITH_CONSOLE, items).agents["console"].settings
+    assert settings.viewer and settings.serve
+    assert settings.record_path == str(tmp_path / "out" / "run.rrd")
+
+
+def test_a_team_without_a_console_gets_one_only_when_a_flag_asks(tmp_path: Path) -> None:
+    team = load_team_config(WITHOUT_CONSOLE)
+    assert console_overrides(False, None, False, team=team, run_dir=tmp_path) == []
+    items = console_overrides(True, None, False, team=team, run_dir=tmp_path)
+    loaded = load_team_config(WITHOUT_CONSOLE, items)
+    assert set(loaded.agents) == {"pinger", "echo", "console"}
+    console = loaded.agents["console"]
+    assert console.kind == "console" and console.enabled
+    assert console.settings == ConsoleConfig(viewer=True, run_dir=str(tmp_path.resolve()))
+
+
+def test_without_the_team_the_overrides_still_name_the_consoles_kind() -> None:
+    items = console_overrides(False, None, True)
+    assert items[0] == 'agents.console.kind="console"'
+    assert "agents.console.settings.serve=true" in items
+    assert console_overrides(False, None, False) == []
+
+
+def test_a_record_path_that_is_not_an_rrd_fails_at_start_up() -> None:
+    team = load_team_config(WITH_CONSOLE)
+    items = console_overrides(False, "run.txt", False, team=team)
+    with pytest.raises(ConfigError, match="record_path"):
+        load_team_config(WITH_CONSOLE, items)
+
+
+def test_a_display_is_an_x11_or_wayland_variable() -> None:
+    assert not display_available({})
+    assert not display_available({"DISPLAY": ""})
+    assert display_available({"DISPLAY": ":0"})
+    assert display_available({"WAYLAND_DISPLAY": "wayland-0"})
+
+
+def test_plan_records_by_default_and_falls_back_from_a_viewer_without_display() -> None:
+    default = Path("runs/x/team.rrd")
+    plan = plan_sinks(
+        viewer=False, serve=False, record_path="", default_record_path=default, display=False
+    )
+    assert (plan.viewer, plan.serve, plan.record_path, plan.notes) == (False, False, default, ())
+
+    plan = plan_sinks(
+        viewer=True, serve=False, record_path="", default_record_path=default, display=False
+    )
+    assert not plan.viewer and plan.record_path == default
+    assert "cannot spawn a viewer" in plan.notes[0]
+
+    plan = plan_sinks(
+        viewer=True, serve=False, record_path="", default_record_path=default, display=True
+    )
+    assert plan.viewer and plan.record_path is None and not plan.notes
+
+    plan = plan_sinks(
+        viewer=False, serve=True, record_path="a.rrd", default_record_path=default, display=False
+    )
+    assert plan.serve and plan.record_path == Path("a.rrd")
