@@ -28,15 +28,17 @@ WheelSpeeds = tuple[float, float, float]  # rad/s, wheel 0, 1, 2
 
 @dataclass(frozen=True)
 class OmniGeometry:
-    """Geometry of a three-wheel omni base; the defaults are the simulator's base."""
+    """Geometry of a three-wheel omni base.
+
+    The defaults are the simulated local robot's (agents/worker_sim/robots.py: LOCAL_WHEEL_*),
+    restated here because a monitor must not depend on the simulator; a test checks that the
+    two agree.
+    """
 
     wheel_radius: float = 0.05  # m
-    base_radius: float = 0.2  # m, centre to wheel contact
-    wheel_angles: tuple[float, float, float] = (
-        math.pi / 2,
-        math.pi / 2 + 2 * math.pi / 3,
-        math.pi / 2 + 4 * math.pi / 3,
-    )  # rad from body x; 120° apart
+    base_radius: float = 0.16  # m, centre to wheel contact
+    # rad from body x, 120° apart; the camera looks between the first and the last.
+    wheel_angles: tuple[float, float, float] = (math.pi / 3, math.pi, -math.pi / 3)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.wheel_radius) and self.wheel_radius > 0):

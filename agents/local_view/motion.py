@@ -58,7 +58,7 @@ class MotionParams:
     max_acceleration: Vec3 = (0.8, 0.8, 3.0)  # m/s², m/s², rad/s²
     max_jerk: Vec3 = (3.0, 3.0, 12.0)  # m/s³, m/s³, rad/s³
     safety_distance_m: float = 0.3  # between the base's footprint and any obstacle's
-    base_radius: float = 0.25  # the local robot's footprint circle, m
+    base_radius: float = 0.18  # the local robot's footprint circle, m (the simulated base)
     # Rate (1/s) at which the gap above the safety distance may close; with gain·dt < 1 a
     # discrete step never crosses into the safety distance.
     approach_gain: float = 2.0
@@ -68,7 +68,7 @@ class MotionParams:
     tracking_gain: float = 1.5
     # Farther than this from the reference (m or rad), restart it from the odometry.
     resync_error: float = 0.25
-    max_wheel_speed: float = 20.0  # rad/s
+    max_wheel_speed: float = 25.0  # rad/s, the simulated base's drivers
     # Within these of the target the base holds still (m, rad): no creeping at arrival.
     arrive_position_m: float = 0.02
     arrive_yaw: float = 0.02

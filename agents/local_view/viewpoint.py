@@ -69,14 +69,27 @@ class Scene:
 
 @dataclass(frozen=True, slots=True)
 class CameraModel:
-    """The local robot's camera as far as composition needs it."""
+    """The local robot's camera as far as composition needs it.
 
-    hfov: float = math.radians(60.0)  # horizontal field of view, rad
-    vfov: float = math.radians(46.8)  # vertical field of view, rad
-    height: float = 0.6  # optical centre above the floor, m
-    pitch: float = math.radians(15.0)  # downward tilt of the optical axis, rad
-    forward: float = 0.0  # optical centre ahead of the base centre, m
+    The defaults are the simulated robot's mast camera (320 x 240, 58° across, 0.88 m up,
+    tilted 20° down); the agent refreshes them from each frame's K and camera pose.
+    """
+
+    hfov: float = math.radians(58.0)  # horizontal field of view, rad
+    vfov: float = 2.0 * math.atan(math.tan(math.radians(29.0)) * 240.0 / 320.0)  # rad
+    height: float = 0.88  # optical centre above the floor, m
+    pitch: float = math.radians(20.0)  # downward tilt of the optical axis, rad
+    forward: float = 0.05  # optical centre ahead of the base centre, m
     depth_range: tuple[float, float] = (0.5, 3.5)  # m; outside it the depth has no return
+
+    @staticmethod
+    def mount_from_pose(world_T_camera: FloatArray, base_pose: Pose2) -> tuple[float, float, float]:
+        """(height, pitch down, forward offset) of a camera pose on a base at `base_pose`."""
+        forward_axis = world_T_camera[:3, 2]
+        pitch = -math.asin(max(-1.0, min(1.0, float(forward_axis[2]))))
+        offset = world_T_camera[:2, 3] - np.array(base_pose[:2])
+        ahead = float(offset[0] * math.cos(base_pose[2]) + offset[1] * math.sin(base_pose[2]))
+        return float(world_T_camera[2, 3]), pitch, ahead
 
     @staticmethod
     def fov_from_intrinsics(K: FloatArray, width: int, height: int) -> tuple[float, float]:
@@ -89,13 +102,17 @@ class CameraModel:
 
 @dataclass(frozen=True, slots=True)
 class ViewpointParams:
-    radii: tuple[float, ...] = (1.0, 1.5, 2.0)  # m from the ROI centroid
+    # m from the ROI centroid; the mast camera (0.88 m, 20° down) centres the floor best
+    # at 1.5–2.5 m, and the depth range ends at 3.5 m.
+    radii: tuple[float, ...] = (1.5, 2.0, 2.5)
     bearings: int = 24  # candidates per ring
     fov_margin: float = 0.15  # fraction of each half field of view kept free at the edges
     safety_distance_m: float = 0.3  # between footprints; closer candidates are discarded
-    base_radius: float = 0.25  # the local robot's footprint circle, m
-    # The site's floor (x_min, y_min, x_max, y_max), m; the whole base must stay inside.
-    site: tuple[float, float, float, float] = (0.0, -2.0, 4.5, 2.0)
+    base_radius: float = 0.18  # the local robot's footprint circle, m
+    # The floor the local robot may use (x_min, y_min, x_max, y_max), m; the whole base must
+    # stay inside. The wide view's site is 2.6 m x 3.0 m about the origin; the local robot
+    # may stand around it.
+    site: tuple[float, float, float, float] = (-2.5, -2.7, 2.5, 2.7)
     framing_share: float = 0.5  # the ROI's best share of the horizontal field of view
     travel_scale_m: float = 2.0  # travel score exp(-d / scale)
     weights: dict[str, float] = field(

@@ -58,8 +58,24 @@ def test_pure_rotation_spins_every_wheel_alike() -> None:
 def test_forward_drive_hand_checked() -> None:
     # Wheels at 90°, 210°, 330°; v_x = 0.1 m/s: rim speeds −sin θ_i v_x = −0.1, 0.05, 0.05 m/s,
     # over r = 0.05 m: −2, 1, 1 rad/s. The wheel at 90° (on the body's y axis) rolls backwards.
-    g = OmniGeometry()
+    g = OmniGeometry(wheel_angles=(math.pi / 2, 7 * math.pi / 6, 11 * math.pi / 6))
     assert wheel_speeds((0.1, 0.0, 0.0), g) == pytest.approx((-2.0, 1.0, 1.0))
+    # The default base (wheels at 60°, 180°, −60°): the wheel at 180° does not turn.
+    w = wheel_speeds((0.1, 0.0, 0.0), OmniGeometry())
+    assert w[1] == pytest.approx(0.0, abs=1e-12)
+    assert w[0] == pytest.approx(-0.1 * math.sin(math.pi / 3) / 0.05)
+
+
+def test_same_geometry_as_the_simulated_base() -> None:
+    # The monitor restates the base's geometry (it must not import the simulator); the two
+    # must agree wheel for wheel.
+    robots = pytest.importorskip("agents.worker_sim.robots")
+    g = OmniGeometry()
+    assert g.wheel_radius == robots.LOCAL_WHEEL_RADIUS
+    assert g.base_radius == robots.LOCAL_WHEEL_BASE
+    assert g.wheel_angles == pytest.approx(robots.LOCAL_WHEEL_ANGLES)
+    for twist in [(0.3, 0.0, 0.0), (0.0, -0.2, 0.0), (0.1, 0.2, 0.7)]:
+        assert wheel_speeds(twist, g) == pytest.approx(robots.twist_to_wheels(twist))
 
 
 def test_body_frame_of_a_base_facing_left() -> None:

@@ -24,7 +24,8 @@ from agents.local_view.motion import (
     safety_filter,
 )
 
-PARAMS = MotionParams()
+# Pinned (a 0.25 m base), not the defaults, so that the worked numbers below stay true.
+PARAMS = MotionParams(base_radius=0.25)
 GEOMETRY = OmniGeometry()
 
 

@@ -19,8 +19,15 @@ from agents.local_view.viewpoint import (
     sight_blocked,
 )
 
-PARAMS = ViewpointParams()
-CAMERA = CameraModel()  # 60° x 46.8°, 0.6 m high, pitched 15° down
+# Pinned here, not the defaults, so that the worked numbers below stay true.
+PARAMS = ViewpointParams(radii=(1.0, 1.5, 2.0), base_radius=0.25, site=(0.0, -2.0, 4.5, 2.0))
+CAMERA = CameraModel(
+    hfov=math.radians(60.0),
+    vfov=math.radians(46.8),
+    height=0.6,
+    pitch=math.radians(15.0),
+    forward=0.0,
+)
 
 TARGET = SceneObject(1, (2.0, 0.0, 0.05), (0.1, 0.1, 0.1))
 # A tall box 1 m west of the target hides it from every western candidate.
@@ -62,7 +69,7 @@ def test_the_occluded_side_and_the_robots_side() -> None:
 
 def test_candidates_outside_the_site_are_discarded() -> None:
     # Shrinking the site to x <= 3.5 removes every candidate beyond x = 3.25 (base radius 0.25).
-    params = ViewpointParams(site=(0.0, -2.0, 3.5, 2.0))
+    params = ViewpointParams(radii=PARAMS.radii, base_radius=0.25, site=(0.0, -2.0, 3.5, 2.0))
     poses, _ = candidate_poses(np.array([2.0, 0.0]), params)
     scores = score_poses(poses, SCENE, (2.0, 0.0), CAMERA, params)
     assert not scores.valid[poses[:, 0] > 3.25].any()
@@ -143,3 +150,18 @@ def test_fov_from_intrinsics() -> None:
     hfov, vfov = CameraModel.fov_from_intrinsics(K, 320, 240)
     assert math.degrees(hfov) == pytest.approx(60.0)
     assert math.degrees(vfov) == pytest.approx(2 * math.degrees(math.atan(120 / fx)))
+
+
+def test_camera_mount_from_a_frame_pose() -> None:
+    # The simulated mast: 0.05 m ahead, 0.88 m up, tilted 20° down, on a base at (1, 2)
+    # heading 90°.
+    from agents.perception.geometry import look_at
+
+    eye = np.array([1.0, 2.05, 0.88])
+    target = eye + np.array([0.0, math.cos(math.radians(20.0)), -math.sin(math.radians(20.0))])
+    height, pitch, forward = CameraModel.mount_from_pose(
+        look_at(eye, target), (1.0, 2.0, math.pi / 2)
+    )
+    assert height == pytest.approx(0.88)
+    assert math.degrees(pitch) == pytest.approx(20.0)
+    assert forward == pytest.approx(0.05)
