@@ -1,12 +1,17 @@
 """Object classifier: a small CNN over fixed-size object crops, top-3 with open-set rejection.
 
-Input per object: a square crop around its segment, resized to CROP x CROP,
-with 5 channels (RGB and the height above the floor, both zeroed outside the
-segment's mask, and the mask itself) plus the log of its metric size (the crop
-is scale-free; the size is not). Output: the learned classes plus one internal
-class, `robot_part`, for the pieces of the working robot the segmentation cuts
-out; they are handed to the robot, never reported as objects. An object whose
-best learned-class softmax falls below the calibrated threshold is `unknown`.
+Input per piece: a square crop around its segment, resized to CROP x CROP,
+with 8 channels (RGB and the height above the floor, both zeroed outside the
+segment's mask; the mask itself; the unmasked RGB around it) plus the log of its
+metric size (the crop is scale-free; the size is not). The segmentation cuts
+multi-coloured objects into pieces (a valve's wheel and body); the unmasked
+context lets the network name a piece by the object it belongs to, and the
+pipeline groups touching pieces of one name into one object.
+
+Output: the learned classes plus one internal class, `robot_part`, for the
+pieces of the working robot; they are handed to the robot, never reported as
+objects. A piece whose best learned-class softmax falls below the calibrated
+threshold is `unknown`.
 """
 
 from __future__ import annotations
@@ -32,7 +37,7 @@ from agents.perception.weights import (
 )
 
 CROP = 32
-CHANNELS = 5
+CHANNELS = 8
 SIZE_FEATURES = 3
 ROBOT_PART = "robot_part"
 UNKNOWN = "unknown"
@@ -115,9 +120,11 @@ def make_crop(
     small_h = cv2.resize(win_h, (CROP, CROP), interpolation=interp)
     out = np.empty((CHANNELS, CROP, CROP), dtype=np.float32)
     m = small[..., 3]
-    out[:3] = ((small[..., :3] - 0.5) * m[..., None]).transpose(2, 0, 1)
+    context = (small[..., :3] - 0.5).transpose(2, 0, 1)
+    out[:3] = context * m
     out[3] = small_h * m
     out[4] = m
+    out[5:8] = context
     return out
 
 

@@ -174,13 +174,6 @@ class Pieces:
     crops: NDArray[np.float32]  # classifier input per piece
     sizes: NDArray[np.float32]  # classifier size features per piece
 
-    def lifted(self, i: int) -> ObjectGeometry:
-        """Piece i measured as held off the floor: its lowest visible point is its bottom."""
-        s = self.segments[i]
-        return measure_object(
-            self.points.reshape(-1, 3)[s.pixels], self.plane, self.world_T_camera, on_floor=False
-        )
-
 
 def cut_pieces(
     f: ValidFrame, floor: FloorModel, params: PerceptionParams | None = None
@@ -189,7 +182,7 @@ def cut_pieces(
 
     Every piece is first measured as standing on the floor (its bottom the floor);
     from straight above, a lifted object and a standing one look alike, so the
-    pipeline re-measures as lifted only what the gripper may hold (`Pieces.lifted`).
+    pipeline re-measures as lifted only what the gripper may hold (see `group_pieces`).
     """
     p = params or PerceptionParams()
     t0 = time.perf_counter()
@@ -233,6 +226,86 @@ def cut_pieces(
         stride, rgb, K, f.world_T_camera, points, heights, plane, seg, segments, geoms, crops, sizes
     )
     return pieces, timings
+
+
+@dataclass(frozen=True, slots=True)
+class PieceGroup:
+    """Touching pieces with one name: one object (or the robot, for robot parts)."""
+
+    members: list[int]  # indices into Pieces.segments
+    pixels: NDArray[np.int64]  # flat, work resolution
+    box: tuple[int, int, int, int]  # work pixels, x1 and y1 exclusive
+    classification: Classification
+    on_floor: bool  # some piece meets the floor without a depth step
+    touches_robot: bool  # some piece touches a robot piece in the image
+
+
+def group_pieces(
+    pieces: Pieces, classes: list[Classification], class_names: list[str]
+) -> list[PieceGroup]:
+    """Join touching non-robot pieces whose best name agrees (`unknown` counts as a name).
+
+    The names of a group are the pixel-weighted mean of its pieces' probabilities.
+    Robot parts are never joined to objects: what the gripper holds stays apart.
+    """
+    n = len(pieces.segments)
+    parent = list(range(n))
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    index = {s.label: i for i, s in enumerate(pieces.segments)}
+    robot = {i for i, c in enumerate(classes) if c.is_robot}
+    neighbours = pieces.segmentation.neighbours
+    touches_robot = [False] * n
+    for i, s in enumerate(pieces.segments):
+        for lab in neighbours.get(s.label, ()):
+            j = index.get(lab)
+            if j is None:
+                continue
+            if j in robot:
+                touches_robot[i] = True
+            elif i not in robot and j > i and classes[i].names[0][0] == classes[j].names[0][0]:
+                parent[find(i)] = find(j)
+    members: dict[int, list[int]] = {}
+    for i in range(n):
+        if i not in robot:
+            members.setdefault(find(i), []).append(i)
+    groups = []
+    for idx in members.values():
+        segs = [pieces.segments[i] for i in idx]
+        weights = np.array([len(s.pixels) for s in segs], dtype=np.float64)
+        first = classes[idx[0]]
+        if len(idx) == 1:
+            cls = first
+        else:
+            probs = np.average([classes[i].probabilities for i in idx], axis=0, weights=weights)
+            score = float(np.average([classes[i].known_score for i in idx], weights=weights))
+            if first.names[0][0] == UNKNOWN:
+                names = first.names
+            else:
+                order = np.argsort(-probs)[: len(first.names)]
+                names = [(class_names[int(k)], float(probs[k])) for k in order]
+            cls = Classification(names, False, score, probs.astype(np.float32))
+        groups.append(
+            PieceGroup(
+                members=idx,
+                pixels=np.concatenate([s.pixels for s in segs]),
+                box=(
+                    min(s.box[0] for s in segs),
+                    min(s.box[1] for s in segs),
+                    max(s.box[2] for s in segs),
+                    max(s.box[3] for s in segs),
+                ),
+                classification=cls,
+                on_floor=any(s.on_floor for s in segs),
+                touches_robot=any(touches_robot[i] for i in idx),
+            )
+        )
+    return groups
 
 
 @dataclass(slots=True)
@@ -294,26 +367,26 @@ class WidePerception:
         dets = self.detector.detect(f.rgb)
         t4 = time.perf_counter()
         stride = pieces.stride
-        robot_labels = {
-            s.label for s, c in zip(pieces.segments, classes, strict=True) if c.is_robot
-        }
-        neighbours = pieces.segmentation.neighbours
+        flat = pieces.points.reshape(-1, 3)
         objects: list[DetectedObject] = []
-        for i, (s, g, c) in enumerate(zip(pieces.segments, pieces.geometry, classes, strict=True)):
-            if c.is_robot:
-                continue
-            # a piece that touches the robot and nowhere meets the floor may be in the
+        for g in group_pieces(pieces, classes, self.classifier.classes):
+            # a group that touches the robot and nowhere meets the floor may be in the
             # gripper: its own lowest point is its bottom
-            if not s.on_floor and neighbours.get(s.label, set()) & robot_labels:
-                g = pieces.lifted(i)
-            x0, y0, x1, y1 = s.box
+            lifted = g.touches_robot and not g.on_floor
+            if len(g.members) == 1 and not lifted:
+                geom = pieces.geometry[g.members[0]]
+            else:
+                geom = measure_object(
+                    flat[g.pixels], pieces.plane, pieces.world_T_camera, on_floor=not lifted
+                )
+            x0, y0, x1, y1 = g.box
             box = (
                 float(x0 * stride),
                 float(y0 * stride),
                 float(x1 * stride),
                 float(y1 * stride),
             )
-            objects.append(DetectedObject(box, g, c, len(s.pixels), s.on_floor))
+            objects.append(DetectedObject(box, geom, g.classification, len(g.pixels), g.on_floor))
         robot = None
         if dets:
             robot_pixels = [

@@ -33,6 +33,7 @@ from torch.nn import functional as nnf
 from tqdm import tqdm
 
 from agents.perception.classifier import (
+    CHANNELS,
     CROP,
     ROBOT_PART,
     UNKNOWN,
@@ -117,7 +118,7 @@ def _progress(it: Iterable[Any], total: int | None, desc: str, enabled: bool) ->
 
 @dataclass(slots=True)
 class CropSet:
-    crops: NDArray[np.float16]  # (N, 5, CROP, CROP)
+    crops: NDArray[np.float16]  # (N, CHANNELS, CROP, CROP)
     sizes: NDArray[np.float32]  # (N, 3) size features
     names: list[str]  # per crop: a class name, ROBOT_PART, or "unlearned:<cls>"
     scene: NDArray[np.int64]  # which scene each crop came from
@@ -157,7 +158,7 @@ def segment_crops(
             names.append(name)
             scene_ids.append(k)
     return CropSet(
-        crops=np.stack(crops) if crops else np.zeros((0, 5, CROP, CROP), np.float16),
+        crops=np.stack(crops) if crops else np.zeros((0, CHANNELS, CROP, CROP), np.float16),
         sizes=np.stack(sizes) if sizes else np.zeros((0, 3), np.float32),
         names=names,
         scene=np.asarray(scene_ids, dtype=np.int64),
@@ -242,8 +243,8 @@ def _augment_crops(x: torch.Tensor, sizes: torch.Tensor, gen: torch.Generator) -
     gain = 1.0 + 0.15 * (torch.rand(n, 3, 1, 1, generator=gen) - 0.5)
     gain = gain * (1.0 + 0.3 * (torch.rand(n, 1, 1, 1, generator=gen) - 0.5))
     mask = x[:, 4:5]
-    rgb = ((x[:, :3] + 0.5) * gain).clamp(0.0, 1.0) - 0.5
-    return torch.cat([rgb * mask, x[:, 3:]], dim=1)
+    context = ((x[:, 5:8] + 0.5) * gain).clamp(0.0, 1.0) - 0.5
+    return torch.cat([context * mask, x[:, 3:5], context], dim=1)
 
 
 def _class_index(names: list[str], outputs: list[str]) -> NDArray[np.int64]:
@@ -326,7 +327,7 @@ def train_classifier(
         "architecture": {
             "kind": "cnn",
             "crop": CROP,
-            "channels": ["r", "g", "b", "height", "mask"],
+            "channels": ["r", "g", "b", "height", "mask", "context r", "context g", "context b"],
             "width": width,
             "size_features": "log(length, width, height + 0.01 m)",
             "parameters": sum(p.numel() for p in net.parameters()),
