@@ -1,0 +1,207 @@
+"""Settings of the local-view monitor, read once at start (STYLE: configuration is typed).
+
+Flat on purpose: every key is one line under [agents.local_view.settings] in a team file.
+The robot's geometry defaults are the simulated local robot's; a real one sets its own.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+from agents.local_view.kinematics import OmniGeometry
+from agents.local_view.merge import MergeParams
+from agents.local_view.motion import MotionParams
+from agents.local_view.viewpoint import COMPONENTS, CameraModel, ViewpointParams
+from agents.relations import RelationParams
+
+
+def _default_weights() -> dict[str, float]:
+    return dict(ViewpointParams().weights)
+
+
+@dataclass(frozen=True, slots=True)
+class LocalViewConfig:
+    # Control ticks per second: viewpoint, motion and commands run at this rate.
+    rate_hz: float = 20.0
+    # Run the shared perception on the local camera (needs the trained models); off, the
+    # local view works from the wide view's proposal alone and cannot add hidden objects.
+    own_perception: bool = True
+    # Where the classifier and the robot detector live (relative to the repository).
+    model_dir: str = "models"
+    # Torch threads for the networks: one core per agent leaves the others to the team.
+    torch_threads: int = 1
+
+    # --- relations, DESIGN §5: the same as the wide view's so both judge alike ----------
+    tool_names: tuple[str, ...] = ("pipe",)
+    delta: float = 0.25
+    v_min: float = 0.05
+    eps_cf: float = 0.05
+    d_max: float = 3.5
+    lambda_g: float = 0.7
+    lam: float = 0.75
+
+    # --- ROI protocol, DESIGN §7 ------------------------------------------------------
+    # Without a proposal for this long (s, wall clock) the local view runs on its own ROI.
+    proposal_timeout_s: float = 1.0
+    # A wide and a local object farther apart than this (m, on the floor) are two objects.
+    association_gate_m: float = 0.3
+    # Own objects older than this (s, wall clock; the camera stopped) are forgotten.
+    local_objects_timeout_s: float = 1.0
+    # Wide-view objects and the robot track older than this (s, wall clock) are forgotten.
+    wide_objects_timeout_s: float = 1.0
+    # Late joiner: how long to wait for the wide view's answer to "the latest proposal?".
+    query_timeout_s: float = 1.0
+
+    # --- the working robot, as far as the local view must keep clear of it --------------
+    # Footprint circle (m): the 0.6 m x 0.4 m cart's half diagonal.
+    robot_radius: float = 0.36
+    # Height (m) below which the robot hides what lies behind it: the arm reaches ~0.9 m.
+    robot_height: float = 0.9
+
+    # --- viewpoint, DESIGN §7 ---------------------------------------------------------
+    # Candidate rings (m from the ROI centroid) and bearings per ring.
+    radii: tuple[float, ...] = (1.5, 2.0, 2.5)
+    bearings: int = 24
+    # Fraction of each half field of view kept free at the image edges.
+    fov_margin: float = 0.15
+    # The ROI's ideal share of the horizontal field of view.
+    framing_share: float = 0.5
+    # Travel score exp(-distance / scale).
+    travel_scale_m: float = 2.0
+    # Weights of the composition score's parts.
+    weights: dict[str, float] = field(default_factory=_default_weights)
+    # The best candidate must beat the current target by this to replace it (no jitter).
+    hysteresis: float = 0.08
+    # Candidates reported on P/local/viewpoint.
+    top_k: int = 5
+    # The floor the local robot may use: x_min, y_min, x_max, y_max (m).
+    site: tuple[float, float, float, float] = (-2.5, -2.7, 2.5, 2.7)
+
+    # --- safety and motion ------------------------------------------------------------
+    # Free distance kept between the local robot's footprint and any object's or the robot's.
+    safety_distance_m: float = 0.3
+    # The local robot's footprint circle (m).
+    footprint_radius: float = 0.18
+    # Planar speed, acceleration, jerk limits (m/s, m/s², m/s³) and the yaw's (rad/s...).
+    max_speed: float = 0.5
+    max_acceleration: float = 0.8
+    max_jerk: float = 3.0
+    max_yaw_rate: float = 1.5
+    max_yaw_acceleration: float = 3.0
+    max_yaw_jerk: float = 12.0
+    max_wheel_speed: float = 25.0  # rad/s
+    # What P/local/base/cmd carries: the three wheel speeds, or the body twist.
+    command_mode: Literal["wheels", "twist"] = "wheels"
+    # The safety filter also clamps the operator's commands during an override.
+    override_keeps_safety: bool = True
+    # The longest lease an operator gets, whatever it asks for (s).
+    max_lease_s: float = 5.0
+
+    # --- omni base: three wheels 120° apart ------------------------------------------
+    wheel_radius: float = 0.05
+    wheel_base: float = 0.16  # centre to wheel, m
+    wheel_angles_deg: tuple[float, float, float] = (60.0, 180.0, -60.0)
+
+    # --- camera (refreshed from each frame's K and pose) -----------------------------
+    camera_hfov_deg: float = 58.0
+    camera_vfov_deg: float = 45.14
+    camera_height_m: float = 0.88
+    camera_pitch_deg: float = 20.0
+    camera_forward_m: float = 0.05
+    depth_range: tuple[float, float] = (0.5, 3.5)
+
+    def __post_init__(self) -> None:
+        if not 0 < self.rate_hz <= 200:
+            raise ValueError("rate_hz must be within (0, 200]")
+        if not 1 <= self.torch_threads <= 64:
+            raise ValueError("torch_threads must be within 1..64")
+        positive = (
+            "proposal_timeout_s",
+            "association_gate_m",
+            "local_objects_timeout_s",
+            "wide_objects_timeout_s",
+            "query_timeout_s",
+            "robot_radius",
+            "robot_height",
+            "travel_scale_m",
+            "safety_distance_m",
+            "footprint_radius",
+            "max_lease_s",
+        )
+        for name in positive:
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be > 0, got {value!r}")
+        if set(self.weights) != set(COMPONENTS):
+            raise ValueError(f"weights must name exactly {', '.join(COMPONENTS)}")
+        # Build every part once so that a bad value fails here, at start-up, with its reason.
+        self.relation_params()
+        self.merge_params()
+        self.viewpoint_params()
+        self.motion_params()
+        self.geometry()
+        self.camera()
+
+    def relation_params(self) -> RelationParams:
+        return RelationParams(
+            delta=self.delta,
+            v_min=self.v_min,
+            eps_cf=self.eps_cf,
+            d_max=self.d_max,
+            lambda_g=self.lambda_g,
+            lam=self.lam,
+            tool_names=self.tool_names,
+        )
+
+    def merge_params(self) -> MergeParams:
+        return MergeParams(
+            gate_m=self.association_gate_m, proposal_timeout_s=self.proposal_timeout_s
+        )
+
+    def viewpoint_params(self) -> ViewpointParams:
+        return ViewpointParams(
+            radii=self.radii,
+            bearings=self.bearings,
+            fov_margin=self.fov_margin,
+            safety_distance_m=self.safety_distance_m,
+            base_radius=self.footprint_radius,
+            site=self.site,
+            framing_share=self.framing_share,
+            travel_scale_m=self.travel_scale_m,
+            weights=dict(self.weights),
+            hysteresis=self.hysteresis,
+            top_k=self.top_k,
+        )
+
+    def motion_params(self) -> MotionParams:
+        return MotionParams(
+            dt=1.0 / self.rate_hz,
+            max_velocity=(self.max_speed, self.max_speed, self.max_yaw_rate),
+            max_acceleration=(
+                self.max_acceleration,
+                self.max_acceleration,
+                self.max_yaw_acceleration,
+            ),
+            max_jerk=(self.max_jerk, self.max_jerk, self.max_yaw_jerk),
+            safety_distance_m=self.safety_distance_m,
+            base_radius=self.footprint_radius,
+            max_wheel_speed=self.max_wheel_speed,
+        )
+
+    def geometry(self) -> OmniGeometry:
+        a, b, c = (math.radians(v) for v in self.wheel_angles_deg)
+        return OmniGeometry(
+            wheel_radius=self.wheel_radius, base_radius=self.wheel_base, wheel_angles=(a, b, c)
+        )
+
+    def camera(self) -> CameraModel:
+        return CameraModel(
+            hfov=math.radians(self.camera_hfov_deg),
+            vfov=math.radians(self.camera_vfov_deg),
+            height=self.camera_height_m,
+            pitch=math.radians(self.camera_pitch_deg),
+            forward=self.camera_forward_m,
+            depth_range=self.depth_range,
+        )

@@ -1,0 +1,328 @@
+"""The local view's loop without the bus: messages in, what it publishes out (DESIGN §7).
+
+`LocalViewCore` holds the latest of each input (the caller says when each arrived, by the
+wall clock) and, once per control tick, merges the ROI, picks the viewpoint and commands the
+base. The agent feeds it from Zenoh inboxes; `team eval viewpoint` feeds it from an
+in-process simulator, so both run the very same code.
+
+What it must never do: read the simulator's ground truth, or move without fresh odometry
+(no odometry, no command: the base's deadman stops it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+from agents.local_view.config import LocalViewConfig
+from agents.local_view.kinematics import body_to_world, wheel_speeds, world_to_body
+from agents.local_view.merge import LocalObject, MergeResult, local_member_id, merge_roi
+from agents.local_view.motion import MotionCommand, MotionController, Obstacle, safety_filter
+from agents.local_view.override import OverrideLease
+from agents.local_view.own_view import OwnRelations, PerceptionStep
+from agents.local_view.viewpoint import (
+    CameraModel,
+    Scene,
+    SceneObject,
+    Selection,
+    ViewpointSelector,
+    WorkingRobot,
+    roi_centroid,
+)
+from team.messages import (
+    LocalBaseCommand,
+    LocalOdometry,
+    LocalOverride,
+    MergedRoi,
+    RgbdFrame,
+    RobotTrack,
+    RoiProposal,
+    TrackedObject,
+    Viewpoint,
+    WideObjects,
+)
+
+# Wide-view objects this close to the local robot's own centre (beyond its footprint) are the
+# local robot itself, which the wide camera sees like any object.
+SELF_MARGIN_M = 0.15
+
+ViewpointMode = Literal["auto", "own_roi", "override", "idle"]
+
+
+@dataclass(frozen=True, slots=True)
+class TickOutput:
+    roi: MergedRoi
+    viewpoint: Viewpoint | None  # None without odometry
+    command: LocalBaseCommand | None  # None without odometry
+    selection: Selection | None = None
+    motion: MotionCommand | None = None
+
+
+class LocalViewCore:
+    def __init__(self, config: LocalViewConfig, perception: PerceptionStep | None) -> None:
+        self.config = config
+        self.perception = perception
+        self.relations = OwnRelations(config.relation_params())
+        self.merge_params = config.merge_params()
+        self.selector = ViewpointSelector(config.viewpoint_params(), config.camera())
+        self.motion = MotionController(config.motion_params(), config.geometry())
+        self.lease = OverrideLease(config.max_lease_s)
+        self.geometry = config.geometry()
+        self.proposal: RoiProposal | None = None
+        self.proposal_wall: float | None = None
+        self.wide: WideObjects | None = None
+        self.wide_wall = -math.inf
+        self.odom: LocalOdometry | None = None
+        self.own_objects: list[LocalObject] = []
+        self.own_tracks: list[TrackedObject] = []
+        self.own_robot: RobotTrack | None = None
+        self.own_wall = -math.inf
+        self.own_stamp = 0.0
+        self.mount_known = False
+        self.seq = 0
+        self.last_merge: MergeResult | None = None
+        self.last_selection: Selection | None = None
+        self.last_motion: MotionCommand | None = None
+        self.frames_seen = 0
+
+    # --- inputs -------------------------------------------------------------
+
+    def on_proposal(self, proposal: RoiProposal, now_wall: float) -> None:
+        # An older proposal is the late-join answer racing the live stream: drop it. A wide
+        # view that restarted counts from 1 again: take it once the current one is stale.
+        current_fresh = self.proposal_wall is not None and (
+            now_wall - self.proposal_wall <= self.merge_params.proposal_timeout_s
+        )
+        if self.proposal is not None and proposal.roi_seq < self.proposal.roi_seq and current_fresh:
+            return
+        self.proposal = proposal
+        self.proposal_wall = now_wall
+
+    def on_wide_objects(self, objects: WideObjects, now_wall: float) -> None:
+        self.wide = objects
+        self.wide_wall = now_wall
+
+    def on_odometry(self, odom: LocalOdometry) -> None:
+        self.odom = odom
+
+    def on_override(self, msg: LocalOverride, now_wall: float) -> None:
+        self.lease.update(msg, now_wall)
+
+    def on_frame(self, frame: RgbdFrame, now_wall: float) -> None:
+        """Own perception and relations for one local frame (FrameRejected propagates)."""
+        self._refresh_camera(frame)
+        if self.perception is None:
+            return
+        tracks, robot, _ = self.perception.step(frame)
+        self.own_tracks = tracks
+        self.own_robot = robot
+        robot_xy, robot_v = self._robot_for_relations(now_wall)
+        self.own_objects = self.relations.evaluate(tracks, robot_xy, robot_v)
+        self.own_wall = now_wall
+        self.own_stamp = frame.stamp
+        self.frames_seen += 1
+
+    def _refresh_camera(self, frame: RgbdFrame) -> None:
+        """The camera model from the frame itself: FOV from K, the mount from the pose."""
+        hfov, vfov = CameraModel.fov_from_intrinsics(frame.K, frame.width, frame.height)
+        camera = dataclasses.replace(
+            self.selector.camera, hfov=hfov, vfov=vfov, depth_range=frame.depth_range
+        )
+        odom = self.odom
+        # The mount is fixed: measure it once while the base stands still (the frame and the
+        # odometry then agree whatever their small time offset).
+        if not self.mount_known and odom is not None and math.hypot(*odom.velocity[:2]) < 0.02:
+            height, pitch, forward = CameraModel.mount_from_pose(frame.world_T_camera, odom.pose)
+            camera = dataclasses.replace(camera, height=height, pitch=pitch, forward=forward)
+            self.mount_known = True
+        self.selector.camera = camera
+
+    # --- the tick -----------------------------------------------------------
+
+    def _wide_fresh(self, now_wall: float) -> WideObjects | None:
+        if self.wide is None or now_wall - self.wide_wall > self.config.wide_objects_timeout_s:
+            return None
+        return self.wide
+
+    def _robot_track(self, now_wall: float) -> RobotTrack | None:
+        """The working robot: the local camera's own detection first (it is closer), then
+        the wide view's latest track, then the proposal's."""
+        if self.own_robot is not None and now_wall - self.own_wall <= (
+            self.config.local_objects_timeout_s
+        ):
+            return self.own_robot
+        wide = self._wide_fresh(now_wall)
+        if wide is not None and wide.robot is not None:
+            return wide.robot
+        if (
+            self.proposal is not None
+            and self.proposal_wall is not None
+            and (now_wall - self.proposal_wall <= self.merge_params.proposal_timeout_s)
+        ):
+            return self.proposal.robot
+        return None
+
+    def _robot_for_relations(
+        self, now_wall: float
+    ) -> tuple[tuple[float, float] | None, tuple[float, float]]:
+        track = self._robot_track(now_wall)
+        if track is None:
+            return None, (0.0, 0.0)
+        return (track.position[0], track.position[1]), (track.velocity[0], track.velocity[1])
+
+    def _is_self(self, xy: tuple[float, float]) -> bool:
+        if self.odom is None:
+            return False
+        x, y, _ = self.odom.pose
+        return math.hypot(xy[0] - x, xy[1] - y) <= self.config.footprint_radius + SELF_MARGIN_M
+
+    def tick(self, now_wall: float) -> TickOutput:
+        c = self.config
+        lease = self.lease.active(now_wall)
+        wide = self._wide_fresh(now_wall)
+        robot = self._robot_track(now_wall)
+        own_fresh = now_wall - self.own_wall <= c.local_objects_timeout_s
+        local = self.own_objects if own_fresh else []
+
+        proposal = self.proposal
+        if proposal is not None:
+            kept = [m for m in proposal.members if not self._is_self(m.position[:2])]
+            if len(kept) != len(proposal.members):
+                proposal = dataclasses.replace(proposal, members=kept)
+        # The wide view reports our local-only members back as source "local" (DESIGN §7.3):
+        # they are not things the wide view sees.
+        wide_objects = [
+            o
+            for o in (wide.objects if wide is not None else [])
+            if o.source != "local" and not self._is_self(o.position[:2])
+        ]
+        robot_xy = (robot.position[0], robot.position[1]) if robot is not None else None
+        merge = merge_roi(
+            proposal,
+            self.proposal_wall,
+            local,
+            now_wall,
+            wide_positions={o.id: o.position for o in wide_objects},
+            robot_footprint=(robot_xy, c.robot_radius) if robot_xy is not None else None,
+            params=self.merge_params,
+        )
+        self.last_merge = merge
+        stamp = (
+            proposal.stamp if merge.mode == "merged" and proposal is not None else self.own_stamp
+        )
+        # Published every tick, empty or not: the mode itself is news (DESIGN §7.4).
+        roi_msg = merge.to_message(stamp, now_wall, override=lease is not None)
+
+        odom = self.odom
+        if odom is None:  # no odometry, no motion: the base's deadman holds it
+            return TickOutput(roi_msg, None, None)
+
+        # The scene: the merged members, every other object either view knows, the robot.
+        members = [SceneObject(m.id, m.position, m.size) for m in merge.members]
+        member_ids = {m.id for m in merge.members}
+        paired_local = set(merge.pairs.values())
+        others = [
+            SceneObject(o.id, o.position, o.size) for o in wide_objects if o.id not in member_ids
+        ]
+        others += [
+            SceneObject(local_member_id(o.id), o.position, o.size)
+            for o in local
+            if o.id not in paired_local and local_member_id(o.id) not in member_ids
+        ]
+        working = (
+            WorkingRobot(
+                (robot.position[0], robot.position[1]),
+                (robot.velocity[0], robot.velocity[1]),
+                radius=c.robot_radius,
+                height=c.robot_height,
+            )
+            if robot is not None
+            else None
+        )
+        scene = Scene(members=members, others=others, robot=working)
+        obstacles = [
+            Obstacle(o.position[0], o.position[1], o.footprint_radius) for o in [*members, *others]
+        ]
+        if working is not None:
+            obstacles.append(Obstacle(*working.position, working.radius, *working.velocity))
+
+        selection = None
+        if lease is None and members:
+            selection = self.selector.select(scene, odom.pose)
+        self.last_selection = selection
+
+        mode: ViewpointMode
+        if lease is not None:
+            mode = "override"
+        elif selection is None:
+            mode = "idle"
+        elif merge.mode == "own_roi":
+            mode = "own_roi"
+        else:
+            mode = "auto"
+        viewpoint = Viewpoint(
+            stamp=odom.stamp,
+            mode=mode,
+            target=selection.target if selection is not None else odom.pose,
+            score=selection.score if selection is not None else 0.0,
+            breakdown=selection.breakdown if selection is not None else {},
+            candidates=selection.candidates if selection is not None else [],
+        )
+
+        self.seq += 1
+        if lease is not None:
+            command = self._override_command(lease.twist, odom, obstacles, now_wall)
+            self.motion.reset()  # autonomy resumes from wherever the operator left it
+            self.last_motion = None
+            return TickOutput(roi_msg, viewpoint, command, selection, None)
+        aim = None
+        if members:
+            centroid = roi_centroid(members)
+            aim = (float(centroid[0]), float(centroid[1]))
+        motion = self.motion.step(
+            odom.pose,
+            odom.velocity,
+            selection.target if selection is not None else None,
+            aim,
+            obstacles,
+        )
+        self.last_motion = motion
+        command = LocalBaseCommand(
+            seq=self.seq,
+            sent_wall=now_wall,
+            mode=c.command_mode,
+            twist=motion.twist,
+            wheels=motion.wheels,
+            source="local_view",
+        )
+        return TickOutput(roi_msg, viewpoint, command, selection, motion)
+
+    def _override_command(
+        self,
+        twist: tuple[float, float, float],
+        odom: LocalOdometry,
+        obstacles: list[Obstacle],
+        now_wall: float,
+    ) -> LocalBaseCommand:
+        """The operator's twist, through the safety filter unless the config says not to."""
+        if self.config.override_keeps_safety:
+            yaw = odom.pose[2]
+            world = body_to_world(twist, yaw)
+            (vx, vy), _ = safety_filter(
+                (odom.pose[0], odom.pose[1]),
+                (world[0], world[1]),
+                None,
+                obstacles,
+                self.motion.params,
+            )
+            twist = world_to_body((vx, vy, world[2]), yaw)
+        return LocalBaseCommand(
+            seq=self.seq,
+            sent_wall=now_wall,
+            mode=self.config.command_mode,
+            twist=twist,
+            wheels=wheel_speeds(twist, self.geometry),
+            source="operator",
+        )

@@ -1,0 +1,202 @@
+"""The local view's loop without the bus: a proposal drives the base to a view that sees it."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from agents.local_view.config import LocalViewConfig
+from agents.local_view.core import LocalViewCore
+from agents.local_view.kinematics import body_to_world, body_twist, wrap_angle
+from agents.local_view.viewpoint import Scene, SceneObject, WorkingRobot, score_poses
+from team.messages import (
+    LocalOdometry,
+    LocalOverride,
+    NameProbability,
+    RelationEntry,
+    RobotTrack,
+    RoiMember,
+    RoiProposal,
+    TrackedObject,
+    WideObjects,
+)
+
+CONFIG = LocalViewConfig(own_perception=False)
+DT = 1.0 / CONFIG.rate_hz
+ROBOT = RobotTrack((0.0, 0.6, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0, 1.0), 0.9)
+VALVE = RoiMember(
+    4,
+    "valve",
+    (0.4, 0.0, 0.08),
+    (0.16, 0.16, 0.16),
+    RelationEntry(4, "valve", False, 0.1, 0.0, 0.9, 0.7, 0.85),
+)
+
+
+def proposal(seq: int) -> RoiProposal:
+    return RoiProposal(seq, 0.05 * seq, 0.5, [VALVE], [], robot=ROBOT)
+
+
+def tracked(id_: int, xy: tuple[float, float], source: str = "wide") -> TrackedObject:
+    return TrackedObject(
+        id_,
+        [NameProbability("debris", 1.0)],
+        (xy[0], xy[1], 0.05),
+        (0.0, 0.0, 0.0),
+        (0.1, 0.1, 0.1),
+        (0.0, 0.0, 1.0, 1.0),
+        source,  # type: ignore[arg-type]
+    )
+
+
+class KinematicBase:
+    """The local robot as an ideal omni base: wheels in, odometry out."""
+
+    def __init__(self, pose: tuple[float, float, float]) -> None:
+        self.pose = pose
+        self.velocity = (0.0, 0.0, 0.0)
+        self.stamp = 0.0
+
+    def odometry(self) -> LocalOdometry:
+        return LocalOdometry(self.stamp, self.pose, self.velocity)
+
+    def drive(self, wheels: tuple[float, float, float]) -> None:
+        twist = body_twist(wheels, CONFIG.geometry())
+        vx, vy, wz = body_to_world(twist, self.pose[2])
+        x, y, yaw = self.pose
+        self.pose = (x + vx * DT, y + vy * DT, wrap_angle(yaw + wz * DT))
+        self.velocity = (vx, vy, wz)
+        self.stamp += DT
+
+
+def run(
+    core: LocalViewCore,
+    base: KinematicBase,
+    seconds: float,
+    start: float = 1000.0,
+    fresh_proposals: bool = True,
+) -> float:
+    now = start
+    for i in range(int(seconds / DT)):
+        if fresh_proposals:
+            core.on_proposal(proposal(i + 1), now)
+            core.on_wide_objects(
+                WideObjects(base.stamp, i, [tracked(9, base.pose[:2])], ROBOT), now
+            )
+        core.on_odometry(base.odometry())
+        out = core.tick(now)
+        assert out.command is not None
+        base.drive(out.command.wheels)
+        now += DT
+    return now
+
+
+def test_a_proposal_drives_the_base_to_a_view_that_sees_it() -> None:
+    core = LocalViewCore(CONFIG, None)
+    base = KinematicBase((-1.0, -2.0, 0.0))
+    now = run(core, base, 15.0)
+    selection = core.last_selection
+    assert selection is not None and selection.breakdown["all_visible"] == 1.0
+    assert math.dist(base.pose[:2], selection.target[:2]) < 0.05
+    # From where the base stands now the valve is in view and unoccluded.
+    scene = Scene(
+        members=[SceneObject(4, VALVE.position, VALVE.size)],
+        robot=WorkingRobot(ROBOT.position[:2], radius=CONFIG.robot_radius),
+    )
+    scores = score_poses(
+        np.array([base.pose]),
+        scene,
+        base.pose[:2],
+        core.selector.camera,
+        CONFIG.viewpoint_params(),
+    )
+    assert scores.all_visible[0]
+    assert selection.switched is False and core.selector.switches <= 1
+    # Proposals stop: after the 1 s timeout the ROI is the local view's own.
+    assert core.tick(now + 1.5).roi.mode == "own_roi"
+
+
+def test_merged_roi_and_viewpoint_messages() -> None:
+    core = LocalViewCore(CONFIG, None)
+    base = KinematicBase((-1.0, -2.0, 0.0))
+    core.on_proposal(proposal(12), 10.0)
+    core.on_odometry(base.odometry())
+    out = core.tick(10.1)
+    assert out.roi.mode == "merged" and out.roi.based_on == 12
+    assert [(m.id, m.source) for m in out.roi.members] == [(4, "wide")]
+    assert out.viewpoint is not None and out.viewpoint.mode == "auto"
+    assert out.viewpoint.candidates and set(out.viewpoint.breakdown) >= {
+        "visibility",
+        "framing",
+        "centring",
+        "side",
+        "travel",
+    }
+    assert out.command is not None and out.command.mode == "wheels"
+    assert out.command.source == "local_view"
+    # 1.2 s later without a new proposal: own ROI (empty: no own perception), idle.
+    later = core.tick(11.3)
+    assert later.roi.mode == "own_roi" and later.roi.based_on == -1 and not later.roi.members
+    assert later.viewpoint is not None and later.viewpoint.mode == "idle"
+
+
+def test_no_odometry_no_command() -> None:
+    core = LocalViewCore(CONFIG, None)
+    core.on_proposal(proposal(1), 0.0)
+    out = core.tick(0.1)
+    assert out.command is None and out.viewpoint is None and out.roi.mode == "merged"
+
+
+def test_the_local_robot_seen_by_the_wide_view_is_not_an_obstacle() -> None:
+    # The wide view reports the local robot as object 9 at its own position; the local
+    # robot must not flee from itself. Object 100003, reported back by the wide view as
+    # "local", is our own member and must not count as the wide view's.
+    core = LocalViewCore(CONFIG, None)
+    base = KinematicBase((-1.0, -2.0, 0.0))
+    core.on_proposal(proposal(1), 0.0)
+    core.on_wide_objects(
+        WideObjects(
+            0.0, 1, [tracked(9, (-1.0, -2.0)), tracked(100003, (1.0, 1.0), "local")], ROBOT
+        ),
+        0.0,
+    )
+    core.on_odometry(base.odometry())
+    out = core.tick(0.05)
+    assert out.motion is not None and out.motion.clearance_m > 1.0
+    assert core.last_merge is not None and 100003 not in core.last_merge.pairs
+
+
+def test_override_holds_the_base_and_autonomy_resumes() -> None:
+    core = LocalViewCore(CONFIG, None)
+    base = KinematicBase((-1.0, -2.0, 0.0))
+    core.on_proposal(proposal(1), 0.0)
+    core.on_odometry(base.odometry())
+    core.on_override(LocalOverride(1, 0.0, 0.5, (0.2, 0.0, 0.0)), 0.0)
+    held = core.tick(0.1)
+    assert held.command is not None and held.command.source == "operator"
+    assert held.command.twist == (0.2, 0.0, 0.0)
+    assert held.viewpoint is not None and held.viewpoint.mode == "override"
+    assert held.roi.mode == "override"
+    core.on_proposal(proposal(2), 0.5)
+    resumed = core.tick(0.6)
+    assert resumed.command is not None and resumed.command.source == "local_view"
+    assert resumed.viewpoint is not None and resumed.viewpoint.mode == "auto"
+
+
+def test_override_keeps_the_safety_distance() -> None:
+    # The operator drives straight at the working robot 0.6 m ahead: the filter stops the
+    # approach at the safety distance (footprints 0.18 + 0.36, gap 0.3 → centres 0.84 m).
+    core = LocalViewCore(CONFIG, None)
+    base = KinematicBase((0.0, -0.3, math.pi / 2))
+    core.on_proposal(proposal(1), 0.0)
+    now = 0.0
+    for i in range(60):
+        core.on_override(LocalOverride(i, now, 0.5, (0.4, 0.0, 0.0)), now)
+        core.on_wide_objects(WideObjects(0.0, i, [], ROBOT), now)
+        core.on_odometry(base.odometry())
+        out = core.tick(now)
+        assert out.command is not None
+        base.drive(out.command.wheels)
+        now += DT
+    assert math.dist(base.pose[:2], ROBOT.position[:2]) >= 0.18 + 0.36 + 0.3 - 0.01
