@@ -18,7 +18,7 @@ from agents.local_view.own_view import PerceptionStep, local_perception
 from team import codec, keys
 from team.agent import Agent
 from team.config import REPO_ROOT
-from team.messages import RoiProposal
+from team.messages import RgbdFrame, RoiProposal
 
 
 class LocalView(Agent[LocalViewConfig]):
@@ -68,8 +68,6 @@ class LocalView(Agent[LocalViewConfig]):
         return False
 
     def step(self) -> None:
-        from agents.perception.pipeline import FrameRejected
-
         now = time.time()
         with self.sections.section("observe"):
             odom = self.odom.take()
@@ -86,11 +84,7 @@ class LocalView(Agent[LocalViewConfig]):
                 self.core.on_override(override, now)
             frame = self.frames.take()
             if frame is not None:
-                try:
-                    self.core.on_frame(frame, now)
-                except FrameRejected as exc:
-                    self.frames_rejected += 1
-                    self.bus.stats.dropped("cam/local/rgbd", "frame_rejected", str(exc))
+                self._on_frame(frame, now)
         with self.sections.section("think"):
             out = self.core.tick(time.time())
         with self.sections.section("act"):
@@ -99,6 +93,18 @@ class LocalView(Agent[LocalViewConfig]):
             self.pub_roi.put(out.roi)
             if out.viewpoint is not None:
                 self.pub_viewpoint.put(out.viewpoint)
+
+    def _on_frame(self, frame: RgbdFrame, now: float) -> None:
+        if self.core.perception is None:
+            self.core.on_frame(frame, now)  # the camera model only
+            return
+        from agents.perception.pipeline import FrameRejected
+
+        try:
+            self.core.on_frame(frame, now)
+        except FrameRejected as exc:
+            self.frames_rejected += 1
+            self.bus.stats.dropped("cam/local/rgbd", "frame_rejected", str(exc))
 
     def info(self) -> dict[str, str]:
         core = self.core

@@ -1,0 +1,174 @@
+"""The local view as a process among others, over real Zenoh on loopback (`team up`).
+
+The simulator's base and the wide view are stand-ins here (tests/local_view/fakes.py): the
+point is the local view's side of DESIGN §7 — a proposal on P/wide/roi moves the robot to a
+viewpoint that sees the ROI, and a late joiner fetches the latest proposal by query.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents.local_view.config import LocalViewConfig
+from agents.local_view.viewpoint import Scene, SceneObject, WorkingRobot, score_poses
+from team import codec, keys
+from team.messages import LocalOdometry, MergedRoi, Viewpoint
+from tests.local_view.fakes import FakeWideConfig
+from tests.team.harness import TeamProcess, plain_session
+
+CONFIG = Path(__file__).with_name("local_team.toml")
+TEAM = "lvtest"
+
+
+class Listener:
+    """A plain session keeping the latest odometry, viewpoint and merged ROIs."""
+
+    def __init__(self, endpoint: str) -> None:
+        self.session = plain_session(endpoint)
+        self.lock = threading.Lock()
+        self.odom: LocalOdometry | None = None
+        self.viewpoint: Viewpoint | None = None
+        self.rois: list[MergedRoi] = []
+        self.subs = [
+            self.session.declare_subscriber(keys.key(TEAM, keys.LOCAL_ODOM), self._odom),
+            self.session.declare_subscriber(keys.key(TEAM, keys.LOCAL_VIEWPOINT), self._vp),
+            self.session.declare_subscriber(keys.key(TEAM, keys.LOCAL_ROI), self._roi),
+        ]
+
+    def _odom(self, sample: object) -> None:
+        msg = codec.decode_as(LocalOdometry, sample.payload.to_bytes())  # type: ignore[attr-defined]
+        with self.lock:
+            self.odom = msg
+
+    def _vp(self, sample: object) -> None:
+        msg = codec.decode_as(Viewpoint, sample.payload.to_bytes())  # type: ignore[attr-defined]
+        with self.lock:
+            self.viewpoint = msg
+
+    def _roi(self, sample: object) -> None:
+        msg = codec.decode_as(MergedRoi, sample.payload.to_bytes())  # type: ignore[attr-defined]
+        with self.lock:
+            self.rois.append(msg)
+
+    def close(self) -> None:
+        for sub in self.subs:
+            sub.undeclare()
+        self.session.close()
+
+
+def start(tmp_path: Path, port: int, env: dict[str, str], *extra: str) -> TeamProcess:
+    endpoint = f"tcp/127.0.0.1:{port}"
+    proc = TeamProcess(
+        [
+            "--config",
+            str(CONFIG),
+            "--set",
+            f'zenoh.listen=["{endpoint}"]',
+            "--set",
+            f'launcher.runs_dir="{tmp_path / "runs"}"',
+            *extra,
+        ],
+        env,
+        cwd=tmp_path,
+    )
+    proc.endpoint = endpoint  # type: ignore[attr-defined]
+    return proc
+
+
+def test_the_wide_views_roi_moves_the_local_robot_to_a_view_that_sees_it(
+    tmp_path: Path, port: int, child_env: dict[str, str]
+) -> None:
+    team = start(tmp_path, port, child_env)
+    listener: Listener | None = None
+    try:
+        team.wait_for("all 3 agents announced themselves", timeout=60)
+        listener = Listener(team.endpoint)  # type: ignore[attr-defined]
+        wide = FakeWideConfig()
+        # Arrived: the base stands (within 5 cm) on the viewpoint the local view chose.
+        deadline = time.monotonic() + 40.0
+        arrived = False
+        while time.monotonic() < deadline and not arrived:
+            time.sleep(0.2)
+            with listener.lock:
+                odom, vp = listener.odom, listener.viewpoint
+            arrived = (
+                odom is not None
+                and vp is not None
+                and vp.mode == "auto"
+                and math.dist(odom.pose[:2], vp.target[:2]) < 0.05
+                and math.hypot(*odom.velocity[:2]) < 0.02
+            )
+        assert arrived, f"never arrived: odom {odom}, viewpoint {vp}\n{team.output()[-3000:]}"
+        assert odom is not None and vp is not None
+        assert vp.breakdown["all_visible"] == 1.0
+        # Judged independently from where the base really stands: the valve is in the
+        # camera's view, in range and unoccluded (the robot is the only other thing there).
+        config = LocalViewConfig()
+        scene = Scene(
+            members=[SceneObject(wide.member_id, wide.member_position, wide.member_size)],
+            robot=WorkingRobot(wide.robot_position[:2], radius=config.robot_radius),
+        )
+        scores = score_poses(
+            np.array([odom.pose]),
+            scene,
+            odom.pose[:2],
+            config.camera(),
+            config.viewpoint_params(),
+        )
+        assert scores.all_visible[0]
+        with listener.lock:
+            rois = list(listener.rois)
+        merged = [r for r in rois if r.mode == "merged"]
+        assert merged and merged[-1].based_on > wide.first_seq
+        assert [(m.id, m.source) for m in merged[-1].members] == [(wide.member_id, "wide")]
+    finally:
+        if listener is not None:
+            listener.close()
+        code = team.stop()
+    assert code == 0, team.output()[-3000:]
+
+
+@pytest.mark.parametrize("first_seq", [41])
+def test_a_late_joiner_fetches_the_latest_proposal(
+    tmp_path: Path, port: int, child_env: dict[str, str], first_seq: int
+) -> None:
+    # The wide view answers queries but publishes nothing: the only way the local view can
+    # know proposal 41 is to ask for it when it starts. Then, 1 s on, it is stale: own ROI.
+    team = start(
+        tmp_path,
+        port,
+        child_env,
+        "--set",
+        "agents.wide.settings.publish=false",
+        "--set",
+        f"agents.wide.settings.first_seq={first_seq}",
+    )
+    listener: Listener | None = None
+    try:
+        listener = Listener(team.endpoint)  # type: ignore[attr-defined]
+        team.wait_for("all 3 agents announced themselves", timeout=60)
+        deadline = time.monotonic() + 20.0
+        modes: set[str] = set()
+        while time.monotonic() < deadline and modes != {"merged", "own_roi"}:
+            time.sleep(0.2)
+            with listener.lock:
+                modes = {r.mode for r in listener.rois}
+        with listener.lock:
+            rois = list(listener.rois)
+    finally:
+        if listener is not None:
+            listener.close()
+        code = team.stop()
+    assert code == 0, team.output()[-3000:]
+    merged = [r for r in rois if r.mode == "merged"]
+    assert merged, f"the fetched proposal was never merged: {[r.mode for r in rois][:20]}"
+    assert {r.based_on for r in merged} == {first_seq}
+    own = [r for r in rois if r.mode == "own_roi"]
+    assert own and rois.index(own[0]) > rois.index(merged[0])
+    assert all(r.based_on == -1 for r in own)
