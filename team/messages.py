@@ -128,6 +128,9 @@ class SimTruth:
     target_ids: list[int] = field(default_factory=list)
     local_pose: Pose2 = (0.0, 0.0, 0.0)
     episode_done: bool = False
+    episode_success: bool = False  # the scenario's end condition was met (not a time-out)
+    local_boxes: dict[str, Box2] = field(default_factory=dict)  # camera -> the local robot's box
+    local_mask_ids: dict[str, int] = field(default_factory=dict)  # camera -> its segmentation value
 
 
 # --- working robot -----------------------------------------------------------

@@ -1,0 +1,261 @@
+"""RGB-D camera models and the CPU renderer (DESIGN §8).
+
+A camera gives what a real Xtion-like sensor gives: colour, depth in metres
+along the optical axis (0 where the sensor has no return: beyond range, too
+close), intrinsics K and its pose world_T_camera (OpenCV optical frame). The
+segmentation image is rendered alongside for ground truth only; it must never
+travel to a monitor.
+
+The floor is not rasterised: pybullet's tiny renderer spends most of its time
+on pixels that are filled, and the floor fills nearly all of them. The floor
+plane z = 0 is ray-cast instead (exact depth, a seeded concrete texture), which
+makes a 320x240 frame about six times cheaper.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as p
+
+# The renderer's own clip planes: wider than the sensor's range so that colour
+# still shows what is too close or too far for depth, as a real camera's does.
+RENDER_NEAR = 0.02
+RENDER_FAR = 12.0
+
+# Wide-view mount (DESIGN §3): straight above the world origin, looking down,
+# image "up" along +x. A 3.0 m (y) x 2.6 m (x) floor area centred on the origin
+# is in view at depth 3.3 m; tilting the camera only pushes the far edge beyond
+# the 3.5 m range (see test_camera_geometry).
+WIDE_HEIGHT = 3.3
+SITE_HALF_X = 1.3
+SITE_HALF_Y = 1.5
+
+
+@dataclass(frozen=True, slots=True)
+class CameraModel:
+    """Pinhole RGB-D sensor: image size, horizontal field of view, depth range."""
+
+    width: int = 320
+    height: int = 240
+    hfov_deg: float = 58.0  # Xtion PRO LIVE
+    min_range: float = 0.5
+    max_range: float = 3.5
+    # Scale of the Kinect/Xtion axial noise model sigma(z) = 1.2 mm + 1.9 mm (z - 0.4)^2
+    # (Nguyen et al., 2012); 0 gives exact depth.
+    depth_noise: float = 0.0
+
+    def intrinsics(self) -> np.ndarray:
+        # Square pixels; pixel centres at integer coordinates (OpenCV), which is
+        # what a symmetric OpenGL frustum gives with cx = (W - 1) / 2.
+        fx = (self.width / 2.0) / math.tan(math.radians(self.hfov_deg) / 2.0)
+        return np.array(
+            [[fx, 0.0, (self.width - 1) / 2.0], [0.0, fx, (self.height - 1) / 2.0], [0, 0, 1.0]]
+        )
+
+    def gl_projection(self) -> list[float]:
+        K = self.intrinsics()
+        n, f = RENDER_NEAR, RENDER_FAR
+        P = np.array(
+            [
+                [2 * K[0, 0] / self.width, 0, 0, 0],
+                [0, 2 * K[1, 1] / self.height, 0, 0],
+                [0, 0, -(f + n) / (f - n), -2 * f * n / (f - n)],
+                [0, 0, -1, 0],
+            ]
+        )
+        return [float(v) for v in P.T.reshape(-1)]  # column-major for pybullet
+
+
+@dataclass(frozen=True, slots=True)
+class CameraImage:
+    """One rendered frame. `seg` (pybullet body uid per pixel, -1 floor) is ground truth only."""
+
+    camera: str
+    stamp: float
+    rgb: np.ndarray  # (H, W, 3) uint8
+    depth: np.ndarray  # (H, W) float32 metres along the optical axis, 0 = no return
+    seg: np.ndarray  # (H, W) int32
+    K: np.ndarray  # (3, 3)
+    world_T_camera: np.ndarray  # (4, 4), OpenCV optical frame
+
+
+@dataclass(frozen=True, slots=True)
+class Lighting:
+    """Tiny-renderer light; varied by the dataset so classifiers do not learn one light."""
+
+    direction: tuple[float, float, float] = (0.4, 0.3, 1.0)
+    ambient: float = 0.6
+    diffuse: float = 0.45
+    specular: float = 0.05
+
+
+def wide_camera_pose(height: float = WIDE_HEIGHT) -> np.ndarray:
+    """world_T_camera of the fixed wide-view camera: above the origin, optical axis down."""
+    T = np.eye(4)
+    # columns: optical x (image right) = world -y, optical y (image down) = world -x,
+    # optical z (forward) = world -z
+    T[:3, :3] = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+    T[:3, 3] = (0.0, 0.0, height)
+    return T
+
+
+def gl_view(world_T_camera: np.ndarray) -> list[float]:
+    """pybullet view matrix (column-major) of an OpenCV-optical camera pose."""
+    R = world_T_camera[:3, :3]
+    t = world_T_camera[:3, 3]
+    camera_T_world = np.eye(4)
+    camera_T_world[:3, :3] = R.T
+    camera_T_world[:3, 3] = -R.T @ t
+    gl_T_optical = np.diag([1.0, -1.0, -1.0, 1.0])  # OpenGL looks along -z with y up
+    V = gl_T_optical @ camera_T_world
+    return [float(v) for v in V.T.reshape(-1)]
+
+
+def project(
+    K: np.ndarray, world_T_camera: np.ndarray, point: np.ndarray
+) -> tuple[float, float, float]:
+    """Pixel (u, v) and depth of a world point."""
+    R = world_T_camera[:3, :3]
+    pc = R.T @ (np.asarray(point, dtype=float) - world_T_camera[:3, 3])
+    u = K[0, 0] * pc[0] / pc[2] + K[0, 2]
+    v = K[1, 1] * pc[1] / pc[2] + K[1, 2]
+    return float(u), float(v), float(pc[2])
+
+
+class FloorTexture:
+    """Seeded concrete-like floor colour over a square of the floor plane."""
+
+    def __init__(self, seed: int, base_rgb: tuple[int, int, int], half_extent: float = 5.0) -> None:
+        rng = np.random.default_rng(seed)
+        self.resolution = 0.01  # metres per texel
+        n = int(round(2 * half_extent / self.resolution))
+        self.half_extent = half_extent
+        import cv2
+
+        coarse = rng.normal(0.0, 1.0, (n // 40, n // 40)).astype(np.float32)
+        mid = rng.normal(0.0, 1.0, (n // 8, n // 8)).astype(np.float32)
+        fine = rng.normal(0.0, 1.0, (n, n)).astype(np.float32)
+        shade = (
+            6.0 * cv2.resize(coarse, (n, n), interpolation=cv2.INTER_CUBIC)
+            + 4.0 * cv2.resize(mid, (n, n), interpolation=cv2.INTER_LINEAR)
+            + 3.0 * fine
+        )
+        base = np.asarray(base_rgb, dtype=np.float32)
+        self.texels = np.clip(base[None, None, :] + shade[:, :, None], 0, 255).astype(np.uint8)
+        self.outside = np.asarray(base_rgb, dtype=np.uint8)
+
+    def sample(self, xy: np.ndarray) -> np.ndarray:
+        """Colours (N, 3) at floor points (N, 2)."""
+        n = self.texels.shape[0]
+        idx = np.floor((xy + self.half_extent) / self.resolution).astype(np.int64)
+        inside = (idx >= 0).all(axis=1) & (idx < n).all(axis=1)
+        out = np.empty((len(xy), 3), dtype=np.uint8)
+        out[:] = self.outside
+        ii = idx[inside]
+        # texel rows run along world x, columns along world y
+        out[inside] = self.texels[ii[:, 0], ii[:, 1]]
+        return out
+
+
+# Colour where a ray meets nothing (above the horizon): a dim far wall.
+_BACKGROUND_RGB = np.array([58, 60, 66], dtype=np.uint8)
+
+
+@dataclass(slots=True)
+class _FloorCache:
+    key: bytes
+    hit: np.ndarray  # (H, W) bool, the ray meets the floor in front of the camera
+    depth: np.ndarray  # (H, W) float32
+    rgb: np.ndarray  # (H, W, 3) uint8
+
+
+class Renderer:
+    """Renders one camera of one pybullet client; caches the floor for a fixed pose."""
+
+    def __init__(self, client: int, model: CameraModel, floor: FloorTexture) -> None:
+        self.client = client
+        self.model = model
+        self.floor = floor
+        self._K = model.intrinsics()
+        self._projection = model.gl_projection()
+        self._floor_cache: _FloorCache | None = None
+        h, w = model.height, model.width
+        u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+        K = self._K
+        self._rays = np.stack(
+            [(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], axis=-1
+        )  # (H, W, 3), z = 1 so the ray parameter is the optical depth
+
+    @property
+    def K(self) -> np.ndarray:  # noqa: N802 (the camera matrix's own symbol)
+        return self._K.copy()
+
+    def _floor(self, world_T_camera: np.ndarray) -> _FloorCache:
+        key = np.round(world_T_camera, 9).tobytes()
+        if self._floor_cache is not None and self._floor_cache.key == key:
+            return self._floor_cache
+        R = world_T_camera[:3, :3]
+        c = world_T_camera[:3, 3]
+        dirs = self._rays @ R.T  # world directions, (H, W, 3)
+        dz = dirs[..., 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(dz < -1e-9, -c[2] / dz, np.inf)
+        hit = np.isfinite(t) & (t > 0)
+        depth = np.where(hit, t, 0.0).astype(np.float32)
+        rgb = np.empty(dirs.shape, dtype=np.uint8)
+        rgb[:] = _BACKGROUND_RGB
+        pts = c[:2] + dirs[..., :2][hit] * t[hit][:, None]
+        rgb[hit] = self.floor.sample(pts)
+        self._floor_cache = _FloorCache(key, hit, depth, rgb)
+        return self._floor_cache
+
+    def render(
+        self,
+        name: str,
+        stamp: float,
+        world_T_camera: np.ndarray,
+        lighting: Lighting,
+        rng: np.random.Generator | None,
+    ) -> CameraImage:
+        model = self.model
+        _, _, rgba, zbuf, seg = p.getCameraImage(
+            model.width,
+            model.height,
+            viewMatrix=gl_view(world_T_camera),
+            projectionMatrix=self._projection,
+            renderer=p.ER_TINY_RENDERER,
+            shadow=0,
+            lightDirection=list(lighting.direction),
+            lightAmbientCoeff=lighting.ambient,
+            lightDiffuseCoeff=lighting.diffuse,
+            lightSpecularCoeff=lighting.specular,
+            physicsClientId=self.client,
+        )
+        shape = (model.height, model.width)
+        seg = np.asarray(seg, dtype=np.int32).reshape(shape)
+        zbuf = np.asarray(zbuf, dtype=np.float64).reshape(shape)
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape((*shape, 4))[:, :, :3].copy()
+        n, f = RENDER_NEAR, RENDER_FAR
+        depth = (f * n / (f - (f - n) * zbuf)).astype(np.float32)
+        floor = self._floor(world_T_camera)
+        background = seg < 0
+        rgb[background] = floor.rgb[background]
+        depth[background] = floor.depth[background]
+        if rng is not None and model.depth_noise > 0:
+            sigma = model.depth_noise * (0.0012 + 0.0019 * np.square(depth - 0.4))
+            depth = depth + (rng.standard_normal(shape).astype(np.float32) * sigma)
+        no_return = ~((depth >= model.min_range) & (depth <= model.max_range))
+        no_return |= background & ~floor.hit
+        depth[no_return] = 0.0
+        return CameraImage(
+            camera=name,
+            stamp=stamp,
+            rgb=rgb,
+            depth=depth.astype(np.float32),
+            seg=seg,
+            K=self._K.copy(),
+            world_T_camera=world_T_camera.copy(),
+        )
