@@ -8,9 +8,10 @@ multi-coloured objects into pieces (a valve's wheel and body); the unmasked
 context lets the network name a piece by the object it belongs to, and the
 pipeline groups touching pieces of one name into one object.
 
-Output: the learned classes plus one internal class, `robot_part`, for the
-pieces of the working robot; they are handed to the robot, never reported as
-objects. A piece whose best learned-class softmax falls below the calibrated
+Output: the learned classes plus internal ones: `robot_part` (pieces of the
+working robot, handed to the robot), `monitor_robot` (the local monitoring
+robot) and `background` (floor lifted by depth noise); none is ever reported as
+an object. A piece whose best learned-class softmax falls below the calibrated
 threshold is `unknown`.
 """
 
@@ -39,7 +40,10 @@ from agents.perception.weights import (
 CROP = 32
 CHANNELS = 8
 SIZE_FEATURES = 3
-ROBOT_PART = "robot_part"
+ROBOT_PART = "robot_part"  # a piece of the working robot: goes to the robot
+MONITOR_ROBOT = "monitor_robot"  # the local monitoring robot: not an object of the site
+BACKGROUND = "background"  # a piece of floor lifted by depth noise: nothing
+INTERNAL_CLASSES = (ROBOT_PART, MONITOR_ROBOT, BACKGROUND)
 UNKNOWN = "unknown"
 TOP_K = 3
 HEIGHT_SCALE = 0.25  # m per unit of the height channel
@@ -143,9 +147,17 @@ def make_crops(
 @dataclass(frozen=True, slots=True)
 class Classification:
     names: list[tuple[str, float]]  # top-3 learned names, or [("unknown", 1.0)]
-    is_robot: bool  # the piece is part of the working robot
+    internal: str | None  # an internal class (robot part, monitor robot, background) or None
     known_score: float  # best learned-class softmax (the open-set score)
     probabilities: NDArray[np.float32]  # over the learned classes, sums to 1
+
+    @property
+    def is_robot(self) -> bool:
+        return self.internal == ROBOT_PART
+
+    @property
+    def is_object(self) -> bool:
+        return self.internal is None
 
 
 class ObjectClassifier:
@@ -157,7 +169,8 @@ class ObjectClassifier:
         self.net = net.eval()
         self.card = card
         self.classes: list[str] = list(card["classes"])
-        self.outputs: list[str] = [*self.classes, ROBOT_PART]
+        self.internal: list[str] = list(card.get("internal_classes", [ROBOT_PART]))
+        self.outputs: list[str] = [*self.classes, *self.internal]
         self.threshold = float(card.get("reject_threshold", 0.0))
         self.temperature = float(card.get("temperature", 1.0))
 
@@ -175,7 +188,8 @@ class ObjectClassifier:
                 f"{Path(model_dir) / 'classifier.json'}: card lacks classes or architecture "
                 f"({exc!r}); {remedy(cls.NAME)}"
             ) from exc
-        net = ObjectClassifierNet(len(classes) + 1, width=width)
+        internal = list(card.get("internal_classes", [ROBOT_PART]))
+        net = ObjectClassifierNet(len(classes) + len(internal), width=width)
         load_into(net, load_state(model_dir, cls.NAME), path, cls.NAME)
         return cls(net, card)
 
@@ -198,14 +212,15 @@ class ObjectClassifier:
         known = _softmax(logits[:, :n_cls] / self.temperature)
         out = []
         for i in range(len(logits)):
-            is_robot = int(np.argmax(full[i])) == n_cls
+            best = int(np.argmax(full[i]))
+            internal = self.outputs[best] if best >= n_cls else None
             score = float(known[i].max())
             if score < self.threshold:
                 names = [(UNKNOWN, 1.0)]
             else:
                 order = np.argsort(-known[i])[:TOP_K]
                 names = [(self.classes[j], float(known[i, j])) for j in order]
-            out.append(Classification(names, is_robot, score, known[i].astype(np.float32)))
+            out.append(Classification(names, internal, score, known[i].astype(np.float32)))
         return out
 
 

@@ -15,10 +15,11 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Protocol
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -72,6 +73,8 @@ class PerceptionParams:
     depth_range: tuple[float, float] = (0.2, 8.0)  # m; outside is no return
     min_valid_fraction: float = 0.05  # of pixels with depth; fewer and the frame is dropped
     min_object_pixels: int = 8  # at work resolution; fewer is noise
+    depth_median: int = 5  # px median on depth against sensor noise (3 or 5; 0 = off)
+    noise_sigmas: float = 3.5  # thresholds stay this many floor-noise std above the noise
     robot_box_margin: float = 0.1  # of the box size: robot parts just outside still count
     robot_max_height: float = 0.35  # m: points below this give the robot's floor centre
     name_smoothing: float = 0.35  # weight of the newest classification in a track's names
@@ -175,6 +178,16 @@ class Pieces:
     sizes: NDArray[np.float32]  # classifier size features per piece
 
 
+def floor_noise(heights: FloatArray, band: float = 0.06) -> float:
+    """Robust std (MAD) of the heights of floor pixels, from a subsample of the image."""
+    sample = heights[::4, ::4].ravel()
+    with np.errstate(invalid="ignore"):
+        near = sample[np.abs(sample) < band]
+    if len(near) < 50:
+        return 0.0
+    return float(1.4826 * np.median(np.abs(near - np.median(near))))
+
+
 def cut_pieces(
     f: ValidFrame, floor: FloorModel, params: PerceptionParams | None = None
 ) -> tuple[Pieces, dict[str, float]]:
@@ -195,6 +208,13 @@ def cut_pieces(
         K[:2] /= stride
     else:
         rgb, depth, valid, K = f.rgb, f.depth, f.valid, f.K
+    if p.depth_median:
+        # sensor noise (an Xtion's grows with z^2; 1.7 cm at 3.3 m) would lift floor
+        # pixels and cut surfaces apart; a median keeps the edges that matter
+        raw = np.where(valid, depth, 0.0).astype(np.float32)
+        depth = np.asarray(cv2.medianBlur(raw, p.depth_median), dtype=np.float32)
+        lo, hi = p.depth_range
+        valid = valid & (depth > lo) & (depth < hi)
     points = backproject(np.where(valid, depth, 0.0), K)
     try:
         plane = floor.update(points, valid, f.world_T_camera)
@@ -202,8 +222,15 @@ def cut_pieces(
         raise FrameRejected(f"no floor in view: {exc}") from exc
     heights = plane.height(points)
     heights[~valid] = np.nan
+    noise = floor_noise(heights)
+    sp = p.segmentation
+    sp = replace(
+        sp,
+        min_height=max(sp.min_height, p.noise_sigmas * noise),
+        depth_jump_abs=max(sp.depth_jump_abs, p.noise_sigmas * 1.5 * noise),
+    )
     t1 = time.perf_counter()
-    seg = segment_objects(rgb, depth, heights, valid, K, p.segmentation)
+    seg = segment_objects(rgb, depth, heights, valid, K, sp)
     segments = [s for s in seg.segments if len(s.pixels) >= p.min_object_pixels]
     t2 = time.perf_counter()
     flat = points.reshape(-1, 3)
@@ -259,20 +286,32 @@ def group_pieces(
 
     index = {s.label: i for i, s in enumerate(pieces.segments)}
     robot = {i for i, c in enumerate(classes) if c.is_robot}
+    dropped = {i for i, c in enumerate(classes) if not c.is_object and not c.is_robot}
     neighbours = pieces.segmentation.neighbours
     touches_robot = [False] * n
+    held_by: dict[int, list[int]] = {}  # robot piece -> object pieces touching it
     for i, s in enumerate(pieces.segments):
+        if i in robot or i in dropped:
+            continue
         for lab in neighbours.get(s.label, ()):
             j = index.get(lab)
-            if j is None:
+            if j is None or j in dropped:
                 continue
             if j in robot:
                 touches_robot[i] = True
-            elif i not in robot and j > i and classes[i].names[0][0] == classes[j].names[0][0]:
+                held_by.setdefault(j, []).append(i)
+            elif j > i and classes[i].names[0][0] == classes[j].names[0][0]:
                 parent[find(i)] = find(j)
+    # a finger or the forearm across a held object cuts it in two: pieces of one name
+    # that touch the same robot piece are one object
+    for held in held_by.values():
+        for a in held:
+            for b in held:
+                if a < b and classes[a].names[0][0] == classes[b].names[0][0]:
+                    parent[find(a)] = find(b)
     members: dict[int, list[int]] = {}
     for i in range(n):
-        if i not in robot:
+        if classes[i].is_object:
             members.setdefault(find(i), []).append(i)
     groups = []
     for idx in members.values():
@@ -289,7 +328,7 @@ def group_pieces(
             else:
                 order = np.argsort(-probs)[: len(first.names)]
                 names = [(class_names[int(k)], float(probs[k])) for k in order]
-            cls = Classification(names, False, score, probs.astype(np.float32))
+            cls = Classification(names, None, score, probs.astype(np.float32))
         groups.append(
             PieceGroup(
                 members=idx,

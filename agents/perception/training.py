@@ -33,8 +33,11 @@ from torch.nn import functional as nnf
 from tqdm import tqdm
 
 from agents.perception.classifier import (
+    BACKGROUND,
     CHANNELS,
     CROP,
+    INTERNAL_CLASSES,
+    MONITOR_ROBOT,
     ROBOT_PART,
     UNKNOWN,
     ObjectClassifier,
@@ -186,9 +189,10 @@ def scene_pieces(sc: LabelledScene, p: PerceptionParams) -> tuple[Pieces, NDArra
 
 
 def piece_labels(sc: LabelledScene, pieces: Pieces, truth: NDArray[np.int32]) -> list[str | None]:
-    """Per piece: a learned class, ROBOT_PART, "unlearned:<cls>", or None (mixed / scenery)."""
+    """Per piece: a learned class, an internal class, "unlearned:<cls>", or None (mixed)."""
     flat = truth.ravel()
     robot_ids = {int(i) for i in sc.robot_instance_ids}
+    monitor_ids = {int(i) for i in getattr(sc, "local_robot_instance_ids", ())}
     by_id = {int(inst.instance_id): inst for inst in sc.instances}
     out: list[str | None] = []
     for s in pieces.segments:
@@ -199,11 +203,15 @@ def piece_labels(sc: LabelledScene, pieces: Pieces, truth: NDArray[np.int32]) ->
             out.append(None)
         elif tid in robot_ids:
             out.append(ROBOT_PART)
+        elif tid in monitor_ids:
+            out.append(MONITOR_ROBOT)
+        elif tid < 0:
+            out.append(BACKGROUND)
         elif tid in by_id:
             inst = by_id[tid]
             out.append(inst.cls if inst.learned else UNLEARNED + inst.cls)
         else:
-            out.append(None)  # floor or scenery under the piece: not an object
+            out.append(None)  # something unlabelled
     return out
 
 
@@ -276,10 +284,13 @@ def train_classifier(
         source, jitter=jitter, rng=np.random.default_rng(seed), progress=progress, total=n_scenes
     )
     t_data = time.time() - t_start
-    classes = sorted({n for n in data.names if n != ROBOT_PART and not n.startswith(UNLEARNED)})
+    classes = sorted(
+        {n for n in data.names if n not in INTERNAL_CLASSES and not n.startswith(UNLEARNED)}
+    )
     if not classes:
         raise RuntimeError("no learned objects in the rendered data")
-    outputs = [*classes, ROBOT_PART]
+    internal = list(INTERNAL_CLASSES)
+    outputs = [*classes, *internal]
     y_all = _class_index(data.names, outputs)
     n_scenes_seen = int(data.scene.max()) + 1 if len(data) else 0
     # split by scene: crops of one scene never sit on both sides
@@ -323,7 +334,7 @@ def train_classifier(
     net.eval()
     card: dict[str, Any] = {
         "classes": classes,
-        "internal_classes": [ROBOT_PART],
+        "internal_classes": internal,
         "architecture": {
             "kind": "cnn",
             "crop": CROP,
@@ -402,31 +413,29 @@ def _classifier_scores(
     """DESIGN §9 classifier scores over labelled pieces.
 
     top-k over learned-object pieces: the true class among the k best names
-    (an object taken for a robot part or rejected as unknown counts as a miss).
-    unknown_rejected: unlearned pieces named `unknown`; learned_rejected: learned
-    pieces named `unknown`. robot_part_accuracy: robot pieces handed to the robot.
+    (an object taken for an internal class or rejected as unknown is a miss).
+    unknown_rejected: unlearned pieces named `unknown` (taking one for the robot,
+    the monitor robot or background is not a rejection); learned_rejected:
+    learned pieces named `unknown`. internal_accuracy: robot parts handed to the
+    robot, monitor-robot and background pieces recognised as such.
     """
     results = _classify_batched(clf, crops.astype(np.float32), sizes.astype(np.float32))
     hits = np.zeros(3)
-    n_learned = 0
-    learned_rej = 0
-    unk_rej = 0
-    n_unk = 0
-    robot_ok = 0
-    n_robot = 0
+    n_learned = learned_rej = unk_rej = n_unk = 0
+    internal_ok: dict[str, list[int]] = {c: [0, 0] for c in INTERNAL_CLASSES}
     per_class: dict[str, list[int]] = {c: [0, 0] for c in clf.classes}
     for r, name in zip(results, names, strict=True):
-        if name == ROBOT_PART:
-            n_robot += 1
-            robot_ok += int(r.is_robot)
+        if name in internal_ok:
+            internal_ok[name][0] += int(r.internal == name)
+            internal_ok[name][1] += 1
             continue
         if name.startswith(UNLEARNED):
             n_unk += 1
-            unk_rej += int(r.names[0][0] == UNKNOWN)
+            unk_rej += int(r.is_object and r.names[0][0] == UNKNOWN)
             continue
         n_learned += 1
-        top = [] if r.is_robot else [n for n, _ in r.names]
-        learned_rej += int(not r.is_robot and top[0] == UNKNOWN)
+        top = [n for n, _ in r.names] if r.is_object else []
+        learned_rej += int(bool(top) and top[0] == UNKNOWN)
         for k in range(3):
             hits[k] += int(name in top[: k + 1])
         per_class[name][0] += int(bool(top) and top[0] == name)
@@ -439,10 +448,10 @@ def _classifier_scores(
         "per_class": {c: (v[0] / v[1] if v[1] else None) for c, v in per_class.items()},
         "unknown_rejected": unk_rej / n_unk if n_unk else None,
         "learned_rejected": learned_rej / n,
-        "robot_part_accuracy": robot_ok / n_robot if n_robot else None,
+        "internal_accuracy": {c: (v[0] / v[1] if v[1] else None) for c, v in internal_ok.items()},
         "n_learned": n_learned,
         "n_unknown": n_unk,
-        "n_robot_parts": n_robot,
+        "n_internal": {c: v[1] for c, v in internal_ok.items()},
     }
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from agents.perception.classifier import ROBOT_PART, ObjectClassifier
+from agents.perception.classifier import INTERNAL_CLASSES, ObjectClassifier
 from agents.perception.detector import RobotDetector
 from agents.perception.synthetic import synthetic_scenes
 from agents.perception.training import (
@@ -31,7 +31,7 @@ def test_train_and_eval_classifier_smoke(tmp_path: Path) -> None:
     assert on_disk["data"]["seed"] == 0 and on_disk["training"]["epochs"] == 1
     assert set(on_disk["held_out"]) >= CLASSIFIER_KEYS
     clf = ObjectClassifier.load(tmp_path)
-    assert clf.outputs[-1] == ROBOT_PART
+    assert clf.outputs[3:] == list(INTERNAL_CLASSES)
     scores = eval_classifier(tmp_path, scenes=synthetic_scenes(3, seed=9), progress=False)
     assert set(scores) >= CLASSIFIER_KEYS
     json.dumps(scores)  # one JSON object
