@@ -29,6 +29,8 @@ from team.messages import AgentStatus, DangerWarning, WarningLevel, WorkerState
 
 # The status line is redrawn at most this often (the command loop runs faster).
 STATUS_PERIOD_S = 0.1
+# A note (the answer to a key) stays on the status line this long.
+NOTE_S = 3.0
 
 # Flag -> TeleopConfig field, for the settings a flag may override.
 _FLAGS = {
@@ -159,7 +161,7 @@ def _loop(
     period = 1.0 / state.config.rate_hz
     next_tick = time.monotonic()
     next_status = next_tick
-    note = ""
+    note, note_until = "", 0.0
     while not state.quit:
         keys_typed = terminal.read_keys(fd, decoder, next_tick - time.monotonic())
         if keys_typed is None:
@@ -168,10 +170,10 @@ def _loop(
             break
         for key in keys_typed:
             said = state.press(key, time.monotonic())
-            if said:
-                note = said
             if said == HELP:
                 _say(out, HELP)
+            elif said:
+                note, note_until = said, time.monotonic() + NOTE_S
         now = time.monotonic()
         if now < next_tick:
             continue
@@ -193,21 +195,34 @@ def _loop(
             overrides.put(override)
         if now >= next_status:
             next_status = now + STATUS_PERIOD_S
-            line = state.status_line(now) + _warning_text(latest.get("warning"), wall, out)
-            if note:
+            level = _warning_level(latest.get("warning"), wall)
+            line = state.status_line(now) + f" | warning {level.value.upper() if level else '-'}"
+            if note and now < note_until:
                 line += f" | {note}"
-            out.write(f"\r{line}\x1b[K")
+            out.write(f"\r{_fit(line, level, out)}\x1b[K")
             out.flush()
 
 
-def _warning_text(warning: DangerWarning | None, wall: float, out: IO[str]) -> str:
+def _warning_level(warning: DangerWarning | None, wall: float) -> WarningLevel | None:
     if warning is None:
-        return " | warning -"
-    level = WarningLevel.STALE if wall > warning.expires_wall else warning.level
-    text = level.value.upper()
-    if out.isatty():
-        text = f"{LEVEL_COLOURS[level]}{text}{RESET}"
-    return f" | warning {text}"
+        return None
+    return WarningLevel.STALE if wall > warning.expires_wall else warning.level
+
+
+def _fit(line: str, level: WarningLevel | None, out: IO[str]) -> str:
+    """The status line cut to the terminal's width (a wrapped line breaks the redraw),
+    with the warning level in its colour."""
+    try:
+        width = os.get_terminal_size(out.fileno()).columns
+    except (OSError, ValueError):
+        width = 0
+    if width <= 0:  # a pty nobody sized
+        width = 160
+    line = line[: max(width - 1, 20)]
+    if level is not None and out.isatty():
+        word = f"warning {level.value.upper()}"
+        line = line.replace(word, f"warning {LEVEL_COLOURS[level]}{level.value.upper()}{RESET}")
+    return line
 
 
 def _say(out: IO[str], line: str) -> None:

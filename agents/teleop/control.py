@@ -185,8 +185,13 @@ class Teleop:
         )
 
     def worker_command(self, now: float, wall: float) -> WorkerCommand | None:
-        """The command for this tick, or None while paused (others may command the worker)."""
-        if self.paused:
+        """The command for this tick, or None while paused (others may command the worker).
+
+        Also None until the gripper's target is known (from the robot's state or a gripper
+        key): a command must name one, and a guess could drop what the gripper holds. Until
+        then the worker gets nothing, which its deadman reads as "stay stopped".
+        """
+        if self.paused or self.gripper is None:
             return None
         linear, angular = self.drive(now)
         self.worker_seq += 1
@@ -196,7 +201,7 @@ class Teleop:
             linear=linear,
             angular=angular,
             arm=list(self.arm) if self.arm is not None else [],
-            gripper=self.gripper if self.gripper is not None else 0.0,
+            gripper=self.gripper,
             source=self.config.name,
         )
 
@@ -238,13 +243,20 @@ class Teleop:
 
     def status_line(self, now: float) -> str:
         linear, angular = self.drive(now)
+        if self.paused:
+            drive = "PAUSED"
+        elif self.gripper is None:
+            drive = "waiting for the robot's state (or g/o/c)"
+        else:
+            drive = f"drive {linear:+.2f} m/s {angular:+.2f} rad/s"
         parts = [
-            "PAUSED" if self.paused else f"drive {linear:+.2f} m/s {angular:+.2f} rad/s",
+            drive,
             f"joint {self.joint + 1}",
         ]
         if self.arm is not None:
             parts.append("arm [" + " ".join(f"{q:+.2f}" for q in self.arm) + "]")
-        parts.append("gripper ?" if self.gripper is None else f"gripper {self.gripper:.1f}")
+        if self.gripper is not None:
+            parts.append(f"gripper {self.gripper:.1f}")
         if self.override:
             vx, vy, wz = self.local_twist(now)
             parts.append(f"local OVERRIDE {vx:+.2f} {vy:+.2f} {wz:+.2f}")

@@ -16,8 +16,25 @@ def state_with_arm(arm: list[float], gripper: float = 0.0) -> WorkerState:
     return WorkerState(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), arm, gripper, False, False)
 
 
-def test_a_drive_key_holds_for_the_hold_time_then_decays_to_zero() -> None:
+def heard_robot(config: TeleopConfig = CONFIG) -> Teleop:
+    """A teleop that has heard the working robot's state (an open gripper, no arm)."""
+    t = Teleop(config)
+    t.on_worker_state(state_with_arm([]))
+    return t
+
+
+def test_nothing_is_commanded_before_the_gripper_target_is_known() -> None:
     t = Teleop(CONFIG)
+    t.press("w", 0.0)
+    assert t.worker_command(0.1, 0.0) is None
+    assert "waiting for the robot's state" in t.status_line(0.1)
+    t.press("c", 0.1)  # the operator names it: commands start
+    cmd = t.worker_command(0.2, 0.0)
+    assert cmd is not None and cmd.gripper == 1.0 and cmd.linear == pytest.approx(0.3)
+
+
+def test_a_drive_key_holds_for_the_hold_time_then_decays_to_zero() -> None:
+    t = heard_robot()
     t.press("w", now=10.0)
     assert t.worker_command(10.2, 0.0).linear == pytest.approx(0.3)  # type: ignore[union-attr]
     assert t.worker_command(10.5, 0.0).linear == pytest.approx(0.3)  # type: ignore[union-attr]
@@ -28,7 +45,7 @@ def test_a_drive_key_holds_for_the_hold_time_then_decays_to_zero() -> None:
 
 
 def test_opposite_keys_replace_each_other_and_axes_are_independent() -> None:
-    t = Teleop(CONFIG)
+    t = heard_robot()
     t.press("w", 0.0)
     t.press("s", 0.1)
     t.press("a", 0.2)
@@ -40,7 +57,7 @@ def test_opposite_keys_replace_each_other_and_axes_are_independent() -> None:
 
 
 def test_space_stops_at_once_and_commands_are_numbered_with_the_wall_time() -> None:
-    t = Teleop(CONFIG)
+    t = heard_robot()
     t.press("w", 0.0)
     t.press("a", 0.0)
     first = t.worker_command(0.1, 1000.0)
@@ -55,6 +72,7 @@ def test_space_stops_at_once_and_commands_are_numbered_with_the_wall_time() -> N
 def test_the_arm_starts_from_the_robots_state_and_moves_the_selected_joint() -> None:
     t = Teleop(CONFIG)
     assert t.press("+", 0.0) == "no arm state from the robot yet"
+    t.on_worker_state(state_with_arm([]))
     assert t.worker_command(0.0, 0.0).arm == []  # type: ignore[union-attr]  # keeps the arm
     t.on_worker_state(state_with_arm([0.0, 0.5, -0.5, 0.0]))
     assert t.press("2", 0.0) == "joint 2"
@@ -88,7 +106,7 @@ def test_the_gripper_starts_where_it_is_and_toggles_opens_closes() -> None:
 
 
 def test_local_override_is_a_lease_renewed_each_tick_and_released_when_given_back() -> None:
-    t = Teleop(CONFIG)
+    t = heard_robot()
     assert t.press("up", 0.0) == "the local robot is autonomous: l takes it"
     assert t.override_command(0.0, 0.0) is None
     t.press("l", 1.0)
@@ -118,7 +136,7 @@ def test_an_idle_override_hands_the_local_robot_back_by_itself() -> None:
 
 
 def test_pause_lets_the_worker_go_and_quit_sends_a_stop_and_a_release() -> None:
-    t = Teleop(CONFIG)
+    t = heard_robot()
     t.press("p", 0.0)
     assert t.worker_command(0.0, 0.0) is None
     t.press("p", 0.0)
