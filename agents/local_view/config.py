@@ -55,8 +55,12 @@ class LocalViewConfig:
     query_timeout_s: float = 1.0
 
     # --- the working robot, as far as the local view must keep clear of it --------------
-    # Footprint circle (m): the 0.6 m x 0.4 m cart's half diagonal.
-    robot_radius: float = 0.36
+    # Circle kept clear of (m): the 0.6 m x 0.4 m cart and its arm's reach (the gripper
+    # carries up to 0.63 m ahead of the cart's centre), whatever the robot's heading; the
+    # detector gives a position, not a heading.
+    robot_radius: float = 0.65
+    # Circle that hides what lies behind it (m): the cart's half diagonal.
+    robot_body_radius: float = 0.36
     # Height (m) below which the robot hides what lies behind it: the arm reaches ~0.9 m.
     robot_height: float = 0.9
 
@@ -124,6 +128,7 @@ class LocalViewConfig:
             "wide_objects_timeout_s",
             "query_timeout_s",
             "robot_radius",
+            "robot_body_radius",
             "robot_height",
             "travel_scale_m",
             "safety_distance_m",

@@ -237,6 +237,7 @@ class LocalViewCore:
                 (robot.velocity[0], robot.velocity[1]),
                 radius=c.robot_radius,
                 height=c.robot_height,
+                body_radius=c.robot_body_radius,
             )
             if robot is not None
             else None

@@ -56,8 +56,12 @@ class SceneObject:
 class WorkingRobot:
     position: Vec2  # floor, world
     velocity: Vec2 = (0.0, 0.0)  # world, m/s
-    radius: float = 0.35  # footprint circle, m
+    # Circle kept clear of (m): the cart and the reach of its arm, whatever its heading.
+    radius: float = 0.35
     height: float = 0.9  # top of the cylinder that hides things behind it, m
+    # Circle that hides things behind it (m); None: `radius`. The arm hides little, so the
+    # body alone is a better occluder than the whole reach.
+    body_radius: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -195,8 +199,13 @@ def pose_at(centroid_xy: FloatArray, key: tuple[int, int], params: ViewpointPara
     )
 
 
-def _obstacles(scene: Scene) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, NDArray]:
-    """Footprint centres (J, 2), radii, z ranges, and the member index of each (−1: not one)."""
+def _obstacles(
+    scene: Scene, *, sight: bool = False
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, NDArray]:
+    """Footprint centres (J, 2), radii, z ranges, and the member index of each (−1: not one).
+
+    sight: the robot as an occluder (its body) rather than as something to keep clear of.
+    """
     objs = [*scene.members, *scene.others]
     xy = [(o.position[0], o.position[1]) for o in objs]
     radius = [o.footprint_radius for o in objs]
@@ -205,7 +214,9 @@ def _obstacles(scene: Scene) -> tuple[FloatArray, FloatArray, FloatArray, FloatA
     owner = list(range(len(scene.members))) + [-1] * len(scene.others)
     if scene.robot is not None:
         xy.append(scene.robot.position)
-        radius.append(scene.robot.radius)
+        robot = scene.robot
+        body = robot.body_radius if sight and robot.body_radius is not None else robot.radius
+        radius.append(body)
         z_lo.append(0.0)
         z_hi.append(scene.robot.height)
         owner.append(-1)
@@ -313,7 +324,7 @@ def score_poses(
     lo, hi = camera.depth_range
     in_range = (depth >= lo) & (depth <= hi)
 
-    o_xy, o_r, z_lo, z_hi, owner = _obstacles(scene)
+    o_xy, o_r, z_lo, z_hi, owner = _obstacles(scene, sight=True)
     blocked = sight_blocked(
         np.broadcast_to(cam[:, None, None, :], points.shape), points, o_xy, o_r, z_lo, z_hi
     )  # (K, M, S, J)

@@ -185,10 +185,10 @@ def test_override_holds_the_base_and_autonomy_resumes() -> None:
 
 
 def test_override_keeps_the_safety_distance() -> None:
-    # The operator drives straight at the working robot 0.6 m ahead: the filter stops the
-    # approach at the safety distance (footprints 0.18 + 0.36, gap 0.3 → centres 0.84 m).
+    # The operator drives straight at the working robot 1.6 m ahead: the filter stops the
+    # approach at the safety distance (footprints 0.18 + 0.65, gap 0.3 → centres 1.13 m).
     core = LocalViewCore(CONFIG, None)
-    base = KinematicBase((0.0, -0.3, math.pi / 2))
+    base = KinematicBase((0.0, -1.0, math.pi / 2))
     core.on_proposal(proposal(1), 0.0)
     now = 0.0
     for i in range(60):
@@ -199,4 +199,4 @@ def test_override_keeps_the_safety_distance() -> None:
         assert out.command is not None
         base.drive(out.command.wheels)
         now += DT
-    assert math.dist(base.pose[:2], ROBOT.position[:2]) >= 0.18 + 0.36 + 0.3 - 0.01
+    assert math.dist(base.pose[:2], ROBOT.position[:2]) >= 0.18 + 0.65 + 0.3 - 0.01
