@@ -1,0 +1,98 @@
+"""Ground-truth visibility of the ROI in a rendered frame, for `team eval viewpoint` only.
+
+A member is *visible and unoccluded* in a frame when its segmentation mask has enough pixels
+with depth, it is not cut by the image border, and almost none of its outline borders a body
+nearer to the camera (an occluding contour: the neighbour pixel belongs to another body whose
+depth is smaller). Background (floor, beyond range) and bodies behind it do not occlude.
+This reads the simulator's segmentation: it must never run inside a monitor.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True)
+class VisibilityParams:
+    min_pixels: int = 15  # fewer is not "seen" at 320 x 240
+    max_occluded: float = 0.1  # share of the outline bordering a nearer body
+    max_cut: float = 0.05  # share of the outline on the image border
+    min_depth_share: float = 0.5  # share of its pixels with a depth return (in range)
+    depth_tolerance_m: float = 0.02  # nearer by more than this occludes
+
+
+def member_visible(
+    seg: NDArray[np.integer],
+    depth: NDArray[np.floating],
+    body: int,
+    params: VisibilityParams | None = None,
+) -> bool:
+    """Whether segmentation value `body` is visible and unoccluded (see module doc)."""
+    p = params or VisibilityParams()
+    mask = seg == body
+    count = int(mask.sum())
+    if count < p.min_pixels:
+        return False
+    if float((depth[mask] > 0).mean()) < p.min_depth_share:
+        return False
+    h, w = seg.shape
+    outline = 0
+    occluded = 0
+    cut = 0
+    # The four neighbours of every mask pixel: outside the image (cut), or another value.
+    for dy, dx in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+        ys, xs = np.nonzero(mask)
+        ny, nx = ys + dy, xs + dx
+        inside = (ny >= 0) & (ny < h) & (nx >= 0) & (nx < w)
+        cut += int((~inside).sum())
+        ys, xs, ny, nx = ys[inside], xs[inside], ny[inside], nx[inside]
+        other = seg[ny, nx] != body
+        outline += int(other.sum())
+        ys, xs, ny, nx = ys[other], xs[other], ny[other], nx[other]
+        neighbour = seg[ny, nx]
+        nd = depth[ny, nx]
+        md = depth[ys, xs]
+        nearer = (neighbour >= 0) & (nd > 0) & (md > 0) & (nd < md - p.depth_tolerance_m)
+        occluded += int(nearer.sum())
+    total = outline + cut
+    if total == 0:
+        return True
+    return cut / total <= p.max_cut and occluded / total <= p.max_occluded
+
+
+def all_visible(
+    seg: NDArray[np.integer],
+    depth: NDArray[np.floating],
+    bodies: Iterable[int],
+    params: VisibilityParams | None = None,
+) -> bool:
+    """Every body visible and unoccluded; False for an empty set is never asked (callers skip)."""
+    return all(member_visible(seg, depth, b, params) for b in bodies)
+
+
+def centred(
+    point_world: FloatArray, K: FloatArray, world_T_camera: FloatArray, width: int, height: int
+) -> bool:
+    """The point projects into the middle third of the image, both across and down."""
+    R, t = world_T_camera[:3, :3], world_T_camera[:3, 3]
+    pc = R.T @ (np.asarray(point_world, dtype=np.float64) - t)
+    if pc[2] <= 0:
+        return False
+    u = K[0, 0] * pc[0] / pc[2] + K[0, 2]
+    v = K[1, 1] * pc[1] / pc[2] + K[1, 2]
+    return bool(width / 3 <= u <= 2 * width / 3 and height / 3 <= v <= 2 * height / 3)
+
+
+def jerk_rms(velocities: FloatArray, dt: float) -> float:
+    """RMS of the planar jerk (m/s³) of (N, ≥2) velocities sampled every dt; 0 for N < 3."""
+    v = np.asarray(velocities, dtype=np.float64)
+    if len(v) < 3:
+        return 0.0
+    jerk = np.diff(v[:, :2], n=2, axis=0) / (dt * dt)
+    return float(np.sqrt(np.mean(np.sum(jerk * jerk, axis=1))))
