@@ -341,8 +341,9 @@ class Console(Agent[ConsoleConfig]):
             return
         try:
             recording.flush(timeout_sec=FLUSH_TIMEOUT_S)
-        finally:
-            # Closes the file with its footer (and the viewer connection / server).
-            recording.disconnect()
+        except Exception as exc:  # a viewer that went away: the file still has everything
+            self.log.warning("flush: %s", exc)
+        # Closes the file with its footer (and the viewer connection / server).
+        recording.disconnect()
         if sinks is not None and sinks.record_path is not None:
             print(f"console: the run is in {sinks.record_path}", flush=True)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import logging
 import shutil
+import socket
 import sys
 import urllib.parse
 from dataclasses import dataclass, field
@@ -38,6 +39,15 @@ def rerun_executable() -> str | None:
     return shutil.which("rerun")
 
 
+def port_open(port: int, timeout_s: float = 0.5) -> bool:
+    """Whether something accepts TCP connections on localhost:port."""
+    try:
+        with socket.create_connection(("127.0.0.1", port), timeout=timeout_s):
+            return True
+    except OSError:
+        return False
+
+
 def web_viewer_url(web_port: int, grpc_uri: str) -> str:
     return f"http://127.0.0.1:{web_port}/?url={urllib.parse.quote(grpc_uri, safe='')}"
 
@@ -54,17 +64,24 @@ def open_sinks(
     if plan.viewer:
         try:
             executable = rerun_executable()
+            # The recording must be named: without it rerun checks the (absent) global one,
+            # finds it disabled and silently spawns nothing.
             rr.spawn(
                 port=config.viewer_port,
                 connect=False,
+                recording=recording,
                 executable_path=executable,
                 hide_welcome_screen=True,
             )
+            # rerun only warns when the viewer dies at start (a display it cannot open); a
+            # sink that never connects would then hold every stop for seconds. Check first.
+            if not port_open(config.viewer_port):
+                raise RuntimeError(f"the viewer is not listening on port {config.viewer_port}")
             url = f"rerun+http://127.0.0.1:{config.viewer_port}/proxy"
             sinks.append(rr.GrpcSink(url))
             opened.viewer_url = url
             opened.lines.append(f"viewer spawned, streaming to {url}")
-        except Exception as exc:  # a missing binary or a busy port: keep the run in a file
+        except Exception as exc:  # a missing binary, no display, a busy port: keep a file
             opened.lines.append(f"cannot spawn a viewer ({type(exc).__name__}: {exc})")
             record_path = record_path or default_record_path
     if plan.serve:

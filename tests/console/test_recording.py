@@ -289,3 +289,28 @@ def test_viewer_without_a_display_says_so_and_records_instead(
         code = console.stop()
     assert code == 0, console.output()
     assert (run_dir / "team.rrd").stat().st_size > 0
+
+
+def test_a_viewer_that_cannot_open_its_window_falls_back_to_recording(
+    team_bus: tuple[Bus, str], tmp_path: Path, child_env: dict[str, str]
+) -> None:
+    # A DISPLAY that names no X server (ssh without forwarding): the viewer starts and dies.
+    _bus, endpoint = team_bus
+    env = {**child_env, "DISPLAY": ":97"}
+    env.pop("WAYLAND_DISPLAY", None)
+    run_dir = tmp_path / "run"
+    overrides = [
+        *console_overrides(True, None, False, team=TEAM, run_dir=run_dir),
+        f"agents.console.settings.viewer_port={free_port()}",
+    ]
+    console = ConsoleProcess(endpoint, overrides, env, tmp_path)
+    try:
+        console.wait_for("cannot spawn a viewer", timeout=60)
+        console.wait_for(f"recording the run to {run_dir / 'team.rrd'}")
+        console.wait_for("agent console (console) running")
+        started_stop = time.monotonic()
+    finally:
+        code = console.stop()
+    assert code == 0, console.output()
+    assert time.monotonic() - started_stop < 5.0  # no sink left waiting for a viewer
+    assert (run_dir / "team.rrd").stat().st_size > 0
