@@ -8,6 +8,7 @@ imports rerun or Zenoh.
 
 from __future__ import annotations
 
+import argparse
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -17,6 +18,26 @@ from team.config import TeamConfig
 
 CONSOLE_KIND = "console"
 DEFAULT_CONSOLE_NAME = "console"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """`team up`'s console flags: --viewer, --record FILE.rrd, --serve."""
+    parser.add_argument(
+        "--viewer",
+        action="store_true",
+        help="spawn the rerun viewer (needs a display; without one the console records)",
+    )
+    parser.add_argument("--record", metavar="FILE.rrd", help="write the run to FILE.rrd")
+    parser.add_argument(
+        "--serve", action="store_true", help="serve the web viewer on localhost (prints the URL)"
+    )
+
+
+def overrides_from_args(
+    args: argparse.Namespace, team: TeamConfig, run_dir: str | Path | None
+) -> list[str]:
+    """`console_overrides` for the flags `add_arguments` declared."""
+    return console_overrides(args.viewer, args.record, args.serve, team=team, run_dir=run_dir)
 
 
 def console_names(team: TeamConfig) -> list[str]:

@@ -2,12 +2,19 @@
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 import pytest
 
 from agents.console.config import ConsoleConfig
-from agents.console.options import console_overrides, display_available, plan_sinks
+from agents.console.options import (
+    add_arguments,
+    console_overrides,
+    display_available,
+    overrides_from_args,
+    plan_sinks,
+)
 from team.config import ConfigError, load_team_config
 from tests.conftest import FIXTURES
 
@@ -94,3 +101,16 @@ def test_plan_records_by_default_and_falls_back_from_a_viewer_without_display() 
         viewer=False, serve=True, record_path="a.rrd", default_record_path=default, display=False
     )
     assert plan.serve and plan.record_path == Path("a.rrd")
+
+
+def test_the_up_flags_parse_into_overrides(tmp_path: Path) -> None:
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    team = load_team_config(WITH_CONSOLE)
+    args = parser.parse_args(["--serve", "--record", str(tmp_path / "a.rrd")])
+    assert overrides_from_args(args, team, run_dir=None) == [
+        "agents.console.settings.serve=true",
+        f'agents.console.settings.record_path="{tmp_path / "a.rrd"}"',
+    ]
+    none = parser.parse_args([])
+    assert (none.viewer, none.record, none.serve) == (False, None, False)

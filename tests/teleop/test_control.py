@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import argparse
+
 import pytest
 
+from agents.teleop.cli import add_arguments, teleop_config
 from agents.teleop.config import TeleopConfig
 from agents.teleop.control import HELP, RELEASE_REPEATS, Teleop
 from agents.teleop.terminal import KeyDecoder
+from team.config import ConfigError
 from team.messages import WorkerState
 
 CONFIG = TeleopConfig(hold_s=0.5, linear_speed=0.3, angular_speed=0.8, arm_step=0.05)
@@ -176,3 +180,19 @@ def test_the_decoder_turns_escape_sequences_into_arrows() -> None:
 def test_bad_settings_fail_at_start_up(field: str, value: object) -> None:
     with pytest.raises(ValueError, match=field.split("_")[0]):
         TeleopConfig(**{field: value})  # type: ignore[arg-type]
+
+
+def test_the_flags_fit_under_a_parent_cli_and_override_the_settings() -> None:
+    # As `team teleop` declares it: the team CLI's own --config/--set, then the teleop's flags.
+    parser = argparse.ArgumentParser(prog="team")
+    sub = parser.add_subparsers(dest="command")
+    teleop = sub.add_parser("teleop")
+    teleop.add_argument("--config")
+    teleop.add_argument("--set", action="append", default=[])
+    add_arguments(teleop, config_args=False)
+    args = parser.parse_args(["teleop", "--rate", "30", "--hold", "0.3", "--name", "alice"])
+    config = teleop_config(args)
+    assert (config.rate_hz, config.hold_s, config.name) == (30.0, 0.3, "alice")
+    assert config.linear_speed == TeleopConfig().linear_speed
+    with pytest.raises(ConfigError, match="rate_hz"):
+        teleop_config(parser.parse_args(["teleop", "--rate", "0.5"]))
