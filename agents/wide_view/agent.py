@@ -10,15 +10,12 @@ a silent green.
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
-from agents.relations import RelationParams, load_wordnet
-from agents.situation import SituationModel, SituationModelError
+from agents.situation import SituationModelError
 from agents.wide_view.config import WideViewConfig
-from agents.wide_view.pipeline import WideViewPipeline
+from agents.wide_view.pipeline import build_pipeline
 from team import codec, keys
 from team.agent import Agent
-from team.config import REPO_ROOT
 from team.messages import DangerWarning, RgbdFrame, RoiProposal, WarningLevel
 
 
@@ -26,41 +23,15 @@ class ModelMissing(RuntimeError):  # noqa: N818 - reads as the condition it repo
     pass
 
 
-def resolve_model_dir(model_dir: str) -> Path:
-    path = Path(model_dir)
-    return path if path.is_absolute() else REPO_ROOT / path
-
-
 class WideView(Agent[WideViewConfig]):
     Config = WideViewConfig
     idle_s = 0.05
 
     def setup(self) -> None:
-        import torch
-
-        from agents.perception.pipeline import WidePerception
-
-        torch.set_num_threads(self.config.torch_threads)
-        model_dir = resolve_model_dir(self.config.model_dir)
-        perception = WidePerception.from_model_dir(model_dir)
         try:
-            situation_model = SituationModel.load(model_dir / "situation")
+            self.pipeline = build_pipeline(self.config)
         except SituationModelError as exc:
             raise ModelMissing(f"{exc} (make it with `team train situation`)") from None
-        load_wordnet()  # once, here, not in the loop (about 2 s)
-        c = self.config
-        params = RelationParams(
-            delta=c.delta,
-            v_min=c.v_min,
-            eps_cf=c.eps_cf,
-            d_max=c.d_max,
-            lambda_g=c.lambda_g,
-            lam=c.lam,
-            tool_names=c.tool_names,
-        )
-        self.pipeline = WideViewPipeline(
-            perception, situation_model, params=params, warning_valid_s=c.warning_valid_s
-        )
         self.frames = self.bus.subscribe(keys.CAM_WIDE, mode="latest")
         self.merged = self.bus.subscribe(keys.LOCAL_ROI, mode="latest")
         self.pub_objects = self.bus.publisher(keys.WIDE_OBJECTS)

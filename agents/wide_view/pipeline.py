@@ -3,15 +3,16 @@
 perceive (objects, robot, tracks) -> relate (gestalt factors, E) -> select the
 ROI -> interpret (sentences, LDA θ) -> warn. Pure: no Zenoh, no clock read
 (wall time comes in as `now`). The agent runs it per frame; the evaluations
-run the very same object in-process.
+run the very same object in-process, built by the same `build_pipeline`.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
@@ -21,11 +22,23 @@ from agents.relations import (
     CommonFateLatch,
     Factor,
     RelationParams,
+    check_factors,
     expected_semantic_relation,
+    load_wordnet,
     relations_for_objects,
     select_roi,
 )
-from agents.situation import GestaltSample, SituationModel, SituationTracker, assess_frame
+from agents.situation import (
+    FrameAssessment,
+    GestaltSample,
+    ObjectDocument,
+    SituationConfig,
+    SituationModel,
+    SituationTracker,
+    assess_frame,
+)
+from agents.wide_view.config import WideViewConfig
+from team.config import REPO_ROOT
 from team.messages import (
     DangerWarning,
     MergedRoi,
@@ -60,14 +73,22 @@ class WideViewOutput:
 
 
 class WideViewPipeline:
+    """The wide view's per-frame state: tracks (in perception), latch, situations, roi_seq.
+
+    Without a situation model (`situation_model=None`, `team train situation` making one)
+    the pipeline still builds every object's sentences and documents with
+    `situation_config`, and gives no situation report and no warning.
+    """
+
     def __init__(
         self,
         perception: PerceptionStep,
-        situation_model: SituationModel,
+        situation_model: SituationModel | None,
         *,
         params: RelationParams | None = None,
         factors: frozenset[Factor] = ALL_FACTORS,
         warning_valid_s: float = 0.5,
+        situation_config: SituationConfig | None = None,
     ) -> None:
         self.perception = perception
         self.situation_model = situation_model
@@ -75,9 +96,17 @@ class WideViewPipeline:
         self.factors = factors
         self.warning_valid_s = warning_valid_s
         self.latch: CommonFateLatch[int] = CommonFateLatch.from_params(self.params)
-        self.situations = SituationTracker(situation_model.config)
+        if situation_model is not None:
+            situation_config = situation_model.config
+        self.situations = SituationTracker(situation_config or SituationConfig())
         self.roi_seq = 0
         self.merged: MergedRoi | None = None
+        # The documents of the last frame's objects (tokens the model read), for training.
+        self.last_documents: dict[int, ObjectDocument] = {}
+        # The last frame's assessment (θ per object and of the frame), for the evaluations.
+        self.last_assessment: FrameAssessment | None = None
+        # The common fate the last frame latched, per track id: `relate` reuses it.
+        self._common_fate: dict[int, bool] = {}
         self._semantic_cache: dict[tuple[tuple[str, float], ...], float] = {}
 
     def semantic(self, obj: TrackedObject) -> float:
@@ -108,6 +137,9 @@ class WideViewPipeline:
         if robot is None:
             # Nothing to relate to: no ROI and no fresh warning, so receivers go stale.
             self.latch.retain({o.id for o in objects})
+            self._common_fate = {}
+            self.last_documents = {}
+            self.last_assessment = None
             return WideViewOutput(reported, None, None, None, None, timings)
         relations, roi = self._relate(frame, objects, robot)
         t2 = time.perf_counter()
@@ -116,10 +148,25 @@ class WideViewPipeline:
         timings["interpret"] = (time.perf_counter() - t2) * 1e3
         return WideViewOutput(reported, relations, roi, situation, warning, timings)
 
+    def relate(
+        self,
+        frame: RgbdFrame,
+        objects: Sequence[TrackedObject],
+        robot: RobotTrack,
+        factors: Iterable[Factor],
+    ) -> tuple[Relations, RoiProposal]:
+        """This frame's relations and ROI with only `factors` kept (the ablation of §9).
+
+        Call it after `process` on the same frame's objects: it takes the common fate that
+        frame latched and steps no state (latch, roi_seq, situations), so any number of
+        factor subsets can be scored on one perception result.
+        """
+        cf = np.array([self._common_fate.get(o.id, False) for o in objects], dtype=np.bool_)
+        return self._relations(frame, objects, robot, cf, check_factors(factors))
+
     def _relate(
         self, frame: RgbdFrame, objects: Sequence[TrackedObject], robot: RobotTrack
     ) -> tuple[Relations, RoiProposal]:
-        p = self.params
         robot_xy = np.array(robot.position[:2])
         robot_v = np.array(robot.velocity[:2])
         ids = [o.id for o in objects]
@@ -127,8 +174,25 @@ class WideViewPipeline:
         v = np.array([o.velocity[:2] for o in objects], dtype=np.float64).reshape(-1, 2)
         self.latch.retain(set(ids))
         cf = self.latch.update_many(ids, robot_xy, robot_v, xy, v) if ids else np.zeros(0, bool)
+        self._common_fate = {i: bool(c) for i, c in zip(ids, cf, strict=True)}
+        self.roi_seq += 1
+        return self._relations(frame, objects, robot, cf, self.factors)
+
+    def _relations(
+        self,
+        frame: RgbdFrame,
+        objects: Sequence[TrackedObject],
+        robot: RobotTrack,
+        cf: np.ndarray,
+        factors: frozenset[Factor],
+    ) -> tuple[Relations, RoiProposal]:
+        p = self.params
+        robot_xy = np.array(robot.position[:2])
+        robot_v = np.array(robot.velocity[:2])
+        xy = np.array([o.position[:2] for o in objects], dtype=np.float64).reshape(-1, 2)
+        v = np.array([o.velocity[:2] for o in objects], dtype=np.float64).reshape(-1, 2)
         e_s = np.array([self.semantic(o) for o in objects], dtype=np.float64)
-        table = relations_for_objects(robot_xy, robot_v, xy, v, cf, e_s, p, kept=self.factors)
+        table = relations_for_objects(robot_xy, robot_v, xy, v, cf, e_s, p, kept=factors)
         entries = [
             RelationEntry(
                 id=o.id,
@@ -143,7 +207,6 @@ class WideViewPipeline:
             for i, o in enumerate(objects)
         ]
         members, threshold = select_roi({e.id: e.value for e in entries})
-        self.roi_seq += 1
         by_id = {o.id: o for o in objects}
         roi = RoiProposal(
             roi_seq=self.roi_seq,
@@ -168,7 +231,7 @@ class WideViewPipeline:
         robot: RobotTrack,
         relations: Relations,
         now: float,
-    ) -> tuple[SituationReport, DangerWarning]:
+    ) -> tuple[SituationReport | None, DangerWarning | None]:
         speed = math.hypot(robot.velocity[0], robot.velocity[1])
         samples = {}
         for obj, rel in zip(objects, relations.entries, strict=True):
@@ -185,7 +248,10 @@ class WideViewPipeline:
             )
         names = {o.id: o.name for o in objects}
         documents = self.situations.update(frame.stamp, samples, names)
-        assessment = assess_frame(
+        self.last_documents = documents
+        if self.situation_model is None:
+            return None, None
+        assessment = self.last_assessment = assess_frame(
             self.situation_model,
             documents,
             stamp=frame.stamp,
@@ -213,3 +279,56 @@ class WideViewPipeline:
             for m in self.merged.members
             if m.source == "local"
         ]
+
+
+def resolve_model_dir(model_dir: str) -> Path:
+    """A config's model directory; relative paths are from the repository's root."""
+    path = Path(model_dir)
+    return path if path.is_absolute() else REPO_ROOT / path
+
+
+def relation_params(config: WideViewConfig) -> RelationParams:
+    c = config
+    return RelationParams(
+        delta=c.delta,
+        v_min=c.v_min,
+        eps_cf=c.eps_cf,
+        d_max=c.d_max,
+        lambda_g=c.lambda_g,
+        lam=c.lam,
+        tool_names=c.tool_names,
+    )
+
+
+def build_pipeline(
+    config: WideViewConfig, *, situation_config: SituationConfig | None = None
+) -> WideViewPipeline:
+    """The wide view's pipeline as its agent runs it: the networks and the situation model
+    from `config.model_dir`, the relation parameters from `config`.
+
+    The agent and the in-process evaluations both build it here, so what is scored is what
+    runs. Loads torch (and sets its threads for this process) and WordNet: call it once per
+    process, never per episode. Raises WeightsError (networks) or SituationModelError
+    (`<model_dir>/situation`) naming the file and the command that makes it.
+
+    `situation_config` builds it without a situation model, for `team train situation`,
+    which makes that model from the documents this pipeline writes.
+    """
+    import torch
+
+    from agents.perception.pipeline import WidePerception
+
+    torch.set_num_threads(config.torch_threads)
+    model_dir = resolve_model_dir(config.model_dir)
+    perception = WidePerception.from_model_dir(model_dir)
+    situation_model = (
+        SituationModel.load(model_dir / "situation") if situation_config is None else None
+    )
+    load_wordnet()  # once, here, not in the loop (about 2 s)
+    return WideViewPipeline(
+        perception,
+        situation_model,
+        params=relation_params(config),
+        warning_valid_s=config.warning_valid_s,
+        situation_config=situation_config,
+    )
