@@ -15,6 +15,7 @@ import os
 import threading
 import time
 import uuid
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -140,18 +141,22 @@ class Console(Agent[ConsoleConfig]):
 
     def step(self) -> None:
         now_wall = time.time()
-        with self.sections.section("images"):
-            self._images(time.monotonic())
-        with self.sections.section("wide"):
-            self._wide()
-        with self.sections.section("local"):
-            self._local()
-        with self.sections.section("warning"):
-            self._warning(now_wall)
-        with self.sections.section("map"):
-            self._map()
-        with self.sections.section("status"):
-            self._status()
+        sections: tuple[tuple[str, Callable[[], None]], ...] = (
+            ("warning", lambda: self._warning(now_wall)),  # first: the operator's safety
+            ("images", lambda: self._images(time.monotonic())),
+            ("wide", self._wide),
+            ("local", self._local),
+            ("map", self._map),
+            ("status", self._status),
+        )
+        for name, section in sections:
+            # One section's fault (an odd but valid message) must not starve the others.
+            try:
+                with self.sections.section(name):
+                    section()
+            except Exception as exc:
+                detail = f"{type(exc).__name__}: {exc}"
+                self.bus.stats.dropped(f"console/{name}", "log_error", detail)
 
     def _at(self, stamp: float) -> None:
         self.recording.set_time(TIMELINE, duration=stamp)
@@ -319,8 +324,9 @@ class Console(Agent[ConsoleConfig]):
     # --- lifecycle ------------------------------------------------------------------
 
     def info(self) -> dict[str, str]:
-        info = {k: str(v) for k, v in sorted(self.logged.items())}
-        info.update({f"images {k}": str(v) for k, v in sorted(self.images_logged.items())})
+        # Called from Zenoh's thread while step() counts: work on copies.
+        info = {k: str(v) for k, v in sorted(dict(self.logged).items())}
+        info.update({f"images {k}": str(v) for k, v in sorted(dict(self.images_logged).items())})
         if self.sinks.record_path is not None:
             info["record"] = str(self.sinks.record_path)
         if self.sinks.web_url is not None:

@@ -8,8 +8,10 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import pytest
 from rerun.chunk import RrdReader
 
+from agents.console import scene
 from agents.console.agent import Console
 from agents.console.config import ConsoleConfig
 from team import keys
@@ -121,3 +123,22 @@ def test_an_expired_warning_turns_the_console_stale_without_a_new_sample(tmp_pat
         "GREEN: robot approaches valve",
         "STALE: the warning expired without a newer one",
     ]
+
+
+def test_a_fault_in_one_section_is_counted_and_spares_the_others(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    console, bus = make_console(tmp_path)
+
+    def broken(*_args: object) -> list[scene.Log]:
+        raise ValueError("odd relations")
+
+    monkeypatch.setattr(scene, "relation_chart", broken)
+    feed_everything(bus, 0.5, 1)
+    console.step()
+    _rates, counters = bus.stats.snapshot()
+    assert counters["dropped_log_error"] == 1
+    assert console.info()["level"] == "red"  # the warning went through
+    assert console.images_logged["cam/wide/rgbd"] == 1
+    assert console.last_merged is not None  # so did the local view
+    console.close()
