@@ -65,15 +65,16 @@ class Console(Agent[ConsoleConfig]):
     def setup(self) -> None:
         cfg = self.config
         self.recording = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
+        default_record_path = self._default_record_path()  # once: it may hold the time
         # The display is a fact of this host, not a setting: read here, once.
         plan = plan_sinks(
             viewer=cfg.viewer,
             serve=cfg.serve,
             record_path=cfg.record_path,
-            default_record_path=self._default_record_path(),
+            default_record_path=default_record_path,
             display=display_available(os.environ),
         )
-        self.sinks: OpenedSinks = open_sinks(self.recording, plan, cfg, self._default_record_path())
+        self.sinks: OpenedSinks = open_sinks(self.recording, plan, cfg, default_record_path)
         for line in self.sinks.lines:
             print(f"console: {line}", flush=True)
         self.recording.send_blueprint(build_blueprint(cfg))
