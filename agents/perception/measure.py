@@ -46,8 +46,10 @@ def measure_object(
     foot_cam = points_cam - h[:, None] * plane.normal
     R, t = world_T_camera[:3, :3], world_T_camera[:3, 3]
     foot = foot_cam @ R.T + t
-    top = float(np.percentile(h, 99.0)) if len(h) > 20 else float(h.max())
-    bottom = float(np.percentile(h, 1.0)) if len(h) > 20 else float(h.min())
+    # 1st and 99th percentiles (np.partition: a full percentile costs 10x more)
+    k = len(h) // 100
+    lo_hi = np.partition(h, (k, len(h) - 1 - k))
+    bottom, top = float(lo_hi[k]), float(lo_hi[len(h) - 1 - k])
     if on_floor:
         bottom = 0.0
     bottom = min(bottom, top)

@@ -273,14 +273,15 @@ def _collect(
 
 def _neighbours(labels: IntImage) -> dict[int, set[int]]:
     """Pieces that touch in the image (4-neighbours), with or without a depth step."""
-    pairs = []
+    n = int(labels.max()) + 1
+    keys = []
     for axis in (0, 1):
         la, lb = _pairs(labels, axis)
         sel = (la != lb) & (la >= 0) & (lb >= 0)
-        pairs.append(np.stack([la[sel], lb[sel]], axis=1))
-    both = np.unique(np.concatenate(pairs), axis=0)
+        keys.append(la[sel].astype(np.int64) * n + lb[sel])
     out: dict[int, set[int]] = {}
-    for a, b in both.tolist():
+    for key in np.unique(np.concatenate(keys)).tolist():
+        a, b = divmod(key, n)
         out.setdefault(a, set()).add(b)
         out.setdefault(b, set()).add(a)
     return out

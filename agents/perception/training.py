@@ -67,7 +67,7 @@ from agents.perception.pipeline import (
 )
 from agents.perception.weights import save_model
 
-TRAIN_THREADS = 2  # the machine is shared; more threads gain little on small nets
+TRAIN_THREADS = 1  # the machine is shared: two threads beside another busy process run slower
 
 
 class LabelledInstance(Protocol):
@@ -273,16 +273,26 @@ def train_classifier(
     val_fraction: float = 0.15,
     target_learned_rejected: float = 0.025,
     scenes: Iterable[LabelledScene] | None = None,
+    crops: CropSet | None = None,
     progress: bool = True,
 ) -> dict[str, Any]:
-    """Render `n_scenes`, train, calibrate the open-set threshold, write classifier.pt/.json."""
+    """Render `n_scenes`, train, calibrate the open-set threshold, write classifier.pt/.json.
+
+    `crops` skips rendering (a CropSet made by `segment_crops` with the same seed).
+    """
     torch.set_num_threads(TRAIN_THREADS)
     seed_everything(seed)
     t_start = time.time()
-    source = render_scenes(n_scenes, seed) if scenes is None else scenes
-    data = segment_crops(
-        source, jitter=jitter, rng=np.random.default_rng(seed), progress=progress, total=n_scenes
-    )
+    if crops is None:
+        source = render_scenes(n_scenes, seed) if scenes is None else scenes
+        crops = segment_crops(
+            source,
+            jitter=jitter,
+            rng=np.random.default_rng(seed),
+            progress=progress,
+            total=n_scenes,
+        )
+    data = crops
     t_data = time.time() - t_start
     classes = sorted(
         {n for n in data.names if n not in INTERNAL_CLASSES and not n.startswith(UNLEARNED)}
