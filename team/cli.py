@@ -59,6 +59,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_config_args(up)
     up.add_argument("--scenario", help="scenario to play (config/scenarios/NAME.toml)")
     up.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    from agents.console.options import add_arguments as add_console_arguments
+
+    add_console_arguments(up)
 
     run = sub.add_parser("run", help="run one agent alone (e.g. on another host)")
     run.add_argument("agent", help="agent name from the team file")
@@ -81,9 +84,13 @@ def build_parser() -> argparse.ArgumentParser:
     echo.add_argument("--timeout", type=float, help="exit after S seconds")
     echo.add_argument("--full", action="store_true", help="do not shorten long lines")
 
-    sub.add_parser(
-        "prepare", help="prepare what runs need once per machine (WordNet for nltk)"
-    )
+    teleop = sub.add_parser("teleop", help="drive the working robot from the keyboard")
+    _add_config_args(teleop)
+    from agents.teleop.cli import add_arguments as add_teleop_arguments
+
+    add_teleop_arguments(teleop, config_args=False)
+
+    sub.add_parser("prepare", help="prepare what runs need once per machine (WordNet for nltk)")
 
     bench = sub.add_parser("bench", help="benchmarks")
     bench_sub = bench.add_subparsers(dest="bench", required=True)
@@ -135,15 +142,20 @@ def _load(args: argparse.Namespace, extra: Sequence[str] = ()) -> TeamConfig:
 
 def _dispatch(args: argparse.Namespace) -> int:
     if args.command == "up":
-        from team.launcher import launch
+        from agents.console.options import overrides_from_args
+        from team.launcher import launch, new_run_dir
 
         extra = [f'scenario="{args.scenario}"'] if args.scenario else []
         team = _load(args, extra)
+        run_dir = new_run_dir(team)
+        extra += overrides_from_args(args, team, run_dir)
+        team = _load(args, extra)  # again: --viewer may have added a console
         return launch(
             team,
             config_path=args.config,
             overrides=[*args.set, *extra],
             duration_s=args.duration,
+            run_dir=run_dir,
         )
     if args.command == "run":
         from team.agent import run_agent
@@ -173,6 +185,10 @@ def _dispatch(args: argparse.Namespace) -> int:
             timeout_s=args.timeout,
             full=args.full,
         )
+    if args.command == "teleop":
+        from agents.teleop.cli import run as run_teleop
+
+        return run_teleop(args)
     if args.command == "prepare":
         return cmd_prepare()
     if args.command == "bench":

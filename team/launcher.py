@@ -68,6 +68,11 @@ class Child:
     reader: threading.Thread | None = None
 
 
+def new_run_dir(team: TeamConfig) -> Path:
+    """runs/<time>/ for one `team up`: its logs and, by default, its recording."""
+    return Path(team.launcher.runs_dir) / datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+
+
 class Launcher:
     def __init__(
         self,
@@ -78,6 +83,7 @@ class Launcher:
         duration_s: float | None = None,
         out: IO[str] | None = None,
         status_extra: Callable[[], str] | None = None,
+        run_dir: Path | None = None,
     ) -> None:
         self.team = team
         self.config_path = config_path
@@ -87,8 +93,7 @@ class Launcher:
         self.colour = self.out.isatty()
         self.stop_requested = threading.Event()
         self._print_lock = threading.Lock()
-        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-        self.run_dir = Path(team.launcher.runs_dir) / stamp
+        self.run_dir = run_dir or new_run_dir(team)
         self.log_dir = self.run_dir / "logs"
         self.children: dict[str, Child] = {}
         self.latest_warning: DangerWarning | None = None
