@@ -122,8 +122,8 @@ def sample_colour(cls: str, rng: np.random.Generator) -> Rgb:
     """A palette colour with a little jitter: varied, yet still looks like its class."""
     palette = PALETTES[cls]
     base = np.asarray(palette[int(rng.integers(len(palette)))])
-    jitter = rng.uniform(-0.06, 0.06, 3)
-    c = np.clip(base + jitter, 0.0, 1.0)
+    # mostly brightness (dirt, light, wear), a little hue: greys stay grey
+    c = np.clip(base * rng.uniform(0.85, 1.15) + rng.uniform(-0.03, 0.03, 3), 0.0, 1.0)
     return (float(c[0]), float(c[1]), float(c[2]))
 
 
@@ -242,14 +242,14 @@ def _valve(rng: np.random.Generator, s: float, rgb: Rgb, upright: bool) -> Shape
 
 
 def _debris(rng: np.random.Generator, s: float, rgb: Rgb, upright: bool) -> Shape:
-    n = int(rng.integers(3, 7))
+    n = int(rng.integers(4, 8))
     parts = []
     lo = np.full(3, np.inf)
     hi = np.full(3, -np.inf)
     pieces = []
     for _ in range(n):
-        ext = rng.uniform([0.05, 0.04, 0.03], [0.18, 0.14, 0.09]) * s
-        off = rng.uniform(-0.12, 0.12, 2) * s
+        ext = rng.uniform([0.07, 0.05, 0.03], [0.2, 0.15, 0.1]) * s
+        off = rng.uniform(-0.14, 0.14, 2) * s
         yaw = rng.uniform(-math.pi, math.pi)
         tilt = rng.uniform(-0.35, 0.35, 2)
         pieces.append((ext, off, yaw, tilt))
@@ -325,7 +325,8 @@ def _pencil(rng: np.random.Generator, s: float, rgb: Rgb, upright: bool) -> Shap
             Part(pt.geometry, xyz=(pt.xyz[0], pt.xyz[1], -pt.xyz[2]), rpy=pt.rpy, rgba=pt.rgba)
             for pt in parts
         ]
-        return Shape(_single("pencil", parts, 0.2), (d, d, length), 0.2, d, length * 0.72)
+        # held just below its top, so the tip stays clear of the palm
+        return Shape(_single("pencil", parts, 0.2), (d, d, length), 0.2, d, length - 0.075)
     return Shape(_single("pencil", parts, 0.2), (length, d, d), 0.2, d, radius)
 
 

@@ -33,7 +33,7 @@ Box = tuple[float, float, float, float]
 _RADIUS = {
     "pipe": 0.42,
     "valve": 0.2,
-    "debris": 0.24,
+    "debris": 0.27,
     "pencil": 0.16,
     "crate": 0.3,
     "spray_can": 0.06,

@@ -180,6 +180,7 @@ class Site:
         self.gripper = 0.0
         self.gripper_target = 0.0
         self.grasp: _Grasp | None = None
+        self._held_velocity = np.zeros(3)
         self._released: set[int] = set()  # collisions with the robot still off after a release
         self._contacts: set[int] = set()
         self._place_robots()
@@ -399,6 +400,7 @@ class Site:
             self._integrate(self._dt)
             self._place_robots()
             p.stepSimulation(physicsClientId=self.client)
+            self._pin_held(set_velocity=False)
             self._collect_contacts()
         self.time = round(self.time + cfg.substeps * self._dt, 9)
         self.step_count += 1
@@ -452,20 +454,28 @@ class Site:
             p.resetBasePositionAndOrientation(
                 self.local_uid, [lx, ly, 0.0], list(quat_from_yaw(lyaw)), physicsClientId=c
             )
-        if self.grasp is not None:
-            held = self.objects[self.grasp.object_id - 1]
-            T = self.palm_pose() @ self.grasp.palm_T_object
-            prev, _ = p.getBasePositionAndOrientation(held.uid, physicsClientId=c)
-            p.resetBasePositionAndOrientation(
-                held.uid, T[:3, 3].tolist(), list(quat_from_rotation(T[:3, :3])), physicsClientId=c
-            )
-            vel = (T[:3, 3] - np.asarray(prev)) / self._dt
-            p.resetBaseVelocity(
-                held.uid,
-                vel.tolist(),
-                [0.0, 0.0, float(self.worker.velocity[2])],
-                physicsClientId=c,
-            )
+        self._pin_held(set_velocity=True)
+
+    def _pin_held(self, *, set_velocity: bool) -> None:
+        """Put the held object where the gripper holds it, before and after each physics
+        step, so that neither gravity nor the solver moves it within the fingers."""
+        if self.grasp is None:
+            return
+        c = self.client
+        held = self.objects[self.grasp.object_id - 1]
+        T = self.palm_pose() @ self.grasp.palm_T_object
+        prev, _ = p.getBasePositionAndOrientation(held.uid, physicsClientId=c)
+        p.resetBasePositionAndOrientation(
+            held.uid, T[:3, 3].tolist(), list(quat_from_rotation(T[:3, :3])), physicsClientId=c
+        )
+        if set_velocity:
+            self._held_velocity = (T[:3, 3] - np.asarray(prev)) / self._dt
+        p.resetBaseVelocity(
+            held.uid,
+            self._held_velocity.tolist(),
+            [0.0, 0.0, float(self.worker.velocity[2])],
+            physicsClientId=c,
+        )
 
     def _collect_contacts(self) -> None:
         held = self.grasp.object_id if self.grasp is not None else -1
