@@ -1,0 +1,445 @@
+"""`team eval viewpoint`: the local view on fresh simulator episodes, against two baselines.
+
+Each scenario episode runs in-process: the simulator (`agents.worker_sim.site.Site`) with its
+scripted operator, the wide view's pipeline on the wide camera's frames, and the local view's
+`LocalViewCore` — the very code the agents run — on the local camera's frames and odometry,
+its commands driving the simulated base. At every local camera frame the ROI (the
+simulator's reference ROI, DESIGN §8) is judged from the ground-truth masks
+(`visibility.member_visible`) in the local camera and in two baselines rendered at the same
+instant with the same camera: two fixed cameras at opposite corners of the site (the better
+of the two each frame) and a camera 1.5 m behind the working robot, facing its way.
+
+Prints one JSON object:
+{"local": {"visible_all_frac", "centred_frac", "jerk_rms", "switches_per_min",
+"min_clearance_m"}, "fixed_corners": {"visible_all_frac"}, "follow_behind":
+{"visible_all_frac"}}; progress and the details go to stderr.
+
+The wide view needs its trained models (classifier, detector, situation model). Without
+them (`--quick` on a fresh checkout) the proposal comes from the simulator's reference ROI
+instead, which measures the viewpoint alone and says so on stderr. Episode numbers start at
+EVAL_FIRST_EPISODE, which training never uses.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import math
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from agents.local_view.config import LocalViewConfig
+from agents.local_view.core import LocalViewCore
+from agents.local_view.own_view import PerceptionStep
+from agents.local_view.visibility import VisibilityParams, all_visible, centred, jerk_rms
+from team.messages import (
+    NameProbability,
+    RelationEntry,
+    RgbdFrame,
+    RobotTrack,
+    RoiMember,
+    RoiProposal,
+    SimTruth,
+    TrackedObject,
+    WideObjects,
+)
+
+#: Episodes from here on are the evaluation's own; training draws from below it.
+EVAL_FIRST_EPISODE = 900
+#: The follow-behind baseline's distance behind the working robot (m).
+FOLLOW_DISTANCE_M = 1.5
+#: How far beyond the site's corners the fixed cameras stand (m): off the working floor.
+CORNER_MARGIN_M = 0.3
+
+RoiSource = Literal["wide", "reference"]
+
+
+@dataclass(frozen=True, slots=True)
+class EvalSettings:
+    scenarios: tuple[str, ...]
+    episodes: int = 2
+    first_episode: int = EVAL_FIRST_EPISODE
+    max_seconds: float | None = None  # None: the scenario's own time limit
+    roi_source: RoiSource | None = None  # None: the wide view if its models load
+    model_dir: Path | None = None
+    measure_every: int = 1  # judge every n-th local camera frame
+    # Ticks at the simulator's control rate (30 Hz): one command per control step.
+    config: LocalViewConfig = field(default_factory=lambda: LocalViewConfig(rate_hz=30.0))
+
+
+@dataclass(slots=True)
+class Tally:
+    frames: int = 0
+    local_visible: int = 0
+    local_centred: int = 0
+    corners_visible: int = 0
+    follow_visible: int = 0
+    jerk_sq: float = 0.0
+    jerk_n: int = 0
+    switches: int = 0
+    seconds: float = 0.0
+    min_clearance: float = math.inf
+
+    def add_jerk(self, velocities: np.ndarray, dt: float) -> None:
+        if len(velocities) >= 3:
+            self.jerk_sq += jerk_rms(velocities, dt) ** 2 * (len(velocities) - 2)
+            self.jerk_n += len(velocities) - 2
+
+    def result(self) -> dict[str, Any]:
+        n = max(self.frames, 1)
+        minutes = max(self.seconds / 60.0, 1e-9)
+        return {
+            "local": {
+                "visible_all_frac": self.local_visible / n,
+                "centred_frac": self.local_centred / n,
+                "jerk_rms": math.sqrt(self.jerk_sq / self.jerk_n) if self.jerk_n else 0.0,
+                "switches_per_min": self.switches / minutes,
+                "min_clearance_m": self.min_clearance,
+            },
+            "fixed_corners": {"visible_all_frac": self.corners_visible / n},
+            "follow_behind": {"visible_all_frac": self.follow_visible / n},
+        }
+
+
+# --- baselines -------------------------------------------------------------------------
+
+
+def corner_poses(half_x: float, half_y: float) -> list[tuple[float, float, float]]:
+    """Two base poses at opposite corners of the site, just outside, facing its centre."""
+    poses = []
+    for sx, sy in ((1.0, 1.0), (-1.0, -1.0)):
+        x = sx * (half_x + CORNER_MARGIN_M)
+        y = sy * (half_y + CORNER_MARGIN_M)
+        poses.append((x, y, math.atan2(-y, -x)))
+    return poses
+
+
+def follow_pose(robot_pose: Sequence[float]) -> tuple[float, float, float]:
+    """A base pose 1.5 m behind the working robot, facing the way it faces."""
+    x, y, yaw = robot_pose
+    return (
+        x - FOLLOW_DISTANCE_M * math.cos(yaw),
+        y - FOLLOW_DISTANCE_M * math.sin(yaw),
+        yaw,
+    )
+
+
+# --- clearance ---------------------------------------------------------------------------
+
+
+def point_polygon_distance(point: np.ndarray, polygon: np.ndarray) -> float:
+    """Distance from a point to a convex polygon (counter-clockwise corners); 0 inside."""
+    n = len(polygon)
+    inside = True
+    best = math.inf
+    for i in range(n):
+        a, b = polygon[i], polygon[(i + 1) % n]
+        edge = b - a
+        if edge[0] * (point[1] - a[1]) - edge[1] * (point[0] - a[0]) < 0:
+            inside = False
+        t = float(np.clip((point - a) @ edge / max(float(edge @ edge), 1e-12), 0.0, 1.0))
+        best = min(best, float(np.linalg.norm(a + t * edge - point)))
+    return 0.0 if inside else best
+
+
+def local_clearance(site: Any, local_radius: float) -> float:
+    """Free distance between the local robot's footprint and every object's and the working
+    robot's (cart and gripper) footprints, from the simulator's state (ground truth)."""
+    from agents.worker_sim.geometry import footprint
+    from agents.worker_sim.reference_roi import robot_footprints
+
+    lx, ly = float(site.local.pose[0]), float(site.local.pose[1])
+    centre = np.array([lx, ly])
+    polygons = []
+    for obj in site.objects:
+        T = site.object_pose(obj)
+        yaw = math.atan2(T[1, 0], T[0, 0])
+        polygons.append(footprint(T[:3, 3], yaw, obj.size[0], obj.size[1]))
+    pose = tuple(float(v) for v in site.worker.pose)
+    x, y, yaw = pose
+    c, s = math.cos(yaw), math.sin(yaw)
+    arm_point = tuple(float(v) for v in site.grasp_point())
+    for rect_centre, extent in robot_footprints(pose, arm_point):  # type: ignore[arg-type]
+        wx = x + c * rect_centre[0] - s * rect_centre[1]
+        wy = y + s * rect_centre[0] + c * rect_centre[1]
+        polygons.append(footprint((wx, wy), yaw, float(extent[0]), float(extent[1])))
+    return min(point_polygon_distance(centre, poly) for poly in polygons) - local_radius
+
+
+# --- the reference ROI as a stand-in proposal ----------------------------------------------
+
+
+def reference_proposal(truth: SimTruth, seq: int) -> tuple[RoiProposal, WideObjects]:
+    """What a perfect wide view would publish: the reference ROI and every object."""
+    x, y, _ = truth.robot_pose
+    vx, vy, _ = truth.robot_velocity
+    robot = RobotTrack((x, y, 0.0), (vx, vy, 0.0), (0.0, 0.0, 0.0, 0.0), 1.0)
+    members = []
+    tracked = []
+    roi = set(truth.reference_roi)
+    for o in truth.objects:
+        tracked.append(
+            TrackedObject(
+                o.id,
+                [NameProbability(o.cls, 1.0)],
+                o.position,
+                o.velocity,
+                o.size,
+                (0.0, 0.0, 0.0, 0.0),
+            )
+        )
+        if o.id in roi:
+            entry = RelationEntry(o.id, o.cls, False, 0.0, 0.0, 1.0, 1.0, 1.0)
+            members.append(RoiMember(o.id, o.cls, o.position, o.size, entry))
+    proposal = RoiProposal(seq, truth.stamp, 0.5, members, [], robot)
+    return proposal, WideObjects(truth.stamp, seq, tracked, robot)
+
+
+# --- one episode -------------------------------------------------------------------------
+
+
+def _frame(image: Any, seq: int, depth_range: tuple[float, float]) -> RgbdFrame:
+    return RgbdFrame(
+        camera=image.camera,
+        stamp=float(image.stamp),
+        seq=seq,
+        K=np.asarray(image.K, dtype=np.float64),
+        world_T_camera=np.asarray(image.world_T_camera, dtype=np.float64),
+        rgb=image.rgb,
+        depth=image.depth.astype(np.float32),
+        depth_range=depth_range,
+    )
+
+
+def _log(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
+
+
+class _Models:
+    """The wide view's pipeline and the local view's perception, loaded once."""
+
+    def __init__(self, model_dir: Path) -> None:
+        from agents.local_view.own_view import local_perception
+        from agents.perception.pipeline import WidePerception
+        from agents.relations import RelationParams, load_wordnet
+        from agents.situation import SituationModel
+        from agents.wide_view.config import WideViewConfig
+
+        self.model_dir = model_dir
+        wide = WideViewConfig()
+        self.relation_params = RelationParams(tool_names=wide.tool_names)
+        self.situation = SituationModel.load(model_dir / "situation")
+        self.make_wide_perception = lambda: WidePerception.from_model_dir(model_dir)
+        self.make_local_perception = lambda: local_perception(model_dir)
+        WidePerception.from_model_dir(model_dir)  # fail here, not in the first episode
+        load_wordnet()
+
+    def wide_pipeline(self) -> Any:
+        from agents.wide_view.pipeline import WideViewPipeline
+
+        return WideViewPipeline(
+            self.make_wide_perception(), self.situation, params=self.relation_params
+        )
+
+
+def run_episode(
+    scenario: str,
+    episode: int,
+    settings: EvalSettings,
+    roi_source: RoiSource,
+    models: _Models | None,
+    tally: Tally,
+) -> None:
+    import pybullet as p
+
+    from agents.perception.pipeline import FrameRejected
+    from agents.worker_sim import robots as rb
+    from agents.worker_sim.camera import SITE_HALF_X, SITE_HALF_Y, Renderer
+    from agents.worker_sim.geometry import quat_from_yaw
+    from agents.worker_sim.operator import ScriptedOperator
+    from agents.worker_sim.scenario import load_scenario, resolve
+    from agents.worker_sim.site import LOCAL, WIDE, Site
+
+    spec = load_scenario(scenario)
+    layout = resolve(spec, episode)
+    config = settings.config
+    perception: PerceptionStep | None = None
+    pipeline = None
+    if roi_source == "wide":
+        assert models is not None
+        pipeline = models.wide_pipeline()
+        perception = models.make_local_perception() if config.own_perception else None
+    core = LocalViewCore(config, perception)
+    visibility = VisibilityParams()
+    with Site(layout, episode=episode) as site:
+        operator = ScriptedOperator(spec, layout, site.config.control_hz)
+        control_dt = 1.0 / site.config.control_hz
+        limit = spec.task.time_limit_s
+        if settings.max_seconds is not None:
+            limit = min(limit, settings.max_seconds)
+        local_renderer = site.renderers[LOCAL]
+        baseline = Renderer(site.client, local_renderer.model, local_renderer.floor)
+        corner = [
+            Renderer(site.client, local_renderer.model, local_renderer.floor) for _ in range(2)
+        ]
+        corners = corner_poses(SITE_HALF_X, SITE_HALF_Y)
+        depth_range = (local_renderer.model.min_range, local_renderer.model.max_range)
+        uid_of = {o.id: o.uid for o in site.objects}
+        tick_every = max(1, round(site.config.control_hz / config.rate_hz))
+        velocities: list[tuple[float, float, float]] = []
+        seq = 0
+        local_frames = 0
+        start_switches = core.selector.switches
+        while not site.judge.done and site.time < limit:
+            site.apply_worker_command(operator.command(site.worker_state()))
+            site.step()
+            now = site.time
+            local_image = None
+            images = {cam: site.render(cam) for cam in site.due_cameras()}
+            # Ground truth once per step with frames (it is costly): after the renders, so
+            # its masks are this step's.
+            truth = site.truth() if images else None
+            for cam, image in images.items():
+                seq += 1
+                if cam == WIDE:
+                    if pipeline is not None:
+                        try:
+                            out = pipeline.process(_frame(image, seq, depth_range), now)
+                        except FrameRejected:
+                            continue
+                        core.on_wide_objects(out.objects, now)
+                        if out.roi is not None:
+                            core.on_proposal(out.roi, now)
+                    else:
+                        assert truth is not None
+                        proposal, objects = reference_proposal(truth, seq)
+                        core.on_wide_objects(objects, now)
+                        core.on_proposal(proposal, now)
+                elif cam == LOCAL:
+                    local_image = image
+                    with contextlib.suppress(FrameRejected):
+                        core.on_frame(_frame(image, seq, depth_range), now)
+            odom = site.local_odometry()
+            core.on_odometry(odom)
+            velocities.append(odom.velocity)
+            if site.step_count % tick_every == 0:
+                out_tick = core.tick(now)
+                if out_tick.command is not None:
+                    site.apply_local_command(out_tick.command)
+            tally.min_clearance = min(tally.min_clearance, local_clearance(site, rb.LOCAL_RADIUS))
+            if local_image is None or truth is None:
+                continue
+            local_frames += 1
+            roi = [uid_of[i] for i in truth.reference_roi if i in uid_of]
+            if not roi or local_frames % settings.measure_every:
+                continue
+            tally.frames += 1
+            if all_visible(local_image.seg, local_image.depth, roi, visibility):
+                tally.local_visible += 1
+            positions = np.array([o.position for o in truth.objects if o.id in truth.reference_roi])
+            if centred(
+                positions.mean(axis=0),
+                local_image.K,
+                local_image.world_T_camera,
+                local_image.rgb.shape[1],
+                local_image.rgb.shape[0],
+            ):
+                tally.local_centred += 1
+            # The baselines, at the same instant, with the local robot out of their way.
+            lx, ly, lyaw = site.local.pose
+            p.resetBasePositionAndOrientation(
+                site.local_uid, [100.0, 100.0, 0.0], [0, 0, 0, 1], physicsClientId=site.client
+            )
+            seen_corner = False
+            for renderer, pose in zip(corner, corners, strict=True):
+                img = renderer.render(
+                    "corner", now, rb.local_camera_pose(pose), site.config.lighting, None
+                )
+                seen_corner = seen_corner or all_visible(img.seg, img.depth, roi, visibility)
+            img = baseline.render(
+                "follow",
+                now,
+                rb.local_camera_pose(follow_pose(truth.robot_pose)),
+                site.config.lighting,
+                None,
+            )
+            tally.corners_visible += int(seen_corner)
+            tally.follow_visible += int(all_visible(img.seg, img.depth, roi, visibility))
+            p.resetBasePositionAndOrientation(
+                site.local_uid,
+                [float(lx), float(ly), 0.0],
+                list(quat_from_yaw(float(lyaw))),
+                physicsClientId=site.client,
+            )
+        tally.seconds += site.time
+        tally.switches += core.selector.switches - start_switches
+        tally.add_jerk(np.array(velocities), control_dt)
+
+
+# --- the entry point ---------------------------------------------------------------------
+
+
+def settings_from_args(args: argparse.Namespace) -> EvalSettings:
+    from agents.worker_sim.scenario import SCENARIOS
+
+    scenario = getattr(args, "scenario", None)
+    quick = bool(getattr(args, "quick", False))
+    seed = getattr(args, "seed", None)
+    out = getattr(args, "out", None)
+    return EvalSettings(
+        scenarios=(scenario,) if scenario else tuple(SCENARIOS),
+        episodes=1 if quick else 2,
+        first_episode=EVAL_FIRST_EPISODE + (int(seed) if seed is not None else 0),
+        max_seconds=20.0 if quick else None,
+        model_dir=Path(out) if out else None,
+        measure_every=2 if quick else 1,
+    )
+
+
+def eval_viewpoint(args: argparse.Namespace) -> dict[str, Any]:
+    """`team eval viewpoint [--scenario NAME] [--seed N] [--quick] [--out MODEL_DIR]`."""
+    return evaluate(settings_from_args(args))
+
+
+def evaluate(settings: EvalSettings) -> dict[str, Any]:
+    from team.config import REPO_ROOT
+
+    model_dir = settings.model_dir or REPO_ROOT / "models"
+    models: _Models | None = None
+    source = settings.roi_source
+    if source in (None, "wide"):
+        try:
+            models = _Models(model_dir)
+            source = "wide"
+        except Exception as exc:
+            if settings.roi_source == "wide":
+                raise
+            _log(
+                f"eval viewpoint: the wide view's models did not load ({exc}); the proposal "
+                "comes from the simulator's reference ROI, so this measures the viewpoint alone"
+            )
+            source = "reference"
+    assert source is not None
+    tally = Tally()
+    started = time.monotonic()
+    for scenario in settings.scenarios:
+        for k in range(settings.episodes):
+            episode = settings.first_episode + k
+            t0 = time.monotonic()
+            run_episode(scenario, episode, settings, source, models, tally)
+            _log(
+                f"eval viewpoint: {scenario} episode {episode} ({source} ROI): "
+                f"{tally.frames} frames so far, {time.monotonic() - t0:.1f} s"
+            )
+    result = tally.result()
+    _log(
+        f"eval viewpoint: {tally.frames} judged frames, {tally.seconds:.0f} s simulated, "
+        f"roi_source={source}, {time.monotonic() - started:.0f} s wall"
+    )
+    return result
