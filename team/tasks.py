@@ -25,3 +25,6 @@ def _lazy(path: str) -> Task:
 
 TRAINERS: dict[str, Task] = {}
 EVALUATIONS: dict[str, Task] = {}
+TRAINERS["situation"] = _lazy("agents.evaluation.situation:train_situation")
+EVALUATIONS["situation"] = _lazy("agents.evaluation.situation:eval_situation")
+EVALUATIONS["roi"] = _lazy("agents.evaluation.roi:eval_roi")

@@ -301,18 +301,19 @@ def relation_params(config: WideViewConfig) -> RelationParams:
 
 
 def build_pipeline(
-    config: WideViewConfig, *, situation_config: SituationConfig | None = None
+    config: WideViewConfig, *, situation: SituationModel | SituationConfig | None = None
 ) -> WideViewPipeline:
     """The wide view's pipeline as its agent runs it: the networks and the situation model
     from `config.model_dir`, the relation parameters from `config`.
 
     The agent and the in-process evaluations both build it here, so what is scored is what
-    runs. Loads torch (and sets its threads for this process) and WordNet: call it once per
-    process, never per episode. Raises WeightsError (networks) or SituationModelError
+    runs. Loads torch (and sets its threads for this process) and WordNet (once per
+    process). Raises WeightsError (networks) or SituationModelError
     (`<model_dir>/situation`) naming the file and the command that makes it.
 
-    `situation_config` builds it without a situation model, for `team train situation`,
-    which makes that model from the documents this pipeline writes.
+    `situation`: None loads `<model_dir>/situation`; a SituationModel is used as given (an
+    evaluation of a model written elsewhere); a SituationConfig builds the pipeline without
+    a model, for `team train situation`, which makes one from the documents it writes.
     """
     import torch
 
@@ -321,14 +322,13 @@ def build_pipeline(
     torch.set_num_threads(config.torch_threads)
     model_dir = resolve_model_dir(config.model_dir)
     perception = WidePerception.from_model_dir(model_dir)
-    situation_model = (
-        SituationModel.load(model_dir / "situation") if situation_config is None else None
-    )
+    if situation is None:
+        situation = SituationModel.load(model_dir / "situation")
     load_wordnet()  # once, here, not in the loop (about 2 s)
     return WideViewPipeline(
         perception,
-        situation_model,
+        situation if isinstance(situation, SituationModel) else None,
         params=relation_params(config),
         warning_valid_s=config.warning_valid_s,
-        situation_config=situation_config,
+        situation_config=situation if isinstance(situation, SituationConfig) else None,
     )

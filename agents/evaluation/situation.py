@@ -1,0 +1,461 @@
+"""`team train situation` and `team eval situation` (DESIGN §6, §9).
+
+Training: scripted episodes of the single-situation scenarios, each run through the wide
+view's own pipeline (built without a situation model, so only its SituationTracker writes
+documents). Every `DOCUMENT_STRIDE`-th frame, each track within `NEAR_ROBOT_M` of the robot
+(the pipeline's own distance) that stands for a ground-truth object gives one labelled
+document: what the robot does relative to that object. Transportation and avoidance
+episodes label every such object with the episode's situation. In a collision episode only
+the object the robot hits (first contact in the ground truth) is "collision"; the robot
+moves past the others, which are labelled avoidance. Tracks that stand for no object are
+left out (no identity, no label). Then `train_situation_model` (K = 3, α 0.5, η 0.1),
+a held-out score on fresh episodes, and the model with its card in models/situation/.
+
+The held-out score re-assesses the held-out episodes' documents with the trained model
+through `assess_frame`, the very call the pipeline makes: the documents do not depend on
+the model, so this gives the numbers the pipeline would, without a second simulation.
+
+Evaluation: fresh episodes (seeds.EVAL) through the pipeline with the model loaded as the
+wide view loads it. CR and AP per situation over the frames with a θ; the warning's lead
+before the first contact in collision episodes; the share of red frames in transportation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import time
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from agents.evaluation import seeds
+from agents.evaluation.association import associate_tracks
+from agents.evaluation.episodes import EpisodeRun, EpisodeStats, pipeline_factory, wide_view_config
+from agents.evaluation.pool import DEFAULT_WORKERS, run_jobs, stdout_to_stderr
+from agents.situation import (
+    SITUATIONS,
+    Level,
+    ObjectDocument,
+    Situation,
+    SituationConfig,
+    SituationModel,
+    assess_frame,
+    collision_lead_time,
+    red_fraction,
+    situation_scores,
+    train_situation_model,
+    warned_fraction,
+)
+from agents.wide_view.config import WideViewConfig
+from agents.wide_view.pipeline import resolve_model_dir
+from agents.worker_sim.scenario import load_scenario
+
+#: The single-situation scenarios; each one's label is its own `scenario.situation`
+#: (peg_in_hole is a transportation when its file says so).
+SITUATION_SCENARIOS = ("transportation", "avoidance", "collision", "peg_in_hole")
+NEAR_ROBOT_M = 2.0  # the situation package's guidance: objects near the robot
+DOCUMENT_STRIDE = 2  # adjacent frames give near-identical documents
+TRAIN_EPISODES_PER_SITUATION = 20  # DESIGN §6: at least 20 per situation
+HELD_OUT_EPISODES_PER_SCENARIO = 5
+EVAL_EPISODES_PER_SCENARIO = 10
+QUICK_TIME_LIMIT_S = 12.0
+LDA_ALPHA = 0.5  # DESIGN §6
+LDA_ETA = 0.1
+MIN_LEAD_S = 1.0  # DESIGN §9: red at least 1 s before contact
+DEFAULT_OUT = "models/situation"
+
+
+# --- what an episode gives -----------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class ObjectDoc:
+    track_id: int
+    truth_id: int | None  # the ground-truth object the track stands for, if any
+    distance: float  # the pipeline's robot-object distance (m), its sentence's median
+    document: ObjectDocument
+
+
+@dataclass(frozen=True, slots=True)
+class FrameDocs:
+    index: int
+    stamp: float
+    objects: tuple[ObjectDoc, ...]
+
+
+@dataclass(slots=True)
+class EpisodeDocuments:
+    scenario: str
+    episode: int
+    situation: Situation
+    target_id: int | None  # the task's target (the obstacle of a collision scenario)
+    first_contact: dict[int, float]
+    frames: list[FrameDocs] = field(default_factory=list)
+    stats: EpisodeStats | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class DocumentJob:
+    scenario: str
+    episode: int
+    config: WideViewConfig
+    situation_config: SituationConfig
+    stride: int = DOCUMENT_STRIDE  # keep every stride-th frame
+    max_distance_m: float | None = NEAR_ROBOT_M  # None keeps every object
+    time_limit_s: float | None = None
+
+
+def _target_id(scenario: str) -> int | None:
+    spec = load_scenario(scenario)
+    if not spec.task.target:
+        return None
+    names = [o.name for o in spec.objects]
+    return names.index(spec.task.target) + 1  # layout order, 1-based (Layout.object_id)
+
+
+def collect_documents(job: DocumentJob) -> EpisodeDocuments:
+    """Run one episode through a pipeline without a situation model; keep its documents."""
+    pipeline = pipeline_factory(job.config, situation=job.situation_config)()
+    run = EpisodeRun(job.scenario, job.episode, pipeline, time_limit_s=job.time_limit_s)
+    result = EpisodeDocuments(
+        scenario=run.spec.name,
+        episode=job.episode,
+        situation=run.spec.situation,
+        target_id=_target_id(job.scenario),
+        first_contact={},
+    )
+    for record in run:
+        if record.index % job.stride or not record.documents or record.output is None:
+            continue
+        association = associate_tracks(record.output.objects.objects, record.truth)
+        kept = tuple(
+            ObjectDoc(track_id, association.get(track_id), doc.sentence.distance, doc)
+            for track_id, doc in record.documents.items()
+            if job.max_distance_m is None or doc.sentence.distance <= job.max_distance_m
+        )
+        if kept:
+            result.frames.append(FrameDocs(record.index, record.frame.stamp, kept))
+    result.first_contact = dict(run.stats.first_contact)
+    result.stats = run.stats
+    return result
+
+
+def hit_object(first_contact: Mapping[int, float], target_id: int | None) -> int | None:
+    """The object a collision episode hits: its target if touched, else the first touched."""
+    if target_id is not None and target_id in first_contact:
+        return target_id
+    if not first_contact:
+        return None
+    return min(first_contact, key=lambda i: (first_contact[i], i))
+
+
+def labelled_documents(
+    episode: EpisodeDocuments, *, max_distance_m: float = NEAR_ROBOT_M
+) -> list[tuple[tuple[str, ...], Situation]]:
+    """The episode's training documents, labelled by what the robot does to each object.
+
+    See the module docstring. A collision episode without any contact gives nothing: the
+    scripted collision did not happen, and its obstacle would be labelled wrongly.
+    """
+    label = episode.situation
+    hit: int | None = None
+    if label is Situation.COLLISION:
+        hit = hit_object(episode.first_contact, episode.target_id)
+        if hit is None:
+            return []
+    out: list[tuple[tuple[str, ...], Situation]] = []
+    for frame in episode.frames:
+        for obj in frame.objects:
+            if obj.truth_id is None or obj.distance > max_distance_m or not obj.document.tokens:
+                continue
+            if label is Situation.COLLISION:
+                own = Situation.COLLISION if obj.truth_id == hit else Situation.AVOIDANCE
+            else:
+                own = label
+            out.append((obj.document.tokens, own))
+    return out
+
+
+# --- scores ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class FrameSituation:
+    stamp: float
+    theta: dict[Situation, float] | None  # the frame's θ (E-weighted over its objects)
+    level: Level  # the frame's warning level; stale when the wide view gave no warning
+
+
+@dataclass(slots=True)
+class EpisodeSituation:
+    scenario: str
+    episode: int
+    situation: Situation
+    target_id: int | None
+    first_contact: dict[int, float]
+    frames: list[FrameSituation] = field(default_factory=list)
+    stats: EpisodeStats | None = None
+
+    @property
+    def contact_stamp(self) -> float | None:
+        hit = hit_object(self.first_contact, self.target_id)
+        return None if hit is None else self.first_contact[hit]
+
+
+def summarise(episodes: Sequence[EpisodeSituation]) -> dict[str, Any]:
+    """CR/AP per situation and the warning numbers of DESIGN §9."""
+    frames = [(e.situation, f.theta) for e in episodes for f in e.frames if f.theta is not None]
+    scores = situation_scores(frames)
+    out: dict[str, Any] = {
+        s.value: {"CR": scores[s]["CR"], "AP": scores[s]["AP"]} if s in scores else None
+        for s in SITUATIONS
+    }
+    collisions = [e for e in episodes if e.situation is Situation.COLLISION]
+    touched = [e for e in collisions if e.contact_stamp is not None]
+    leads: list[float | None] = []
+    for e in touched:
+        contact = e.contact_stamp
+        assert contact is not None
+        leads.append(collision_lead_time(((f.stamp, f.level) for f in e.frames), contact))
+    transport_levels = [
+        f.level for e in episodes if e.situation is Situation.TRANSPORTATION for f in e.frames
+    ]
+    out["warning"] = {
+        # An unwarned collision counts as 0 s of lead: the median says how early a typical
+        # collision episode turned red, not how early the warned ones did.
+        "lead_time_s_median": statistics.median(lead or 0.0 for lead in leads) if leads else None,
+        "collision_episodes_warned_1s": warned_fraction(leads, min_lead_s=MIN_LEAD_S)
+        if leads
+        else None,
+        "red_frames_in_transport": red_fraction(transport_levels) if transport_levels else None,
+        "collision_episodes": len(collisions),
+        "collision_episodes_without_contact": len(collisions) - len(touched),
+        "lead_times_s": [None if lead is None else round(lead, 3) for lead in leads],
+    }
+    out["frames"] = {s.value: sum(1 for label, _ in frames if label is s) for s in SITUATIONS}
+    out["frames_without_theta"] = sum(1 for e in episodes for f in e.frames if f.theta is None)
+    return out
+
+
+def assess_documents(model: SituationModel, episode: EpisodeDocuments) -> EpisodeSituation:
+    """The held-out episode as the pipeline with `model` would have assessed it."""
+    result = EpisodeSituation(
+        episode.scenario,
+        episode.episode,
+        episode.situation,
+        episode.target_id,
+        dict(episode.first_contact),
+    )
+    for frame in episode.frames:
+        documents = {o.track_id: o.document for o in frame.objects}
+        assessment = assess_frame(model, documents, stamp=frame.stamp, now=0.0)
+        result.frames.append(
+            FrameSituation(frame.stamp, assessment.theta, assessment.warning.level)
+        )
+    return result
+
+
+# --- team train situation --------------------------------------------------------------
+
+
+def _scenario_situations(names: Iterable[str]) -> dict[str, Situation]:
+    return {name: load_scenario(name).situation for name in names}
+
+
+def _train_episode_counts(
+    situations: Mapping[str, Situation], per_situation: int
+) -> dict[str, int]:
+    """Episodes per scenario so that every situation gets at least `per_situation`."""
+    by_situation: dict[Situation, list[str]] = {}
+    for name, situation in situations.items():
+        by_situation.setdefault(situation, []).append(name)
+    counts: dict[str, int] = {}
+    for names in by_situation.values():
+        share = math.ceil(per_situation / len(names))
+        for name in names:
+            counts[name] = share
+    return counts
+
+
+def train_situation(args: argparse.Namespace) -> dict[str, Any]:
+    """`team train situation`: documents from scripted episodes, LDA, held-out score, save."""
+    quick = bool(getattr(args, "quick", False))
+    seed = int(getattr(args, "seed", None) or 0)
+    out_dir = resolve_model_dir(getattr(args, "out", None) or DEFAULT_OUT)
+    names = [args.scenario] if getattr(args, "scenario", None) else list(SITUATION_SCENARIOS)
+    situations = _scenario_situations(names)
+    missing = [s.value for s in SITUATIONS if s not in situations.values()]
+    if missing:
+        raise SystemExit(f"team train situation: no scenario for {', '.join(missing)}")
+    config = wide_view_config()
+    situation_config = SituationConfig()
+    limit = QUICK_TIME_LIMIT_S if quick else None
+    train_counts = (
+        dict.fromkeys(situations, 1)
+        if quick
+        else _train_episode_counts(situations, TRAIN_EPISODES_PER_SITUATION)
+    )
+    held_out_count = 1 if quick else HELD_OUT_EPISODES_PER_SCENARIO
+    jobs = [
+        DocumentJob(name, e, config, situation_config, time_limit_s=limit)
+        for name, count in train_counts.items()
+        for e in seeds.episodes(seeds.TRAIN, count, seed)
+    ]
+    held_out_jobs = [
+        DocumentJob(
+            name, e, config, situation_config, stride=1, max_distance_m=None, time_limit_s=limit
+        )
+        for name in situations
+        for e in seeds.episodes(seeds.HELD_OUT, held_out_count, seed)
+    ]
+    started = time.perf_counter()
+    train_runs: list[EpisodeDocuments] = []
+    held_out_runs: list[EpisodeDocuments] = []
+    with stdout_to_stderr():
+        for result in run_jobs(
+            collect_documents,
+            [*jobs, *held_out_jobs],
+            workers=DEFAULT_WORKERS,
+            desc="train situation",
+        ):
+            is_held_out = result.episode >= seeds.HELD_OUT
+            (held_out_runs if is_held_out else train_runs).append(result)
+    simulated_s = time.perf_counter() - started
+    train_runs.sort(key=lambda r: (r.scenario, r.episode))
+    held_out_runs.sort(key=lambda r: (r.scenario, r.episode))
+    docs = [doc for run in train_runs for doc in labelled_documents(run)]
+    model = train_situation_model(
+        docs, seed=seed, config=situation_config, alpha=LDA_ALPHA, eta=LDA_ETA
+    )
+    held_out = summarise([assess_documents(model, run) for run in held_out_runs])
+    held_out_docs = [doc for run in held_out_runs for doc in labelled_documents(run)]
+    document_scores = situation_scores(
+        zip(
+            [label for _, label in held_out_docs],
+            model.theta_many([tokens for tokens, _ in held_out_docs]),
+            strict=True,
+        )
+    )
+    card_data = model.card.setdefault("data", {})
+    card_data.update(
+        {
+            "source": "scripted simulator episodes through the wide view's pipeline "
+            "(agents.evaluation.situation)",
+            "near_robot_m": NEAR_ROBOT_M,
+            "document_stride": DOCUMENT_STRIDE,
+            "train_episodes": _episode_table(train_runs),
+            "held_out_episodes": _episode_table(held_out_runs),
+            "collision_episodes_without_contact": sum(
+                1
+                for r in train_runs
+                if r.situation is Situation.COLLISION
+                and hit_object(r.first_contact, r.target_id) is None
+            ),
+            "quick": quick,
+        }
+    )
+    model.card.setdefault("scores", {})["held_out"] = held_out
+    model.card["scores"]["held_out_documents"] = {s.value: v for s, v in document_scores.items()}
+    model.card["wide_view_config"] = _plain(config)
+    model.save(out_dir)
+    return {
+        "model": str(out_dir),
+        "documents": len(docs),
+        "documents_per_situation": card_data.get("documents_per_situation"),
+        "train_episodes": len(train_runs),
+        "held_out_episodes": len(held_out_runs),
+        "held_out": held_out,
+        "held_out_documents": model.card["scores"]["held_out_documents"],
+        "wall_s": round(time.perf_counter() - started, 1),
+        "simulation_wall_s": round(simulated_s, 1),
+        "episode_wall_s_median": round(
+            statistics.median(r.stats.wall_s for r in [*train_runs, *held_out_runs] if r.stats),
+            2,
+        ),
+    }
+
+
+def _episode_table(runs: Sequence[EpisodeDocuments]) -> dict[str, Any]:
+    table: dict[str, Any] = {}
+    for run in runs:
+        row = table.setdefault(
+            run.scenario, {"situation": run.situation.value, "episodes": [], "frames": 0}
+        )
+        row["episodes"].append(run.episode)
+        row["frames"] += run.stats.frames if run.stats else 0
+    return table
+
+
+def _plain(config: WideViewConfig) -> dict[str, Any]:
+    import dataclasses
+
+    return {f.name: getattr(config, f.name) for f in dataclasses.fields(config)}
+
+
+# --- team eval situation ---------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class SituationJob:
+    scenario: str
+    episode: int
+    config: WideViewConfig
+    situation_dir: str | None = None  # None: <model_dir>/situation, as the wide view loads it
+    time_limit_s: float | None = None
+
+
+def situation_episode(job: SituationJob) -> EpisodeSituation:
+    """One fresh episode through the wide view's pipeline with its situation model."""
+    situation = SituationModel.load(job.situation_dir) if job.situation_dir else None
+    pipeline = pipeline_factory(job.config, situation=situation)()
+    run = EpisodeRun(job.scenario, job.episode, pipeline, time_limit_s=job.time_limit_s)
+    result = EpisodeSituation(
+        run.spec.name, job.episode, run.spec.situation, _target_id(job.scenario), {}
+    )
+    for record in run:
+        out = record.output
+        warning = out.warning if out is not None else None
+        theta = record.assessment.theta if record.assessment is not None else None
+        level = warning.level if warning is not None else Level.STALE
+        result.frames.append(FrameSituation(record.frame.stamp, theta, level))
+    result.first_contact = dict(run.stats.first_contact)
+    result.stats = run.stats
+    return result
+
+
+def eval_situation(args: argparse.Namespace) -> dict[str, Any]:
+    """`team eval situation`: CR/AP per situation and the warning on fresh episodes."""
+    quick = bool(getattr(args, "quick", False))
+    scenario = getattr(args, "scenario", None)
+    names = [scenario] if scenario else list(SITUATION_SCENARIOS)
+    config = wide_view_config()
+    situation_dir: str | None = None
+    out = getattr(args, "out", None)
+    if out:
+        path = resolve_model_dir(str(out))
+        # A directory holding a situation model is that model; else a model_dir like models/.
+        if (path / "situation_model.json").is_file():
+            situation_dir = str(path)
+        else:
+            config = replace(config, model_dir=str(path))
+    count = 1 if quick else EVAL_EPISODES_PER_SCENARIO
+    jobs = [
+        SituationJob(name, e, config, situation_dir, QUICK_TIME_LIMIT_S if quick else None)
+        for name in names
+        for e in seeds.episodes(seeds.EVAL, count, getattr(args, "seed", None))
+    ]
+    started = time.perf_counter()
+    with stdout_to_stderr():
+        episodes = sorted(
+            run_jobs(situation_episode, jobs, workers=DEFAULT_WORKERS, desc="eval situation"),
+            key=lambda e: (e.scenario, e.episode),
+        )
+    result = summarise(episodes)
+    result["episodes"] = {
+        name: [e.episode for e in episodes if e.scenario == name] for name in names
+    }
+    result["model"] = situation_dir or str(resolve_model_dir(config.model_dir) / "situation")
+    result["wall_s"] = round(time.perf_counter() - started, 1)
+    return result

@@ -1,0 +1,179 @@
+"""Association, the ROI agreement P, labelling and the situation summary on hand-made input."""
+
+from __future__ import annotations
+
+import pytest
+
+from agents.evaluation import associate, roi_agreement, subset_key
+from agents.evaluation.roi import FACTOR_SUBSETS
+from agents.evaluation.seeds import EVAL, HELD_OUT, TRAIN, episodes
+from agents.evaluation.situation import (
+    EpisodeDocuments,
+    EpisodeSituation,
+    FrameDocs,
+    FrameSituation,
+    ObjectDoc,
+    hit_object,
+    labelled_documents,
+    summarise,
+)
+from agents.situation import Level, ObjectDocument, Situation, build_sentence
+from agents.situation.series import GestaltSample
+
+T, A, C = Situation.TRANSPORTATION, Situation.AVOIDANCE, Situation.COLLISION
+
+
+# --- association -------------------------------------------------------------------
+
+
+def test_association_is_nearest_one_to_one_within_the_gate() -> None:
+    tracks = {10: (0.0, 0.0), 11: (1.0, 0.0), 12: (3.0, 3.0)}
+    objects = {1: (0.05, 0.0), 2: (1.1, 0.1), 3: (-2.0, 0.0)}
+    # 10-1 is 0.05 m, 11-2 is 0.14 m; 12 is 3.6 m from anything (spurious), 3 is missed.
+    assert associate(tracks, objects, gate_m=0.25) == {10: 1, 11: 2}
+
+
+def test_association_prefers_the_least_total_distance() -> None:
+    # Greedy would give track 10 to object 1 (0.10 m) and leave track 11 at 0.30 m beyond
+    # the gate; the assignment pairs 10-2 (0.12 m) and 11-1 (0.20 m): 0.32 m in total.
+    tracks = {10: (0.0, 0.0), 11: (-0.3, 0.0)}
+    objects = {1: (-0.1, 0.0), 2: (0.12, 0.0)}
+    assert associate(tracks, objects, gate_m=0.25) == {10: 2, 11: 1}
+
+
+def test_association_gate_and_empty_inputs() -> None:
+    assert associate({1: (0.0, 0.0)}, {5: (0.26, 0.0)}, gate_m=0.25) == {}
+    assert associate({1: (0.0, 0.0)}, {5: (0.24, 0.0)}, gate_m=0.25) == {1: 5}
+    assert associate({}, {5: (0.0, 0.0)}) == {}
+    assert associate({1: (0.0, 0.0)}, {}) == {}
+    with pytest.raises(ValueError):
+        associate({1: (0.0, 0.0)}, {5: (0.0, 0.0)}, gate_m=0.0)
+
+
+# --- ROI agreement P -------------------------------------------------------------------
+
+
+def test_roi_agreement_on_a_hand_made_frame() -> None:
+    # Objects 1..5 are in view; the reference ROI is {1, 2, 3}. Tracks: 10->1, 11->2,
+    # 12->4, 13 stands for nothing (spurious), object 5 has no track, object 3 neither.
+    # The wide view's ROI is {10, 12, 13}.
+    #   object 1: both in        -> agree
+    #   object 2: ref in, wide out -> disagree
+    #   object 3: ref in, untracked (out) -> disagree
+    #   object 4: ref out, wide in -> disagree
+    #   object 5: both out       -> agree
+    #   track 13: ref out (it is nothing), wide in -> disagree
+    # 2 agree of 6 seen.
+    agree, seen = roi_agreement(
+        members=[10, 12, 13],
+        tracks=[10, 11, 12, 13],
+        association={10: 1, 11: 2, 12: 4},
+        reference=[1, 2, 3],
+        visible=[1, 2, 3, 4, 5],
+    )
+    assert (agree, seen) == (2, 6)
+
+
+def test_roi_agreement_counts_tracked_objects_the_camera_barely_shows() -> None:
+    # Object 7 is too occluded to count as visible, but a track stands for it: it is seen.
+    # A spurious track left out of the ROI agrees with the reference.
+    assert roi_agreement([20], [20, 21], {20: 7}, [7], []) == (2, 2)
+
+
+def test_roi_agreement_without_a_roi_calls_everything_out() -> None:
+    assert roi_agreement([], [], {}, [1], [1, 2, 3]) == (2, 3)
+    with pytest.raises(ValueError):
+        roi_agreement([99], [1], {}, [], [])
+
+
+def test_fifteen_factor_subsets_with_keys_in_factor_order() -> None:
+    keys = [subset_key(s) for s in FACTOR_SUBSETS]
+    assert len(keys) == len(set(keys)) == 15
+    assert "proximity+continuity" in keys
+    assert "common_fate+proximity+continuity+similarity" in keys
+    assert subset_key(["continuity", "proximity"]) == "proximity+continuity"
+
+
+def test_seed_ranges_do_not_overlap() -> None:
+    train = set(episodes(TRAIN, 30, 5))
+    held_out = set(episodes(HELD_OUT, 30, 5))
+    evaluation = set(episodes(EVAL, 30))
+    assert not train & held_out and not train & evaluation and not held_out & evaluation
+    with pytest.raises(ValueError):
+        episodes(TRAIN, 10, 9_995)
+
+
+# --- labelling -------------------------------------------------------------------------
+
+
+def _doc(track_id: int, distance: float, token_hint: float = 0.0) -> ObjectDocument:
+    sample = GestaltSample(
+        stamp=1.0, robot_speed=0.3, distance=distance, common_fate=False, continuity=token_hint
+    )
+    sentence = build_sentence([sample], "crate")
+    return ObjectDocument(track_id, "crate", sentence, sentence.tokens, 0.5)
+
+
+def _episode(situation: Situation, contacts: dict[int, float]) -> EpisodeDocuments:
+    objects = (
+        ObjectDoc(10, 1, 0.6, _doc(10, 0.6)),  # the target, near
+        ObjectDoc(11, 2, 1.2, _doc(11, 1.2)),  # another object
+        ObjectDoc(12, None, 0.4, _doc(12, 0.4)),  # a track of nothing
+        ObjectDoc(13, 3, 2.5, _doc(13, 2.5)),  # too far to describe
+    )
+    return EpisodeDocuments(
+        "scratch",
+        0,
+        situation,
+        target_id=1,
+        first_contact=contacts,
+        frames=[FrameDocs(0, 1.0, objects)],
+    )
+
+
+def test_collision_labels_only_the_object_hit() -> None:
+    labels = [label for _, label in labelled_documents(_episode(C, {1: 3.9}))]
+    assert labels == [C, A]  # the target is hit; the other is passed; no far, no nobody
+
+
+def test_collision_without_contact_gives_no_documents() -> None:
+    assert labelled_documents(_episode(C, {})) == []
+
+
+def test_other_situations_label_every_near_object() -> None:
+    assert [label for _, label in labelled_documents(_episode(T, {}))] == [T, T]
+    assert [label for _, label in labelled_documents(_episode(A, {2: 5.0}))] == [A, A]
+
+
+def test_the_object_hit_is_the_target_if_touched_else_the_first_touched() -> None:
+    assert hit_object({4: 1.0, 1: 2.0}, 1) == 1
+    assert hit_object({4: 2.0, 5: 1.0}, 1) == 5
+    assert hit_object({}, 1) is None
+
+
+# --- the situation summary -------------------------------------------------------------
+
+
+def _frames(levels: list[Level], theta: dict[Situation, float]) -> list[FrameSituation]:
+    return [FrameSituation(0.5 * i, dict(theta), level) for i, level in enumerate(levels)]
+
+
+def test_summary_scores_and_warnings() -> None:
+    G, R = Level.GREEN, Level.RED
+    transport = EpisodeSituation("transportation", 0, T, None, {})
+    transport.frames = _frames([G] * 19 + [R], {T: 0.8, A: 0.1, C: 0.1})
+    early = EpisodeSituation("collision", 0, C, 1, {1: 3.0})
+    early.frames = _frames([G, G, R, R, R, R, R], {T: 0.1, A: 0.2, C: 0.7})  # red at 1.0 s
+    late = EpisodeSituation("collision", 1, C, 1, {1: 3.0})
+    late.frames = _frames([G, G, G, G, G, R, R], {T: 0.1, A: 0.6, C: 0.3})  # red at 2.5 s
+    missed = EpisodeSituation("collision", 2, C, 1, {})  # no contact: left out of the lead
+    missed.frames = _frames([G], {T: 0.1, A: 0.6, C: 0.3})
+    out = summarise([transport, early, late, missed])
+    assert out["transportation"] == {"CR": 1.0, "AP": pytest.approx(0.8)}
+    assert out["collision"]["CR"] == pytest.approx(7 / 15)  # 7 of the 15 collision frames
+    assert out["avoidance"] is None
+    warning = out["warning"]
+    assert warning["lead_time_s_median"] == pytest.approx(1.25)  # leads 2.0 and 0.5
+    assert warning["collision_episodes_warned_1s"] == pytest.approx(0.5)
+    assert warning["red_frames_in_transport"] == pytest.approx(0.05)
+    assert warning["collision_episodes_without_contact"] == 1
