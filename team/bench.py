@@ -210,3 +210,66 @@ def _main() -> None:
 
 if __name__ == "__main__":
     _main()
+
+
+def bench_e2e(
+    *, duration_s: float = 30.0, warmup_s: float = 20.0, config: str | None = None
+) -> dict[str, Any]:
+    """Camera stamp -> warning received, with the whole team running on this machine.
+
+    Starts `team up` (its own process tree), subscribes to P/warning as an
+    outside tool would, and measures wall time from the frame's send time
+    (carried in the warning) to the warning's arrival here.
+    """
+    import os
+    import signal
+
+    from team.config import load_team_config
+
+    team = load_team_config(config)
+    endpoint = team.zenoh.listen[0]
+    cmd = [sys.executable, "-m", "team.cli", "up", "--duration", str(warmup_s + duration_s + 5)]
+    if config:
+        cmd += ["--config", config]
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+    )
+    latencies: list[float] = []
+    levels: dict[str, int] = {}
+    measuring = threading.Event()
+
+    def on_warning(sample: zenoh.Sample) -> None:
+        from team.messages import DangerWarning
+
+        try:
+            warning = codec.decode_as(DangerWarning, sample.payload.to_bytes())
+        except codec.DecodeError:
+            return
+        if measuring.is_set() and warning.frame_sent_wall > 0:
+            latencies.append(time.time() - warning.frame_sent_wall)
+            levels[warning.level.value] = levels.get(warning.level.value, 0) + 1
+
+    time.sleep(2.0)
+    session = zenoh.open(zenoh_config(ZenohConfig(), connect=(endpoint,)))
+    try:
+        sub = session.declare_subscriber(keys.key(team.team, keys.WARNING), on_warning)
+        time.sleep(warmup_s)
+        measuring.set()
+        time.sleep(duration_s)
+        measuring.clear()
+        sub.undeclare()
+    finally:
+        session.close()
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+    lat = sorted(latencies)
+    result: dict[str, Any] = {"warnings": len(lat), "levels": levels, "duration_s": duration_s}
+    if lat:
+        result["p50_ms"] = round(statistics.median(lat) * 1e3, 2)
+        result["p99_ms"] = round(lat[min(len(lat) - 1, int(0.99 * len(lat)))] * 1e3, 2)
+        result["rate_hz"] = round(len(lat) / duration_s, 2)
+    return result

@@ -98,6 +98,13 @@ def build_parser() -> argparse.ArgumentParser:
     bus.add_argument("--json", action="store_true")
     bus.add_argument("--samples", type=int, default=300)
     bus.add_argument("--no-shm", action="store_true", help="measure without shared memory")
+    e2e = bench_sub.add_parser(
+        "e2e", help="camera stamp -> warning received, whole team on this machine"
+    )
+    e2e.add_argument("--json", action="store_true")
+    e2e.add_argument("--duration", type=float, default=30.0, metavar="S")
+    e2e.add_argument("--warmup", type=float, default=20.0, metavar="S")
+    e2e.add_argument("--config", metavar="FILE")
     for name, (help_text, choices) in _extension_commands().items():
         if not choices:
             continue
@@ -194,7 +201,12 @@ def _dispatch(args: argparse.Namespace) -> int:
     if args.command == "bench":
         from team import bench
 
-        result = bench.bench_bus(samples=args.samples, shared_memory=not args.no_shm)
+        if args.bench == "e2e":
+            result = bench.bench_e2e(
+                duration_s=args.duration, warmup_s=args.warmup, config=args.config
+            )
+        else:
+            result = bench.bench_bus(samples=args.samples, shared_memory=not args.no_shm)
         print(json.dumps(result, indent=None if args.json else 2))
         return 0
     if args.command in ("train", "eval"):
