@@ -190,7 +190,11 @@ class Site:
             name: Renderer(c, cam.model, floor) for name, cam in self.config.cameras.items()
         }
         self._last_seg: dict[str, np.ndarray] = {}
-        self._next_frame = dict.fromkeys(self.config.cameras, 0.0)
+        # cameras out of phase by a fraction of a period: their renders fall on different ticks
+        self._next_frame = {
+            name: i / (len(self.config.cameras) * cam.rate_hz)
+            for i, (name, cam) in enumerate(self.config.cameras.items())
+        }
         self.judge = EpisodeJudge(layout)
         self.roi_geometry = RoiGeometry()
 

@@ -1,0 +1,218 @@
+"""The simulator agent: the site on the bus, publishing what real sensors and drivers would.
+
+Publishes P/cam/wide/rgbd and P/cam/local/rgbd (colour, depth, K, pose: nothing
+else), P/worker/state, P/local/base/odom, P/sim/clock, and P/sim/truth (for
+evaluation and the console only). Obeys P/worker/cmd and P/local/base/cmd:
+every command is checked by the site (NaN, absurd magnitudes, wrong arm size);
+a sample that does not even decode is a rejected command too. Either way the
+robot stops and the rejection is counted and logged. The work is `Site`; this
+class moves messages between the bus and it and paces it to real time.
+"""
+
+from __future__ import annotations
+
+import collections
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import zenoh
+
+from agents.worker_sim.camera import CameraModel
+from agents.worker_sim.config import CameraSettings, WorkerSimConfig
+from agents.worker_sim.scenario import ScenarioSpec, load_scenario, resolve
+from agents.worker_sim.site import LOCAL, WIDE, CameraConfig, Site, SiteConfig
+from team import codec, keys
+from team.agent import Agent
+from team.bus import Inbox
+from team.messages import LocalBaseCommand, RgbdFrame, SimClock, WorkerCommand
+
+
+@dataclass(frozen=True, slots=True)
+class Rejected:
+    """A command sample that failed to decode: it stops the robot like a bad value."""
+
+    reason: str
+
+
+def site_config(c: WorkerSimConfig) -> SiteConfig:
+    def camera(s: CameraSettings) -> CameraConfig:
+        return CameraConfig(CameraModel(s.width, s.height, depth_noise=s.depth_noise), s.rate_hz)
+
+    cameras = {}
+    if c.wide.enabled:
+        cameras[WIDE] = camera(c.wide)
+    if c.local.enabled:
+        cameras[LOCAL] = camera(c.local)
+    return SiteConfig(
+        physics_hz=c.physics_hz, control_hz=c.control_hz, deadman_s=c.deadman_s, cameras=cameras
+    )
+
+
+class WorkerSim(Agent[WorkerSimConfig]):
+    Config = WorkerSimConfig
+
+    def setup(self) -> None:
+        c = self.config
+        self.spec: ScenarioSpec = load_scenario(c.scenario or self.team.scenario)  # or refuse
+        self.rate_hz = c.control_hz * c.real_time_factor
+        self.site_config = site_config(c)
+        self.episode = c.first_episode
+        self.site = self._new_site()
+        self.frame_seq: collections.Counter[str] = collections.Counter()
+        self.done_at: float | None = None
+        self.next_truth = 0.0
+        self.rejected_decode = 0
+        self._wall0 = time.monotonic()
+        self._sim0 = 0.0
+        self.measured_rtf = c.real_time_factor
+
+        bus = self.bus
+        self.pub_frame = {
+            WIDE: bus.publisher(keys.CAM_WIDE, compress=c.compress),
+            LOCAL: bus.publisher(keys.CAM_LOCAL, compress=c.compress),
+        }
+        self.pub_clock = bus.publisher(keys.SIM_CLOCK)
+        self.pub_truth = bus.publisher(keys.SIM_TRUTH)
+        self.pub_state = bus.publisher(keys.WORKER_STATE)
+        self.pub_odom = bus.publisher(keys.LOCAL_ODOM)
+        # FIFO, not latest: a malformed sample between two good ones must still stop the robot.
+        self.worker_cmds: Inbox[WorkerCommand | Rejected] = self._commands(keys.WORKER_CMD)
+        self.local_cmds: Inbox[LocalBaseCommand | Rejected] = self._commands(keys.LOCAL_BASE_CMD)
+
+    def _new_site(self) -> Site:
+        layout = resolve(self.spec, self.episode)
+        return Site(layout, self.site_config, episode=self.episode)
+
+    def _commands(self, topic: keys.Topic) -> Inbox[Any]:
+        inbox: Inbox[Any] = Inbox("fifo", 16, self.bus.wake)
+        stats = self.bus.stats
+        label = topic.suffix
+
+        def callback(sample: zenoh.Sample) -> None:
+            try:
+                msg: Any = codec.decode_as(topic.type, sample.payload.to_bytes())
+            except codec.DecodeError as exc:
+                stats.dropped(label, "malformed", str(exc))
+                inbox.put(Rejected(f"{label}: {exc}"))
+                return
+            except Exception as exc:  # never let a bad sample kill Zenoh's thread
+                stats.dropped(label, "error", f"{type(exc).__name__}: {exc}")
+                inbox.put(Rejected(f"{label}: {type(exc).__name__}"))
+                return
+            stats.received(label)
+            inbox.put(msg)
+
+        self.bus.subscribe_raw(keys.key(self.team.team, topic), callback)
+        return inbox
+
+    # --- the loop ---------------------------------------------------------------
+
+    def step(self) -> None:
+        site = self.site
+        with self.sections.section("observe"):
+            for cmd in self.worker_cmds.drain():
+                if isinstance(cmd, Rejected):
+                    self._reject(cmd)
+                elif not site.apply_worker_command(cmd):
+                    self.log.warning("rejected a worker command: %s", site.last_rejection)
+            for lcmd in self.local_cmds.drain():
+                if isinstance(lcmd, Rejected):
+                    self._reject(lcmd)
+                elif not site.apply_local_command(lcmd):
+                    self.log.warning("rejected a local base command: %s", site.last_rejection)
+        with self.sections.section("physics"):
+            site.step()
+        with self.sections.section("publish_state"):
+            self._measure_rtf()
+            self.pub_state.put(site.worker_state())
+            self.pub_odom.put(site.local_odometry())
+            self.pub_clock.put(
+                SimClock(
+                    stamp=site.time,
+                    step=site.step_count,
+                    real_time_factor=round(self.measured_rtf, 3),
+                    scenario=self.spec.name,
+                    episode=self.episode,
+                )
+            )
+        for camera in site.due_cameras():
+            with self.sections.section(f"render_{camera}"):
+                image = site.render(camera)
+            with self.sections.section("publish_frame"):
+                self.frame_seq[camera] += 1
+                self.pub_frame[camera].put(
+                    RgbdFrame(
+                        camera=camera,
+                        stamp=image.stamp,
+                        seq=self.frame_seq[camera],
+                        K=image.K,
+                        world_T_camera=image.world_T_camera,
+                        rgb=image.rgb,
+                        depth=image.depth,
+                        depth_range=(
+                            self.site_config.cameras[camera].model.min_range,
+                            self.site_config.cameras[camera].model.max_range,
+                        ),
+                        sent_wall=time.time(),
+                    )
+                )
+        if site.time + 1e-9 >= self.next_truth:
+            with self.sections.section("truth"):
+                self.next_truth = site.time + 1.0 / self.config.truth_rate_hz
+                self.pub_truth.put(site.truth())
+        self._episode_bookkeeping()
+
+    def _reject(self, rejected: Rejected) -> None:
+        # The bus has counted and logged it (rate-limited); the site stops both bases.
+        self.rejected_decode += 1
+        self.site.reject_input(rejected.reason)
+
+    def _measure_rtf(self) -> None:
+        now = time.monotonic()
+        if now - self._wall0 >= 1.0:
+            self.measured_rtf = (self.site.time - self._sim0) / (now - self._wall0)
+            self._wall0, self._sim0 = now, self.site.time
+
+    def _episode_bookkeeping(self) -> None:
+        site = self.site
+        if not site.judge.done:
+            return
+        if self.done_at is None:
+            self.done_at = site.time
+            self.pub_truth.put(site.truth())  # the end, whatever the truth rate
+            self.log.info(
+                "episode %d of %s %s at %.1f s",
+                self.episode,
+                self.spec.name,
+                "succeeded" if site.judge.success else "timed out",
+                site.time,
+            )
+        if self.config.loop and site.time - self.done_at >= self.config.episode_pause_s:
+            rejected = site.rejected_commands
+            site.close()
+            self.episode += 1
+            self.site = self._new_site()
+            self.site.rejected_commands = rejected  # a driver's counter survives a new episode
+            self.done_at = None
+            self.next_truth = 0.0
+            self._wall0, self._sim0 = time.monotonic(), 0.0
+
+    def info(self) -> dict[str, str]:
+        site = self.site
+        return {
+            "scenario": self.spec.name,
+            "episode": str(self.episode),
+            "sim_time": f"{site.time:.2f}",
+            "rtf": f"{self.measured_rtf:.2f}",
+            "episode_done": str(site.judge.done),
+            "episode_success": str(site.judge.success),
+            "rejected_commands": str(site.rejected_commands),
+            "last_rejection": site.last_rejection,
+            "frames": ", ".join(f"{k}:{v}" for k, v in sorted(self.frame_seq.items())),
+        }
+
+    def teardown(self) -> None:
+        site = getattr(self, "site", None)
+        if site is not None:
+            site.close()
