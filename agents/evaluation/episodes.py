@@ -17,6 +17,7 @@ import time
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TypeVar
 
 from agents.evaluation.frames import rgbd_frame
 from agents.situation import FrameAssessment, ObjectDocument, SituationConfig, SituationModel
@@ -28,6 +29,7 @@ from agents.worker_sim.site import WIDE, Site, SiteConfig
 from team.messages import RgbdFrame, SimTruth
 
 PipelineFactory = Callable[[], WideViewPipeline]
+SettingsT = TypeVar("SettingsT")
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,20 +79,31 @@ class EpisodeStats:
         }
 
 
-def default_site_config() -> SiteConfig:
-    """The site as the simulator agent builds it (cameras, rates, control rate)."""
-    return SiteConfig()
-
-
-def wide_view_config(team_file: str | Path | None = None) -> WideViewConfig:
-    """The wide view's settings from the team file (its `wide_view` agent), else defaults."""
+def team_settings(
+    kind: str, cls: type[SettingsT], team_file: str | Path | None = None
+) -> SettingsT:
+    """The settings of the team file's first agent of `kind` (config/team.toml), else the
+    kind's defaults: an evaluation runs each agent's code with the settings `team up` would."""
     from team.config import load_team_config
 
     team = load_team_config(team_file)
     for spec in team.agents.values():
-        if spec.kind == "wide_view" and isinstance(spec.settings, WideViewConfig):
+        if spec.kind == kind and isinstance(spec.settings, cls):
             return spec.settings
-    return WideViewConfig()
+    return cls()
+
+
+def default_site_config(team_file: str | Path | None = None) -> SiteConfig:
+    """The site as the simulator agent builds it: cameras (size, rate, depth noise), rates."""
+    from agents.worker_sim.agent import site_config
+    from agents.worker_sim.config import WorkerSimConfig
+
+    return site_config(team_settings("worker_sim", WorkerSimConfig, team_file))
+
+
+def wide_view_config(team_file: str | Path | None = None) -> WideViewConfig:
+    """The wide view's settings as `team up` gives them to its agent."""
+    return team_settings("wide_view", WideViewConfig, team_file)
 
 
 def pipeline_factory(
@@ -138,28 +151,30 @@ class EpisodeRun:
         camera = self.site_config.cameras[WIDE].model
         with Site(layout, self.site_config, episode=self.episode) as site:
             operator = ScriptedOperator(spec, layout, site.config.control_hz, site.config.worker)
-            seq = 0
-            while not site.judge.done and site.time < self.time_limit_s - 1e-9:
+            seq = 0  # the simulator agent numbers a camera's frames from 1
+            # Half a tick of slack: sim time is a rounded sum of ticks and drifts below k/rate.
+            end = self.time_limit_s - 0.5 / site.config.control_hz
+            while not site.judge.done and site.time < end:
                 site.apply_worker_command(operator.command(site.worker_state(), time.time()))
                 site.step()
+                for object_id in site.contacts():  # every tick: a brief touch counts too
+                    stats.first_contact.setdefault(object_id, site.time)
                 if WIDE not in site.due_cameras():
                     continue
                 t0 = time.perf_counter()
                 image = site.render(WIDE)
                 truth = site.truth()
-                for object_id in truth.contacts:
-                    stats.first_contact.setdefault(object_id, truth.stamp)
+                seq += 1
                 frame = rgbd_frame(image, seq, camera, sent_wall=time.time())
                 t1 = time.perf_counter()
-                record = self._process(frame, truth, seq)
+                record = self._process(frame, truth, stats.frames)
                 stats.render_s += t1 - t0
                 stats.process_s += record.process_ms / 1e3
                 stats.frames += 1
                 stats.rejected += bool(record.rejected)
-                seq += 1
                 yield record
             stats.sim_s = site.time
-            stats.done = site.judge.done or site.time >= self.time_limit_s - 1e-9
+            stats.done = site.judge.done or site.time >= end
             stats.success = site.judge.success
             stats.operator_failed = operator.failed
         stats.wall_s = time.perf_counter() - started

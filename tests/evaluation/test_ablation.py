@@ -1,8 +1,8 @@
 """WideViewPipeline.relate: the factor ablation the ROI evaluation runs on each frame.
 
 Perception is faked with exact tracks, so the relations are known: a robot at the origin
-driving +x at 0.3 m/s carries a pipe (moving with it) and has debris straight ahead at
-1.0 m and a valve 1.2 m to its left.
+driving +x at 0.3 m/s carries an object (moving with it) and has another straight
+ahead at 1.0 m and a third 1.2 m to its left; all `unknown` (E_s = 0, no WordNet needed).
 """
 
 from __future__ import annotations
@@ -37,9 +37,9 @@ class Tracks:
             )
 
         objects = [
-            obj(1, "pipe", (x + 0.5, 0.0), 0.3),
-            obj(2, "debris", (1.0, 0.0), 0.0),
-            obj(3, "valve", (0.0, 1.2), 0.0),
+            obj(1, "unknown", (x + 0.5, 0.0), 0.3),
+            obj(2, "unknown", (1.0, 0.0), 0.0),
+            obj(3, "unknown", (0.0, 1.2), 0.0),
         ]
         robot = RobotTrack((x, 0.0, 0.2), (0.3, 0.0, 0.0), (0.0, 0.0, 1.0, 1.0), 0.99)
         return objects, robot, None
