@@ -23,6 +23,7 @@ EVAL_FIRST_EPISODE, which training never uses.
 from __future__ import annotations
 
 import argparse
+import collections
 import contextlib
 import math
 import sys
@@ -37,7 +38,12 @@ import numpy as np
 from agents.local_view.config import LocalViewConfig
 from agents.local_view.core import LocalViewCore
 from agents.local_view.own_view import PerceptionStep
-from agents.local_view.visibility import VisibilityParams, all_visible, centred, jerk_rms
+from agents.local_view.visibility import (
+    VisibilityParams,
+    centred,
+    jerk_rms,
+    why_not_visible,
+)
 from team.messages import (
     NameProbability,
     RelationEntry,
@@ -85,6 +91,8 @@ class Tally:
     switches: int = 0
     seconds: float = 0.0
     min_clearance: float = math.inf
+    # Why the local camera missed a member, per reason (for the stderr summary).
+    local_misses: collections.Counter[str] = field(default_factory=collections.Counter)
 
     def add_jerk(self, velocities: np.ndarray, dt: float) -> None:
         if len(velocities) >= 3:
@@ -148,27 +156,35 @@ def point_polygon_distance(point: np.ndarray, polygon: np.ndarray) -> float:
     return 0.0 if inside else best
 
 
+def robot_polygon(pose: Sequence[float], grasp_point: Sequence[float]) -> np.ndarray:
+    """The working robot's footprint: its cart, stretched to cover the gripper (5 cm round
+    it), as the simulator's reference ROI draws it."""
+    from agents.worker_sim import robots as rb
+    from agents.worker_sim.geometry import footprint
+
+    x, y, yaw = (float(v) for v in pose)
+    c, s = math.cos(yaw), math.sin(yaw)
+    dx, dy = grasp_point[0] - x, grasp_point[1] - y
+    gx, gy = c * dx + s * dy, -s * dx + c * dy  # the gripper in the cart frame
+    x0, x1 = min(-rb.CART_LENGTH / 2, gx - 0.05), max(rb.CART_LENGTH / 2, gx + 0.05)
+    y0, y1 = min(-rb.CART_WIDTH / 2, gy - 0.05), max(rb.CART_WIDTH / 2, gy + 0.05)
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    centre = (x + c * cx - s * cy, y + s * cx + c * cy)
+    polygon: np.ndarray = footprint(centre, yaw, x1 - x0, y1 - y0)
+    return polygon
+
+
 def local_clearance(site: Any, local_radius: float) -> float:
     """Free distance between the local robot's footprint and every object's and the working
-    robot's (cart and gripper) footprints, from the simulator's state (ground truth)."""
+    robot's footprints, from the simulator's state (ground truth)."""
     from agents.worker_sim.geometry import footprint
-    from agents.worker_sim.reference_roi import robot_footprints
 
-    lx, ly = float(site.local.pose[0]), float(site.local.pose[1])
-    centre = np.array([lx, ly])
-    polygons = []
+    centre = np.array([float(site.local.pose[0]), float(site.local.pose[1])])
+    polygons = [robot_polygon(site.worker.pose, site.grasp_point())]
     for obj in site.objects:
         T = site.object_pose(obj)
         yaw = math.atan2(T[1, 0], T[0, 0])
         polygons.append(footprint(T[:3, 3], yaw, obj.size[0], obj.size[1]))
-    pose = tuple(float(v) for v in site.worker.pose)
-    x, y, yaw = pose
-    c, s = math.cos(yaw), math.sin(yaw)
-    arm_point = tuple(float(v) for v in site.grasp_point())
-    for rect_centre, extent in robot_footprints(pose, arm_point):  # type: ignore[arg-type]
-        wx = x + c * rect_centre[0] - s * rect_centre[1]
-        wy = y + s * rect_centre[0] + c * rect_centre[1]
-        polygons.append(footprint((wx, wy), yaw, float(extent[0]), float(extent[1])))
     return min(point_polygon_distance(centre, poly) for poly in polygons) - local_radius
 
 
@@ -340,8 +356,24 @@ def run_episode(
             if not roi or local_frames % settings.measure_every:
                 continue
             tally.frames += 1
-            if all_visible(local_image.seg, local_image.depth, roi, visibility):
-                tally.local_visible += 1
+            # The gripper's fingers across a carried object are how it is held, not
+            # something in the way.
+            held = {uid_of[i] for i in truth.grasped if i in uid_of}
+
+            def misses_in(
+                seg: np.ndarray, depth: np.ndarray, roi: list[int] = roi, held: set[int] = held
+            ) -> list[str]:
+                reasons = []
+                for body in roi:
+                    spare = (site.robot_uid,) if body in held else ()
+                    why = why_not_visible(seg, depth, body, visibility, not_occluders=spare)
+                    if why is not None:
+                        reasons.append(why)
+                return reasons
+
+            misses = misses_in(local_image.seg, local_image.depth)
+            tally.local_visible += int(not misses)
+            tally.local_misses.update(misses)
             positions = np.array([o.position for o in truth.objects if o.id in truth.reference_roi])
             if centred(
                 positions.mean(axis=0),
@@ -361,7 +393,7 @@ def run_episode(
                 img = renderer.render(
                     "corner", now, rb.local_camera_pose(pose), site.config.lighting, None
                 )
-                seen_corner = seen_corner or all_visible(img.seg, img.depth, roi, visibility)
+                seen_corner = seen_corner or not misses_in(img.seg, img.depth)
             img = baseline.render(
                 "follow",
                 now,
@@ -370,7 +402,7 @@ def run_episode(
                 None,
             )
             tally.corners_visible += int(seen_corner)
-            tally.follow_visible += int(all_visible(img.seg, img.depth, roi, visibility))
+            tally.follow_visible += int(not misses_in(img.seg, img.depth))
             p.resetBasePositionAndOrientation(
                 site.local_uid,
                 [float(lx), float(ly), 0.0],
@@ -440,6 +472,7 @@ def evaluate(settings: EvalSettings) -> dict[str, Any]:
     result = tally.result()
     _log(
         f"eval viewpoint: {tally.frames} judged frames, {tally.seconds:.0f} s simulated, "
-        f"roi_source={source}, {time.monotonic() - started:.0f} s wall"
+        f"roi_source={source}, {time.monotonic() - started:.0f} s wall; local camera misses "
+        f"by reason: {dict(tally.local_misses)}"
     )
     return result

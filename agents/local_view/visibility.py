@@ -32,15 +32,35 @@ def member_visible(
     depth: NDArray[np.floating],
     body: int,
     params: VisibilityParams | None = None,
+    *,
+    not_occluders: Iterable[int] = (),
 ) -> bool:
     """Whether segmentation value `body` is visible and unoccluded (see module doc)."""
+    return why_not_visible(seg, depth, body, params, not_occluders=not_occluders) is None
+
+
+def why_not_visible(
+    seg: NDArray[np.integer],
+    depth: NDArray[np.floating],
+    body: int,
+    params: VisibilityParams | None = None,
+    *,
+    not_occluders: Iterable[int] = (),
+) -> str | None:
+    """None when `body` is visible and unoccluded, else the reason: "unseen" (too few
+    pixels), "no_depth" (out of range), "cut" (by the image border) or "occluded".
+
+    not_occluders: bodies that do not count as hiding it — the gripper's fingers across an
+    object it carries are how it is held, not something in the way.
+    """
+    ignored = np.asarray(sorted(set(not_occluders)), dtype=np.int64)
     p = params or VisibilityParams()
     mask = seg == body
     count = int(mask.sum())
     if count < p.min_pixels:
-        return False
+        return "unseen"
     if float((depth[mask] > 0).mean()) < p.min_depth_share:
-        return False
+        return "no_depth"
     h, w = seg.shape
     outline = 0
     occluded = 0
@@ -59,11 +79,17 @@ def member_visible(
         nd = depth[ny, nx]
         md = depth[ys, xs]
         nearer = (neighbour >= 0) & (nd > 0) & (md > 0) & (nd < md - p.depth_tolerance_m)
+        if ignored.size:
+            nearer &= ~np.isin(neighbour, ignored)
         occluded += int(nearer.sum())
     total = outline + cut
     if total == 0:
-        return True
-    return cut / total <= p.max_cut and occluded / total <= p.max_occluded
+        return None
+    if cut / total > p.max_cut:
+        return "cut"
+    if occluded / total > p.max_occluded:
+        return "occluded"
+    return None
 
 
 def all_visible(
