@@ -95,13 +95,53 @@ def run(counts: list[int], width: int, frames: int) -> dict[str, object]:
     return out
 
 
+def run_sim(n_scenes: int, width: int, repeats: int) -> dict[str, object]:
+    """The same on simulator renders (noisy depth, multi-part objects) of the dataset."""
+    from agents.perception.training import render_scenes
+
+    torch.set_num_threads(1)
+    clf, det, which = _networks()
+    height = width * 3 // 4
+    rows = []
+    scenes = list(render_scenes(n_scenes, 31_337, width=width, height=height))
+    perception = WidePerception(clf, det)
+    for k, sc in enumerate(scenes):
+        frame = _Frame(0.1 * k, sc.K, sc.world_T_camera, sc.rgb, sc.depth)
+        perception.step(frame)  # warm-up (and the floor fit on the first)
+        times = []
+        for r in range(repeats):
+            t0 = time.perf_counter()
+            _, _, per = perception.step(_Frame(0.1 * k + 0.01 * (r + 1), *_arrays(sc)))
+            times.append((time.perf_counter() - t0) * 1e3)
+        rows.append(
+            {
+                "truth_objects": len(sc.instances),
+                "pieces": len(per.segmentation.segments),
+                "objects_found": len(per.objects),
+                "median_ms": round(float(np.median(times)), 2),
+                "sections_ms": {k: round(v, 2) for k, v in per.timings_ms.items()},
+            }
+        )
+    return {"width": width, "height": height, "networks": which, "threads": 1, "frames": rows}
+
+
+def _arrays(
+    sc: object,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.uint8], NDArray[np.float32]]:
+    return sc.K, sc.world_T_camera, sc.rgb, sc.depth  # type: ignore[attr-defined]
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--objects", type=int, nargs="+", default=[5, 20, 50])
     ap.add_argument("--width", type=int, default=640)
     ap.add_argument("--frames", type=int, default=30)
+    ap.add_argument("--sim", type=int, default=0, help="bench N simulator renders instead")
     args = ap.parse_args(argv)
-    print(json.dumps(run(args.objects, args.width, args.frames)))
+    if args.sim:
+        print(json.dumps(run_sim(args.sim, args.width, 5)))
+    else:
+        print(json.dumps(run(args.objects, args.width, args.frames)))
     return 0
 
 

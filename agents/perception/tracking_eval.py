@@ -159,3 +159,88 @@ def _kept(ids: list[int | None]) -> float:
     if not counts:
         return 0.0
     return counts.most_common(1)[0][1] / len(ids)
+
+
+def eval_transport(
+    model_dir: Path = DEFAULT_MODEL_DIR,
+    *,
+    episodes: tuple[int, ...] = (0, 1),
+    scenario: str = "transportation",
+    max_time_s: float | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """The transportation scenario with its scripted operator, as the agents would run it.
+
+    Frames at the wide camera's rate (15 Hz, Xtion depth noise), perception and
+    tracking by `WidePerception.step`. "Transportation frames" are the frames in
+    which the target is held by the gripper and visible to the wide camera.
+    """
+    from agents.worker_sim.camera import CameraModel
+    from agents.worker_sim.operator import ScriptedOperator
+    from agents.worker_sim.scenario import load_scenario, resolve
+    from agents.worker_sim.site import WIDE, CameraConfig, Site, SiteConfig
+
+    torch.set_num_threads(1)
+    spec = load_scenario(scenario)
+    config = SiteConfig(cameras={WIDE: CameraConfig(CameraModel(depth_noise=1.0), rate_hz=15.0)})
+    errors: list[float] = []
+    kept: list[float] = []
+    carried_frames = 0
+    robot_err: list[float] = []
+    for episode in episodes:
+        layout = resolve(spec, episode)
+        target_id = layout.object_id(spec.task.target) if spec.task.target else -1
+        perception = WidePerception.from_model_dir(model_dir)
+        ids: list[int | None] = []
+        with Site(layout, config, episode=episode) as site:
+            operator = ScriptedOperator(spec, layout, site.config.control_hz)
+            limit = max_time_s if max_time_s is not None else spec.task.time_limit_s
+            bar = tqdm(
+                total=int(limit * 15),
+                desc=f"{scenario} {episode}",
+                file=sys.stderr,
+                disable=not progress,
+                leave=False,
+            )
+            frame = 0
+            while not site.judge.done and site.time < limit:
+                site.apply_worker_command(operator.command(site.worker_state()))
+                site.step()
+                if WIDE not in site.due_cameras():
+                    continue
+                image = site.render(WIDE)
+                truth = site.truth()
+                bar.update(1)
+                frame += 1
+                try:
+                    tracked, robot, _ = perception.step(image)
+                except FrameRejected:
+                    continue
+                if frame <= 3:
+                    continue
+                targets = [o for o in truth.objects if o.visible_px.get(WIDE, 0) >= MIN_VISIBLE_PX]
+                match = _assign(
+                    [t.position for t in tracked], [o.position for o in targets], GATE_M
+                )
+                track_of = {targets[oi].id: tracked[ti].id for ti, oi in match}
+                for ti, oi in match:
+                    gap = np.subtract(tracked[ti].position, targets[oi].position)
+                    errors.append(float(np.linalg.norm(gap)))
+                if target_id in truth.grasped and any(o.id == target_id for o in targets):
+                    ids.append(track_of.get(target_id))
+                if robot is not None:
+                    rx, ry, _ = truth.robot_pose
+                    robot_err.append(math.hypot(robot.position[0] - rx, robot.position[1] - ry))
+            bar.close()
+        carried_frames += len(ids)
+        kept.append(_kept(ids))
+    return {
+        "scenario": scenario,
+        "episodes": list(episodes),
+        "median_position_error_m": float(np.median(errors)) if errors else None,
+        "p90_position_error_m": float(np.percentile(errors, 90)) if errors else None,
+        "carried_id_kept": float(np.mean(kept)) if kept else None,
+        "carried_id_kept_per_episode": kept,
+        "transport_frames": carried_frames,
+        "robot_position_error_m": float(np.median(robot_err)) if robot_err else None,
+    }

@@ -99,11 +99,18 @@ class LabelledScene(Protocol):
 
 
 def render_scenes(
-    n_scenes: int, seed: int, *, include_unlearned: bool = True
+    n_scenes: int,
+    seed: int,
+    *,
+    include_unlearned: bool = True,
+    width: int = 320,
+    height: int = 240,
 ) -> Iterator[LabelledScene]:
-    """Labelled renders from the simulator (imported here: only training needs it)."""
+    """Labelled wide-camera renders from the simulator (imported here: only training needs it)."""
     dataset = importlib.import_module("agents.worker_sim.dataset")
-    yield from dataset.render_dataset(n_scenes, seed, include_unlearned=include_unlearned)
+    yield from dataset.render_dataset(
+        n_scenes, seed, include_unlearned=include_unlearned, width=width, height=height
+    )
 
 
 def seed_everything(seed: int) -> None:
@@ -272,12 +279,17 @@ def train_classifier(
     jitter: int = 1,
     val_fraction: float = 0.15,
     target_learned_rejected: float = 0.025,
+    outlier_classes: tuple[str, ...] = (),
+    outlier_weight: float = 0.5,
     scenes: Iterable[LabelledScene] | None = None,
     crops: CropSet | None = None,
     progress: bool = True,
 ) -> dict[str, Any]:
     """Render `n_scenes`, train, calibrate the open-set threshold, write classifier.pt/.json.
 
+    `outlier_classes`: unlearned classes used for outlier exposure (their pieces
+    are pushed towards a flat distribution over the learned classes); the other
+    unlearned classes stay unseen, so evaluation on them is a fair open-set test.
     `crops` skips rendering (a CropSet made by `segment_crops` with the same seed).
     """
     torch.set_num_threads(TRAIN_THREADS)
@@ -312,6 +324,9 @@ def train_classifier(
     learned = y_all >= 0
     tr = np.flatnonzero(learned & ~in_val)
     va = np.flatnonzero(learned & in_val)
+    outlier_names = {UNLEARNED + c for c in outlier_classes}
+    is_outlier = np.array([n in outlier_names for n in data.names], dtype=bool)
+    tr_out = np.flatnonzero(is_outlier & ~in_val)
     net = ObjectClassifierNet(len(outputs), width=width)
     counts = np.bincount(y_all[tr], minlength=len(outputs)).astype(np.float64)
     weights = torch.tensor(
@@ -333,6 +348,14 @@ def train_classifier(
             x = _augment_crops(X[idx], S[idx], gen)
             s = S[idx] + 0.03 * torch.randn(len(idx), 3, generator=gen)
             loss = nnf.cross_entropy(net(x, s), Y[idx], weight=weights, label_smoothing=0.05)
+            if len(tr_out):
+                # outlier exposure: flat over the learned classes, none on the internal ones
+                pick = torch.from_numpy(tr_out)[
+                    torch.randint(len(tr_out), (max(8, len(idx) // 4),), generator=gen)
+                ]
+                xo = _augment_crops(X[pick], S[pick], gen)
+                logp = torch.log_softmax(net(xo, S[pick]), dim=1)
+                loss = loss - outlier_weight * logp[:, : len(classes)].mean()
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -361,7 +384,12 @@ def train_classifier(
             "crops_val": int(len(va)),
             "jitter_crops_per_piece": jitter,
             "per_class_train": {outputs[i]: int(c) for i, c in enumerate(counts)},
-            "unlearned_used": "none (unlearned pieces are never trained on)",
+            "unlearned_used": (
+                f"outlier exposure with {sorted(outlier_classes)} ({len(tr_out)} pieces); "
+                "the other unlearned classes are never trained on"
+                if outlier_classes
+                else "none (unlearned pieces are never trained on)"
+            ),
         },
         "training": {
             "epochs": epochs,
@@ -434,6 +462,7 @@ def _classifier_scores(
     n_learned = learned_rej = unk_rej = n_unk = 0
     internal_ok: dict[str, list[int]] = {c: [0, 0] for c in INTERNAL_CLASSES}
     per_class: dict[str, list[int]] = {c: [0, 0] for c in clf.classes}
+    per_unknown: dict[str, list[int]] = {}
     for r, name in zip(results, names, strict=True):
         if name in internal_ok:
             internal_ok[name][0] += int(r.internal == name)
@@ -441,7 +470,11 @@ def _classifier_scores(
             continue
         if name.startswith(UNLEARNED):
             n_unk += 1
-            unk_rej += int(r.is_object and r.names[0][0] == UNKNOWN)
+            rejected = int(r.is_object and r.names[0][0] == UNKNOWN)
+            unk_rej += rejected
+            per_unknown.setdefault(name[len(UNLEARNED) :], [0, 0])
+            per_unknown[name[len(UNLEARNED) :]][0] += rejected
+            per_unknown[name[len(UNLEARNED) :]][1] += 1
             continue
         n_learned += 1
         top = [n for n, _ in r.names] if r.is_object else []
@@ -457,6 +490,7 @@ def _classifier_scores(
         "top3": float(hits[2] / n),
         "per_class": {c: (v[0] / v[1] if v[1] else None) for c, v in per_class.items()},
         "unknown_rejected": unk_rej / n_unk if n_unk else None,
+        "unknown_rejected_per_class": {c: v[0] / v[1] for c, v in sorted(per_unknown.items())},
         "learned_rejected": learned_rej / n,
         "internal_accuracy": {c: (v[0] / v[1] if v[1] else None) for c, v in internal_ok.items()},
         "n_learned": n_learned,
@@ -590,13 +624,17 @@ def train_detector(
     width: int = 16,
     val_fraction: float = 0.1,
     scenes: Iterable[LabelledScene] | None = None,
+    samples: DetectorSet | None = None,
     progress: bool = True,
 ) -> dict[str, Any]:
+    """Render `n_scenes`, train, write detector.pt/.json (`samples` skips rendering)."""
     torch.set_num_threads(TRAIN_THREADS)
     seed_everything(seed)
     t_start = time.time()
-    source = render_scenes(n_scenes, seed) if scenes is None else scenes
-    data = detector_samples(source, progress=progress, total=n_scenes)
+    if samples is None:
+        source = render_scenes(n_scenes, seed) if scenes is None else scenes
+        samples = detector_samples(source, progress=progress, total=n_scenes)
+    data = samples
     t_data = time.time() - t_start
     n = len(data)
     rng = np.random.default_rng(seed)
