@@ -168,6 +168,7 @@ _BACKGROUND_RGB = np.array([58, 60, 66], dtype=np.uint8)
 class _FloorCache:
     key: bytes
     hit: np.ndarray  # (H, W) bool, the ray meets the floor in front of the camera
+    no_hit: np.ndarray  # (H, W) bool, its complement
     depth: np.ndarray  # (H, W) float32
     rgb: np.ndarray  # (H, W, 3) uint8
 
@@ -209,7 +210,7 @@ class Renderer:
         rgb[:] = _BACKGROUND_RGB
         pts = c[:2] + dirs[..., :2][hit] * t[hit][:, None]
         rgb[hit] = self.floor.sample(pts)
-        self._floor_cache = _FloorCache(key, hit, depth, rgb)
+        self._floor_cache = _FloorCache(key, hit, ~hit, depth, rgb)
         return self._floor_cache
 
     def render(
@@ -236,25 +237,27 @@ class Renderer:
         )
         shape = (model.height, model.width)
         seg = np.asarray(seg, dtype=np.int32).reshape(shape)
-        zbuf = np.asarray(zbuf, dtype=np.float64).reshape(shape)
-        rgb = np.asarray(rgba, dtype=np.uint8).reshape((*shape, 4))[:, :, :3].copy()
-        n, f = RENDER_NEAR, RENDER_FAR
-        depth = (f * n / (f - (f - n) * zbuf)).astype(np.float32)
+        zbuf = np.asarray(zbuf, dtype=np.float32).reshape(shape)
+        rgb = np.ascontiguousarray(np.asarray(rgba, dtype=np.uint8).reshape((*shape, 4))[:, :, :3])
+        n, f = np.float32(RENDER_NEAR), np.float32(RENDER_FAR)
+        depth = (f * n) / (f - (f - n) * zbuf)
         floor = self._floor(world_T_camera)
         background = seg < 0
-        rgb[background] = floor.rgb[background]
-        depth[background] = floor.depth[background]
+        np.copyto(rgb, floor.rgb, where=background[:, :, None])
+        np.copyto(depth, floor.depth, where=background)
         if rng is not None and model.depth_noise > 0:
-            sigma = model.depth_noise * (0.0012 + 0.0019 * np.square(depth - 0.4))
-            depth = depth + (rng.standard_normal(shape).astype(np.float32) * sigma)
-        no_return = ~((depth >= model.min_range) & (depth <= model.max_range))
-        no_return |= background & ~floor.hit
+            sigma = np.float32(model.depth_noise) * (
+                np.float32(0.0012) + np.float32(0.0019) * np.square(depth - np.float32(0.4))
+            )
+            depth += rng.standard_normal(shape, dtype=np.float32) * sigma
+        no_return = (depth < model.min_range) | (depth > model.max_range)
+        no_return |= floor.no_hit & background
         depth[no_return] = 0.0
         return CameraImage(
             camera=name,
             stamp=stamp,
             rgb=rgb,
-            depth=depth.astype(np.float32),
+            depth=depth,
             seg=seg,
             K=self._K.copy(),
             world_T_camera=world_T_camera.copy(),

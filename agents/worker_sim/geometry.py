@@ -164,3 +164,57 @@ def polygon_distance(p: np.ndarray, q: np.ndarray) -> float:
         for v in p:
             best = min(best, _segment_point_distance(a, b, v))
     return best
+
+
+def polygon_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Pairwise distances (N, M) between convex polygons a (N, V, 2) and b (M, W, 2),
+    all counter-clockwise; 0 where they overlap (separating-axis test)."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+
+    def point_to_edges(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
+        # points (..., P, 1, 2) against the edges of poly (..., 1, E, 2): min over both
+        start = poly
+        end = np.roll(poly, -1, axis=-2)
+        edge = end - start
+        denom = np.maximum((edge * edge).sum(-1), 1e-18)
+        t = np.clip(((points - start) * edge).sum(-1) / denom, 0.0, 1.0)
+        closest = start + t[..., None] * edge
+        d: np.ndarray = np.sqrt(((points - closest) ** 2).sum(-1)).min(axis=(-1, -2))
+        return d
+
+    # vertices of one against edges of the other, both ways: exact for disjoint convex shapes
+    d_ab = point_to_edges(a[:, None, :, None, :], b[None, :, None, :, :])
+    d_ba = point_to_edges(b[None, :, :, None, :], a[:, None, None, :, :])
+    dist = np.minimum(d_ab, d_ba)
+
+    def normals(poly: np.ndarray) -> np.ndarray:
+        edge = np.roll(poly, -1, axis=-2) - poly
+        return np.stack([edge[..., 1], -edge[..., 0]], axis=-1)
+
+    na = np.broadcast_to(normals(a)[:, None], (a.shape[0], b.shape[0], a.shape[1], 2))
+    nb = np.broadcast_to(normals(b)[None, :], (a.shape[0], b.shape[0], b.shape[1], 2))
+    axes = np.concatenate([na, nb], axis=2)  # (N, M, V + W, 2)
+    proj_a = np.einsum("nmkc,nvc->nmkv", axes, a)
+    proj_b = np.einsum("nmkc,mwc->nmkw", axes, b)
+    separated = (proj_a.max(-1) < proj_b.min(-1)) | (proj_b.max(-1) < proj_a.min(-1))
+    overlap = ~separated.any(-1)
+    return np.where(overlap, 0.0, dist)
+
+
+def footprints(centres: np.ndarray, yaws: np.ndarray, extents: np.ndarray) -> np.ndarray:
+    """Corners (N, 4, 2) of N floor rectangles, counter-clockwise."""
+    c, s = np.cos(yaws), np.sin(yaws)
+    hx, hy = extents[:, 0] / 2, extents[:, 1] / 2
+    local = np.stack(
+        [
+            np.stack([hx, hy], -1),
+            np.stack([-hx, hy], -1),
+            np.stack([-hx, -hy], -1),
+            np.stack([hx, -hy], -1),
+        ],
+        axis=1,
+    )  # (N, 4, 2)
+    R = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], axis=1)  # (N, 2, 2)
+    out: np.ndarray = np.einsum("nij,nkj->nki", R, local) + centres[:, None, :2]
+    return out

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from agents.worker_sim import robots as rb
-from agents.worker_sim.geometry import footprint, polygon_distance
+from agents.worker_sim.geometry import footprints, polygon_distances
 from team.messages import Pose2, TruthObject
 
 
@@ -31,49 +31,39 @@ class RoiGeometry:
     horizon_s: float = 2.0
     path_margin: float = 0.3  # m between footprints along the path
     near_margin: float = 0.5  # m between footprints now
-    sample_s: float = 0.1  # path sampling step; 0.05 m at full speed
+    sample_s: float = 0.1  # path sampling step; 5 cm at full speed
 
 
-def robot_footprints(
-    pose: Pose2, arm_point: Sequence[float] | None
-) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Cart-frame rectangles (centre xy, half extents) covering the cart and the gripper."""
+def cart_rectangle(pose: Pose2, arm_point: Sequence[float] | None) -> tuple[np.ndarray, np.ndarray]:
+    """Cart-frame rectangle (centre xy, extents) covering the cart and the gripper."""
     x0, x1 = -rb.CART_LENGTH / 2, rb.CART_LENGTH / 2
     y0, y1 = -rb.CART_WIDTH / 2, rb.CART_WIDTH / 2
     if arm_point is not None:
         x, y, yaw = pose
         c, s = math.cos(yaw), math.sin(yaw)
         dx, dy = arm_point[0] - x, arm_point[1] - y
-        gx, gy = c * dx + s * dy, -s * dx + c * dy  # gripper in the cart frame
+        gx, gy = c * dx + s * dy, -s * dx + c * dy  # the gripper in the cart frame
         x0, x1 = min(x0, gx - 0.05), max(x1, gx + 0.05)
         y0, y1 = min(y0, gy - 0.05), max(y1, gy + 0.05)
-    return [(np.array([(x0 + x1) / 2, (y0 + y1) / 2]), np.array([x1 - x0, y1 - y0]))]
+    return np.array([(x0 + x1) / 2, (y0 + y1) / 2]), np.array([x1 - x0, y1 - y0])
 
 
-def _object_footprint(obj: TruthObject) -> np.ndarray:
-    return footprint(obj.position, obj.yaw, obj.size[0], obj.size[1])
-
-
-def _robot_polys(pose: Pose2, local_rects: list[tuple[np.ndarray, np.ndarray]]) -> list[np.ndarray]:
-    x, y, yaw = pose
-    c, s = math.cos(yaw), math.sin(yaw)
-    out = []
-    for centre, ext in local_rects:
-        wx = x + c * centre[0] - s * centre[1]
-        wy = y + s * centre[0] + c * centre[1]
-        out.append(footprint((wx, wy), yaw, float(ext[0]), float(ext[1])))
-    return out
-
-
-def _advance(pose: Pose2, v: float, w: float, t: float) -> Pose2:
+def future_poses(pose: Pose2, v: float, w: float, times: np.ndarray) -> np.ndarray:
+    """(T, 3) poses of a unicycle holding forward speed v and turn rate w."""
     x, y, yaw = pose
     if abs(w) < 1e-6:
-        return (x + v * t * math.cos(yaw), y + v * t * math.sin(yaw), yaw)
+        return np.stack(
+            [
+                x + v * times * math.cos(yaw),
+                y + v * times * math.sin(yaw),
+                np.full_like(times, yaw),
+            ],
+            -1,
+        )
     r = v / w
-    return (
-        x + r * (math.sin(yaw + w * t) - math.sin(yaw)),
-        y - r * (math.cos(yaw + w * t) - math.cos(yaw)),
-        yaw + w * t,
+    yaws = yaw + w * times
+    return np.stack(
+        [x + r * (np.sin(yaws) - math.sin(yaw)), y - r * (np.cos(yaws) - math.cos(yaw)), yaws], -1
     )
 
 
@@ -88,45 +78,51 @@ def reference_roi(
     geometry: RoiGeometry | None = None,
 ) -> list[int]:
     g = geometry or RoiGeometry()
-    members = {i for i in target_ids} | set(grasped_ids)
-    by_id = {o.id: o for o in objects}
-    # what the robot carries moves with it: express its footprint in the cart frame
-    carried_rects = []
+    members = set(target_ids) | set(grasped_ids)
+    others = [o for o in objects if o.id not in members]
+    if not others:
+        return sorted(members)
     x, y, yaw = robot_pose
     c, s = math.cos(yaw), math.sin(yaw)
+    # the robot's parts in the cart frame: (centre, extents, yaw relative to the cart)
+    centre, extent = cart_rectangle(robot_pose, arm_point)
+    parts = [(centre, extent, 0.0)]
+    by_id = {o.id: o for o in objects}
     for gid in grasped_ids:
-        obj = by_id.get(gid)
-        if obj is None:
-            continue
-        dx, dy = obj.position[0] - x, obj.position[1] - y
-        centre = np.array([c * dx + s * dy, -s * dx + c * dy])
-        carried_rects.append((centre, np.array(obj.size[:2]), obj.yaw - yaw))
-    cart_rects = robot_footprints(robot_pose, arm_point)
-    others = [o for o in objects if o.id not in members]
-    polys = {o.id: _object_footprint(o) for o in others}
-
-    def robot_polys_at(pose: Pose2) -> list[np.ndarray]:
-        out = _robot_polys(pose, cart_rects)
-        px, py, pyaw = pose
-        pc, ps = math.cos(pyaw), math.sin(pyaw)
-        for centre, ext, rel_yaw in carried_rects:
-            wx = px + pc * centre[0] - ps * centre[1]
-            wy = py + ps * centre[0] + pc * centre[1]
-            out.append(footprint((wx, wy), pyaw + rel_yaw, float(ext[0]), float(ext[1])))
-        return out
-
-    now = robot_polys_at(robot_pose)
-    for oid, poly in polys.items():
-        if min(polygon_distance(r, poly) for r in now) <= g.near_margin:
-            members.add(oid)
+        held = by_id.get(gid)
+        if held is not None:  # what the robot carries moves with it
+            dx, dy = held.position[0] - x, held.position[1] - y
+            parts.append(
+                (
+                    np.array([c * dx + s * dy, -s * dx + c * dy]),
+                    np.array(held.size[:2]),
+                    held.yaw - yaw,
+                )
+            )
     v, w = robot_twist
-    if abs(v) > 1e-3 or abs(w) > 1e-3:
-        n = int(round(g.horizon_s / g.sample_s))
-        for k in range(1, n + 1):
-            future = robot_polys_at(_advance(robot_pose, v, w, k * g.sample_s))
-            for oid, poly in polys.items():
-                if oid in members:
-                    continue
-                if min(polygon_distance(r, poly) for r in future) <= g.path_margin:
-                    members.add(oid)
+    moving = abs(v) > 1e-3 or abs(w) > 1e-3
+    n = int(round(g.horizon_s / g.sample_s)) if moving else 0
+    poses = future_poses(robot_pose, v, w, np.arange(n + 1) * g.sample_s)  # row 0: now
+    centres, yaws, extents = [], [], []
+    for pc, pe, pyaw in parts:
+        cc, ss = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+        centres.append(
+            np.stack(
+                [poses[:, 0] + cc * pc[0] - ss * pc[1], poses[:, 1] + ss * pc[0] + cc * pc[1]], -1
+            )
+        )
+        yaws.append(poses[:, 2] + pyaw)
+        extents.append(np.broadcast_to(pe, (len(poses), 2)))
+    robot = footprints(np.concatenate(centres), np.concatenate(yaws), np.concatenate(extents))
+    obj = footprints(
+        np.array([o.position[:2] for o in others]),
+        np.array([o.yaw for o in others]),
+        np.array([o.size[:2] for o in others]),
+    )
+    dist = polygon_distances(robot, obj).reshape(len(parts), len(poses), len(others))
+    near = dist[:, 0, :].min(axis=0) <= g.near_margin
+    on_path = dist[:, 1:, :].min(axis=(0, 1)) <= g.path_margin if n else np.zeros(len(others), bool)
+    for o, hit in zip(others, near | on_path, strict=True):
+        if hit:
+            members.add(o.id)
     return sorted(members)
