@@ -79,6 +79,9 @@ class WorkerSim(Agent[WorkerSimConfig]):
         # FIFO, not latest: a malformed sample between two good ones must still stop the robot.
         self.worker_cmds: Inbox[WorkerCommand | Rejected] = self._commands(keys.WORKER_CMD)
         self.local_cmds: Inbox[LocalBaseCommand | Rejected] = self._commands(keys.LOCAL_BASE_CMD)
+        self.acks = bus.subscribe(keys.WIDE_OBJECTS, mode="latest") if c.lock_step else None
+        self.awaiting: tuple[int, float] | None = None  # (wide frame seq, wall deadline)
+        self.lock_step_timeouts = 0
 
     def _new_site(self) -> Site:
         layout = resolve(self.spec, self.episode)
@@ -108,7 +111,24 @@ class WorkerSim(Agent[WorkerSimConfig]):
 
     # --- the loop ---------------------------------------------------------------
 
+    def _waiting_for_monitors(self) -> bool:
+        """Lock-step: hold the sim until the wide view has consumed the last wide frame."""
+        if self.awaiting is None or self.acks is None:
+            return False
+        seq, deadline = self.awaiting
+        ack = self.acks.take()
+        if ack is not None and ack.frame_seq >= seq:
+            self.awaiting = None
+            return False
+        if time.monotonic() >= deadline:
+            self.lock_step_timeouts += 1
+            self.awaiting = None
+            return False
+        return True
+
     def step(self) -> None:
+        if self._waiting_for_monitors():
+            return
         site = self.site
         with self.sections.section("observe"):
             for cmd in self.worker_cmds.drain():
@@ -157,6 +177,9 @@ class WorkerSim(Agent[WorkerSimConfig]):
                         sent_wall=time.time(),
                     )
                 )
+                if camera == WIDE and self.acks is not None:
+                    deadline = time.monotonic() + self.config.lock_step_timeout_s
+                    self.awaiting = (self.frame_seq[camera], deadline)
         if site.time + 1e-9 >= self.next_truth:
             with self.sections.section("truth"):
                 self.next_truth = site.time + 1.0 / self.config.truth_rate_hz
@@ -210,6 +233,7 @@ class WorkerSim(Agent[WorkerSimConfig]):
             "rejected_commands": str(site.rejected_commands),
             "last_rejection": site.last_rejection,
             "frames": ", ".join(f"{k}:{v}" for k, v in sorted(self.frame_seq.items())),
+            "lock_step": f"on, {self.lock_step_timeouts} timeouts" if self.acks else "off",
         }
 
     def teardown(self) -> None:

@@ -45,6 +45,10 @@ class WorkerSimConfig:
     compress: bool = False
     # Ground truth on P/sim/truth, per second of sim time (evaluation, console).
     truth_rate_hz: float = 15.0
+    # Evaluation: after each wide frame, wait (sim time stands still) until the wide view
+    # has published P/wide/objects for it (its frame_seq), or lock_step_timeout_s passed.
+    lock_step: bool = False
+    lock_step_timeout_s: float = 2.0
 
     def __post_init__(self) -> None:
         if not 0.05 <= self.real_time_factor <= 100:
@@ -57,6 +61,8 @@ class WorkerSimConfig:
             raise ValueError("deadman_s must be within [0.05, 10]")
         if not 0 < self.truth_rate_hz <= 240:
             raise ValueError("truth_rate_hz must be within (0, 240]")
+        if not 0 < self.lock_step_timeout_s <= 60:
+            raise ValueError("lock_step_timeout_s must be within (0, 60]")
         if self.episode_pause_s < 0 or self.first_episode < 0:
             raise ValueError("episode_pause_s and first_episode must be >= 0")
 

@@ -212,3 +212,39 @@ def test_bad_commands_over_zenoh_stop_the_robot_and_count(
             listener.close()
         code = team.stop()
     assert code == 0, team.output()[-3000:]
+
+
+def test_lock_step_waits_for_the_wide_view(
+    tmp_path: Path, port: int, child_env: dict[str, str]
+) -> None:
+    # The wide view needs 0.25 s of wall time per frame; at 15 frames per sim second the
+    # simulator must slow to about a quarter of real time and skip no frame.
+    team = start(
+        tmp_path,
+        port,
+        child_env,
+        "--set",
+        "agents.slow_wide.enabled=true",
+        "--set",
+        "agents.worker_sim.settings.lock_step=true",
+        "--set",
+        "agents.worker_sim.settings.local.enabled=false",
+    )
+    listener: Listener | None = None
+    try:
+        team.wait_for("all 3 agents announced themselves", timeout=60)
+        listener = Listener(team.endpoint)  # type: ignore[attr-defined]
+        time.sleep(4.0)
+        with listener.lock:
+            frames = list(listener.frames["wide"])
+    finally:
+        if listener is not None:
+            listener.close()
+        code = team.stop()
+    assert code == 0, team.output()[-3000:]
+    assert len(frames) >= 8
+    seqs = [f.seq for _, f in frames]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))  # none skipped
+    wall = frames[-1][0] - frames[0][0]
+    sim = frames[-1][1].stamp - frames[0][1].stamp
+    assert 0.1 < sim / wall < 0.4, (sim, wall)
