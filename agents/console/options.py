@@ -98,8 +98,39 @@ def _toml(value: object) -> str:
 
 
 def display_available(env: Mapping[str, str]) -> bool:
-    """Whether a native viewer window can open: an X11 or Wayland display is set."""
-    return bool(env.get("DISPLAY") or env.get("WAYLAND_DISPLAY"))
+    """Whether a native viewer window can open: a Wayland or X11 display that answers.
+
+    A DISPLAY that names no server (ssh without forwarding) would let the viewer start,
+    bind its port and die a moment later, so the server itself is checked here.
+    """
+    wayland = env.get("WAYLAND_DISPLAY")
+    if wayland:
+        runtime = env.get("XDG_RUNTIME_DIR", "")
+        if Path(wayland).is_absolute() or Path(runtime, wayland).exists():
+            return True
+    display = env.get("DISPLAY")
+    return display is not None and display != "" and x_server_answers(display)
+
+
+def x_server_answers(display: str, timeout_s: float = 0.5) -> bool:
+    """Connect to the X server of `display` ("[host]:N[.S]"): its unix socket or TCP 6000+N."""
+    import socket
+
+    host, colon, rest = display.rpartition(":")
+    number = rest.split(".", 1)[0]
+    if not colon or not number.isdigit():
+        return False
+    try:
+        if host in ("", "unix"):
+            with socket.socket(socket.AF_UNIX) as sock:
+                sock.settimeout(timeout_s)
+                sock.connect(f"/tmp/.X11-unix/X{number}")
+        else:
+            with socket.create_connection((host, 6000 + int(number)), timeout=timeout_s):
+                pass
+    except OSError:
+        return False
+    return True
 
 
 @dataclass(frozen=True, slots=True)
@@ -127,7 +158,7 @@ def plan_sinks(
     """
     notes: list[str] = []
     if viewer and not display:
-        notes.append("no display (DISPLAY / WAYLAND_DISPLAY unset): cannot spawn a viewer")
+        notes.append("no display answers (DISPLAY / WAYLAND_DISPLAY): cannot spawn a viewer")
         viewer = False
     path: Path | None = Path(record_path) if record_path else None
     if path is None and not viewer and not serve:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import os
+import socket
 from pathlib import Path
 
 import pytest
@@ -72,11 +74,28 @@ def test_a_record_path_that_is_not_an_rrd_fails_at_start_up() -> None:
         load_team_config(WITH_CONSOLE, items)
 
 
-def test_a_display_is_an_x11_or_wayland_variable() -> None:
+def test_a_display_is_an_x11_or_wayland_server_that_answers(tmp_path: Path) -> None:
     assert not display_available({})
     assert not display_available({"DISPLAY": ""})
-    assert display_available({"DISPLAY": ":0"})
-    assert display_available({"WAYLAND_DISPLAY": "wayland-0"})
+    assert not display_available({"DISPLAY": "nonsense"})
+    # A DISPLAY that names no server: the viewer would start and die, so it is no display.
+    assert not display_available({"DISPLAY": ":197"})
+    # A listening X socket answers (a stand-in server on a display number nobody uses).
+    number = 150 + os.getpid() % 40
+    socket_dir = Path("/tmp/.X11-unix")
+    socket_dir.mkdir(exist_ok=True)
+    path = socket_dir / f"X{number}"
+    with socket.socket(socket.AF_UNIX) as server:
+        server.bind(str(path))
+        server.listen()
+        try:
+            assert display_available({"DISPLAY": f":{number}"})
+            assert display_available({"DISPLAY": f":{number}.0"})
+        finally:
+            path.unlink()
+    (tmp_path / "wayland-0").touch()
+    assert display_available({"WAYLAND_DISPLAY": "wayland-0", "XDG_RUNTIME_DIR": str(tmp_path)})
+    assert not display_available({"WAYLAND_DISPLAY": "wayland-9", "XDG_RUNTIME_DIR": str(tmp_path)})
 
 
 def test_plan_records_by_default_and_falls_back_from_a_viewer_without_display() -> None:
