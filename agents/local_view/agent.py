@@ -9,6 +9,7 @@ only moves messages between the bus and it, and times the loop.
 
 from __future__ import annotations
 
+import threading
 import time
 from pathlib import Path
 
@@ -17,6 +18,7 @@ from agents.local_view.core import LocalViewCore
 from agents.local_view.own_view import PerceptionStep, local_perception
 from team import codec, keys
 from team.agent import Agent
+from team.bus import Inbox
 from team.config import REPO_ROOT
 from team.messages import RgbdFrame, RoiProposal
 
@@ -49,11 +51,27 @@ class LocalView(Agent[LocalViewConfig]):
         self.pub_viewpoint = self.bus.publisher(keys.LOCAL_VIEWPOINT)
         self.pub_cmd = self.bus.publisher(keys.LOCAL_BASE_CMD)
         self.frames_rejected = 0
-        self.fetched_latest = self._fetch_latest_proposal()
+        self.fetched = 0
+        # DESIGN §7.1, late joiner: ask for the latest proposal now, and again every few
+        # seconds while none is fresh (the wide view may come up after us, or go quiet).
+        # The query blocks, so it runs beside the loop; answers reach it through an inbox.
+        self.fetched_proposals: Inbox[RoiProposal] = Inbox("latest", wake=self.bus.wake)
+        self._want_proposal = threading.Event()
+        self._want_proposal.set()
+        self._stop_fetching = threading.Event()
+        self._fetcher = threading.Thread(
+            target=self._fetch_loop, name=f"{self.name}-fetch", daemon=True
+        )
+        self._fetcher.start()
 
-    def _fetch_latest_proposal(self) -> bool:
-        """DESIGN §7.1: a late joiner asks for the latest proposal; no answer is no error."""
+    def _fetch_loop(self) -> None:
         selector = keys.key(self.team.team, keys.WIDE_ROI)
+        while not self._stop_fetching.is_set():
+            if self._want_proposal.is_set():
+                self._fetch_once(selector)
+            self._stop_fetching.wait(self.config.query_retry_s)
+
+    def _fetch_once(self, selector: str) -> None:
         try:
             for _key, payload in self.bus.get(selector, timeout_s=self.config.query_timeout_s):
                 try:
@@ -61,11 +79,14 @@ class LocalView(Agent[LocalViewConfig]):
                 except codec.DecodeError as exc:
                     self.bus.stats.dropped("wide/roi", "malformed", str(exc))
                     continue
-                self.core.on_proposal(proposal, time.time())
-                return True
-        except Exception as exc:  # no route yet, session going down: start without it
-            self.log.info("no latest proposal to fetch (%s: %s)", type(exc).__name__, exc)
-        return False
+                self.fetched_proposals.put(proposal)
+                return
+        except Exception as exc:  # no route yet, session going down: try again later
+            self.log.debug("no latest proposal to fetch (%s: %s)", type(exc).__name__, exc)
+
+    def teardown(self) -> None:
+        self._stop_fetching.set()
+        self._fetcher.join(timeout=self.config.query_timeout_s + 0.5)
 
     def step(self) -> None:
         now = time.time()
@@ -73,6 +94,10 @@ class LocalView(Agent[LocalViewConfig]):
             odom = self.odom.take()
             if odom is not None:
                 self.core.on_odometry(odom)
+            fetched = self.fetched_proposals.take()
+            if fetched is not None:
+                self.fetched += 1
+                self.core.on_proposal(fetched, now)
             proposal = self.proposals.take()
             if proposal is not None:
                 self.core.on_proposal(proposal, now)
@@ -86,7 +111,12 @@ class LocalView(Agent[LocalViewConfig]):
             if frame is not None:
                 self._on_frame(frame, now)
         with self.sections.section("think"):
-            out = self.core.tick(time.time())
+            now = time.time()
+            if self.core.proposal_fresh(now):
+                self._want_proposal.clear()
+            else:
+                self._want_proposal.set()
+            out = self.core.tick(now)
         with self.sections.section("act"):
             if out.command is not None:
                 self.pub_cmd.put(out.command)
@@ -119,7 +149,7 @@ class LocalView(Agent[LocalViewConfig]):
             "frames": str(core.frames_seen),
             "rejected": str(self.frames_rejected),
             "switches": str(core.selector.switches),
-            "fetched_latest": str(self.fetched_latest),
+            "fetched": str(self.fetched),
         }
         if selection is not None:
             x, y, yaw = selection.target

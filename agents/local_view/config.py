@@ -51,8 +51,10 @@ class LocalViewConfig:
     local_objects_timeout_s: float = 1.0
     # Wide-view objects and the robot track older than this (s, wall clock) are forgotten.
     wide_objects_timeout_s: float = 1.0
-    # Late joiner: how long to wait for the wide view's answer to "the latest proposal?".
+    # Late joiner: how long to wait for the wide view's answer to "the latest proposal?",
+    # and how often to ask again while no proposal is fresh.
     query_timeout_s: float = 1.0
+    query_retry_s: float = 2.0
 
     # --- the working robot, as far as the local view must keep clear of it --------------
     # Circle kept clear of (m): the 0.6 m x 0.4 m cart and its arm's reach (the gripper
@@ -127,6 +129,7 @@ class LocalViewConfig:
             "local_objects_timeout_s",
             "wide_objects_timeout_s",
             "query_timeout_s",
+            "query_retry_s",
             "robot_radius",
             "robot_body_radius",
             "robot_height",

@@ -97,8 +97,17 @@ class LocalViewCore:
         )
         if self.proposal is not None and proposal.roi_seq < self.proposal.roi_seq and current_fresh:
             return
+        # The same proposal again (a late-join answer for what we already hold) is no news:
+        # it must not make a stale proposal look fresh.
+        if self.proposal is not None and proposal.roi_seq == self.proposal.roi_seq:
+            return
         self.proposal = proposal
         self.proposal_wall = now_wall
+
+    def proposal_fresh(self, now_wall: float) -> bool:
+        return self.proposal_wall is not None and (
+            now_wall - self.proposal_wall <= self.merge_params.proposal_timeout_s
+        )
 
     def on_wide_objects(self, objects: WideObjects, now_wall: float) -> None:
         self.wide = objects

@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -403,17 +404,31 @@ class Selection:
     switched: bool  # the target moved to another candidate this time
 
 
+#: Keys of the two candidates that are not on a ring: the spot where the base stands now,
+#: and a spot fixed in the world, which is what HERE becomes once chosen.
+HERE: Final = (-1, 0)
+ANCHOR: Final = (-2, 0)
+
+
 class ViewpointSelector:
-    """The current viewpoint with hysteresis; `select` once per tick."""
+    """The current viewpoint with hysteresis; `select` once per tick.
+
+    Besides the rings there is one more candidate: staying where the base is (turned to face
+    the ROI), which often sees the ROI well enough and costs no travel. Once chosen it is an
+    anchor fixed in the world (the ROI may move away from it; the ring targets move with the
+    ROI).
+    """
 
     def __init__(self, params: ViewpointParams, camera: CameraModel) -> None:
         self.params = params
         self.camera = camera
         self.current: tuple[int, int] | None = None
+        self.anchor: tuple[float, float] | None = None
         self.switches = 0
 
     def reset(self) -> None:
         self.current = None
+        self.anchor = None
 
     def select(self, scene: Scene, base_pose: Pose2) -> Selection | None:
         """The target for this tick, or None when there is no ROI or no valid candidate."""
@@ -422,11 +437,24 @@ class ViewpointSelector:
         p = self.params
         centroid = roi_centroid(scene.members)
         poses, keys = candidate_poses(centroid[:2], p)
+        extra = [(HERE, (base_pose[0], base_pose[1]))]
+        if self.current == ANCHOR and self.anchor is not None:
+            extra.append((ANCHOR, self.anchor))
+        rows = [poses]
+        for key, (x, y) in extra:
+            facing = math.atan2(centroid[1] - y, centroid[0] - x)
+            rows.append(np.array([[x, y, facing]]))
+            keys.append(key)
+        poses = np.concatenate(rows)
         scores = score_poses(poses, scene, (base_pose[0], base_pose[1]), self.camera, p)
         order = [int(i) for i in np.argsort(-scores.total, kind="stable") if scores.valid[i]]
         if not order:
             return None
         best = order[0]
+        if keys[best] == HERE and self.current == ANCHOR and ANCHOR in keys:
+            anchor = keys.index(ANCHOR)
+            if np.linalg.norm(poses[best, :2] - poses[anchor, :2]) < 0.15:
+                best = anchor  # standing on the anchor: the same place, not a new one
         chosen = best
         switched = False  # the first target is an acquisition, not a switch
         if self.current is not None:
@@ -441,7 +469,11 @@ class ViewpointSelector:
                 chosen = current
         if switched:
             self.switches += 1
-        self.current = keys[chosen]
+        key = keys[chosen]
+        if key == HERE:
+            self.anchor = (float(poses[chosen, 0]), float(poses[chosen, 1]))
+            key = ANCHOR
+        self.current = key
         candidates = [
             ViewCandidate(_pose2(scores.poses[i]), float(scores.total[i]), scores.breakdown(i))
             for i in order[: p.top_k]
@@ -451,7 +483,7 @@ class ViewpointSelector:
             score=float(scores.total[chosen]),
             breakdown=scores.breakdown(chosen),
             candidates=candidates,
-            key=keys[chosen],
+            key=key,
             switched=switched,
         )
 

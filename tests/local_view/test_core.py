@@ -102,7 +102,9 @@ def test_a_proposal_drives_the_base_to_a_view_that_sees_it() -> None:
     # From where the base stands now the valve is in view and unoccluded.
     scene = Scene(
         members=[SceneObject(4, VALVE.position, VALVE.size)],
-        robot=WorkingRobot(ROBOT.position[:2], radius=CONFIG.robot_radius),
+        robot=WorkingRobot(
+            ROBOT.position[:2], radius=CONFIG.robot_radius, body_radius=CONFIG.robot_body_radius
+        ),
     )
     scores = score_poses(
         np.array([base.pose]),
@@ -200,3 +202,15 @@ def test_override_keeps_the_safety_distance() -> None:
         base.drive(out.command.wheels)
         now += DT
     assert math.dist(base.pose[:2], ROBOT.position[:2]) >= 0.18 + 0.65 + 0.3 - 0.01
+
+
+def test_the_same_proposal_again_does_not_refresh_it() -> None:
+    # A late-join answer repeating proposal 5 after it went stale must not revive it.
+    core = LocalViewCore(CONFIG, None)
+    core.on_proposal(proposal(5), 0.0)
+    assert core.proposal_fresh(0.9)
+    core.on_proposal(proposal(5), 1.5)
+    assert not core.proposal_fresh(1.6)
+    assert core.tick(1.6).roi.mode == "own_roi"
+    core.on_proposal(proposal(6), 1.7)
+    assert core.tick(1.8).roi.mode == "merged"

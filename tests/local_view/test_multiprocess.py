@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from agents.local_view.config import LocalViewConfig
+from agents.local_view.kinematics import wrap_angle
 from agents.local_view.viewpoint import Scene, SceneObject, WorkingRobot, score_poses
 from team import codec, keys
 from team.messages import LocalOdometry, MergedRoi, Viewpoint
@@ -90,7 +91,7 @@ def test_the_wide_views_roi_moves_the_local_robot_to_a_view_that_sees_it(
         team.wait_for("all 3 agents announced themselves", timeout=60)
         listener = Listener(team.endpoint)  # type: ignore[attr-defined]
         wide = FakeWideConfig()
-        # Arrived: the base stands (within 5 cm) on the viewpoint the local view chose.
+        # Arrived: the base stands (within 5 cm and 3°) on the viewpoint the local view chose.
         deadline = time.monotonic() + 40.0
         arrived = False
         while time.monotonic() < deadline and not arrived:
@@ -102,7 +103,9 @@ def test_the_wide_views_roi_moves_the_local_robot_to_a_view_that_sees_it(
                 and vp is not None
                 and vp.mode == "auto"
                 and math.dist(odom.pose[:2], vp.target[:2]) < 0.05
+                and abs(wrap_angle(odom.pose[2] - vp.target[2])) < 0.05
                 and math.hypot(*odom.velocity[:2]) < 0.02
+                and abs(odom.velocity[2]) < 0.05
             )
         assert arrived, f"never arrived: odom {odom}, viewpoint {vp}\n{team.output()[-3000:]}"
         assert odom is not None and vp is not None
@@ -112,7 +115,11 @@ def test_the_wide_views_roi_moves_the_local_robot_to_a_view_that_sees_it(
         config = LocalViewConfig()
         scene = Scene(
             members=[SceneObject(wide.member_id, wide.member_position, wide.member_size)],
-            robot=WorkingRobot(wide.robot_position[:2], radius=config.robot_radius),
+            robot=WorkingRobot(
+                wide.robot_position[:2],
+                radius=config.robot_radius,
+                body_radius=config.robot_body_radius,
+            ),
         )
         scores = score_poses(
             np.array([odom.pose]),
@@ -139,7 +146,8 @@ def test_a_late_joiner_fetches_the_latest_proposal(
     tmp_path: Path, port: int, child_env: dict[str, str], first_seq: int
 ) -> None:
     # The wide view answers queries but publishes nothing: the only way the local view can
-    # know proposal 41 is to ask for it when it starts. Then, 1 s on, it is stale: own ROI.
+    # know proposal 41 is to ask for it (at start, and again while it has nothing fresh,
+    # since the team's agents start in any order). Then, 1 s on, it is stale: own ROI.
     team = start(
         tmp_path,
         port,
@@ -154,11 +162,13 @@ def test_a_late_joiner_fetches_the_latest_proposal(
         listener = Listener(team.endpoint)  # type: ignore[attr-defined]
         team.wait_for("all 3 agents announced themselves", timeout=60)
         deadline = time.monotonic() + 20.0
-        modes: set[str] = set()
-        while time.monotonic() < deadline and modes != {"merged", "own_roi"}:
+        done = False
+        while time.monotonic() < deadline and not done:
             time.sleep(0.2)
             with listener.lock:
-                modes = {r.mode for r in listener.rois}
+                modes = [r.mode for r in listener.rois]
+            # Seen merged, and own ROI after it.
+            done = "merged" in modes and "own_roi" in modes[modes.index("merged") :]
         with listener.lock:
             rois = list(listener.rois)
     finally:
@@ -169,6 +179,11 @@ def test_a_late_joiner_fetches_the_latest_proposal(
     merged = [r for r in rois if r.mode == "merged"]
     assert merged, f"the fetched proposal was never merged: {[r.mode for r in rois][:20]}"
     assert {r.based_on for r in merged} == {first_seq}
-    own = [r for r in rois if r.mode == "own_roi"]
-    assert own and rois.index(own[0]) > rois.index(merged[0])
-    assert all(r.based_on == -1 for r in own)
+    # Whether the local view came up before the wide view (own ROI first, then the answer to
+    # a repeated query) or after it, the fetched proposal goes stale and it says so.
+    first = rois.index(merged[0])
+    later_own = [r for r in rois[first:] if r.mode == "own_roi"]
+    assert later_own and all(r.based_on == -1 for r in later_own)
+    # Once stale, asking again brings the same proposal, which is no news: no second merge.
+    last_merged = max(i for i, r in enumerate(rois) if r.mode == "merged")
+    assert all(r.mode == "merged" for r in rois[first : last_merged + 1])

@@ -165,3 +165,22 @@ def test_camera_mount_from_a_frame_pose() -> None:
     assert height == pytest.approx(0.88)
     assert math.degrees(pitch) == pytest.approx(20.0)
     assert forward == pytest.approx(0.05)
+
+
+def test_staying_put_wins_when_the_view_from_here_is_good() -> None:
+    # The base already stands 2 m east of the target, facing away: turning on the spot gives
+    # the best view there is (the 2.0 m ring's east candidate is the same place), so the
+    # target is where it stands, facing the target, and it stays an anchor fixed in the world.
+    selector = ViewpointSelector(PARAMS, CAMERA)
+    here = (4.0, 0.0, 0.0)
+    first = selector.select(SCENE, here)
+    assert first is not None and first.target[:2] == pytest.approx(here[:2], abs=1e-9)
+    assert abs(math.cos(first.target[2]) + 1.0) < 1e-9
+    # Slightly off the ring, 20 cm north of it: still the anchor, not a ring candidate.
+    near = (4.0, 0.2, 0.0)
+    selector = ViewpointSelector(PARAMS, CAMERA)
+    chosen = selector.select(SCENE, near)
+    assert chosen is not None and chosen.target[:2] == pytest.approx(near[:2])
+    again = selector.select(SCENE, (4.0, 0.25, 0.0))
+    assert again is not None and again.target[:2] == pytest.approx(near[:2])
+    assert not again.switched
