@@ -170,7 +170,10 @@ class ObjectClassifier:
         self.card = card
         self.classes: list[str] = list(card["classes"])
         self.internal: list[str] = list(card.get("internal_classes", [ROBOT_PART]))
-        self.outputs: list[str] = [*self.classes, *self.internal]
+        # an explicit `unknown` output, trained on exposed outliers (see training)
+        self.explicit_unknown = bool(card.get("explicit_unknown", False))
+        extra = [UNKNOWN] if self.explicit_unknown else []
+        self.outputs: list[str] = [*self.classes, *self.internal, *extra]
         self.threshold = float(card.get("reject_threshold", 0.0))
         self.temperature = float(card.get("temperature", 1.0))
 
@@ -189,7 +192,8 @@ class ObjectClassifier:
                 f"({exc!r}); {remedy(cls.NAME)}"
             ) from exc
         internal = list(card.get("internal_classes", [ROBOT_PART]))
-        net = ObjectClassifierNet(len(classes) + len(internal), width=width)
+        extra = 1 if card.get("explicit_unknown", False) else 0
+        net = ObjectClassifierNet(len(classes) + len(internal) + extra, width=width)
         load_into(net, load_state(model_dir, cls.NAME), path, cls.NAME)
         return cls(net, card)
 
@@ -214,8 +218,11 @@ class ObjectClassifier:
         for i in range(len(logits)):
             best = int(np.argmax(full[i]))
             internal = self.outputs[best] if best >= n_cls else None
+            explicit = internal == UNKNOWN
+            if explicit:
+                internal = None
             score = float(known[i].max())
-            if score < self.threshold:
+            if explicit or score < self.threshold:
                 names = [(UNKNOWN, 1.0)]
             else:
                 order = np.argsort(-known[i])[:TOP_K]

@@ -76,6 +76,7 @@ class PerceptionParams:
     depth_median: int = 5  # px median on depth against sensor noise (3 or 5; 0 = off)
     noise_sigmas: float = 3.5  # thresholds stay this many floor-noise std above the noise
     robot_box_margin: float = 0.1  # of the box size: robot parts just outside still count
+    robot_min_score: float = 0.2  # the site has one working robot: take its best box above this
     robot_max_height: float = 0.35  # m: points below this give the robot's floor centre
     name_smoothing: float = 0.35  # weight of the newest classification in a track's names
     publish_coast_s: float = 0.5  # s a missed track is still reported (predicted)
@@ -96,11 +97,56 @@ class DetectedObject:
         return self.geometry.position
 
 
+def refine_robot_box(
+    box: tuple[float, float, float, float],
+    pieces: Pieces,
+    classes: list[Classification],
+    margin: float,
+) -> tuple[float, float, float, float]:
+    """The detector's box snapped to the robot's pieces (depth + classifier).
+
+    The grid detector places the robot well but its edges only to a few pixels;
+    the robot's own pieces give them to the pixel. The pieces taken are the robot
+    pieces lying mostly inside the detector's box grown by `margin`, and every
+    robot piece that touches them in the image (an arm reaching out of the box).
+    Without any, the detector's box stands.
+    """
+    s = pieces.stride
+    x0, y0, x1, y1 = (v / s for v in box)
+    mx, my = margin * (x1 - x0), margin * (y1 - y0)
+    gx0, gy0, gx1, gy1 = x0 - mx, y0 - my, x1 + mx, y1 + my
+    robot = {seg.label: seg for seg, c in zip(pieces.segments, classes, strict=True) if c.is_robot}
+    chosen: set[int] = set()
+    for label, seg in robot.items():
+        bx0, by0, bx1, by1 = seg.box
+        ix = max(0.0, min(bx1, gx1) - max(bx0, gx0))
+        iy = max(0.0, min(by1, gy1) - max(by0, gy0))
+        if ix * iy >= 0.5 * (bx1 - bx0) * (by1 - by0):
+            chosen.add(label)
+    todo = list(chosen)
+    neighbours = pieces.segmentation.neighbours
+    while todo:
+        for other in neighbours.get(todo.pop(), ()):
+            if other in robot and other not in chosen:
+                chosen.add(other)
+                todo.append(other)
+    if not chosen:
+        return box
+    boxes = [robot[label].box for label in chosen]
+    return (
+        float(min(b[0] for b in boxes) * s),
+        float(min(b[1] for b in boxes) * s),
+        float(max(b[2] for b in boxes) * s),
+        float(max(b[3] for b in boxes) * s),
+    )
+
+
 @dataclass(frozen=True, slots=True)
 class RobotObservation:
-    box: tuple[float, float, float, float]  # frame pixels
+    box: tuple[float, float, float, float]  # frame pixels, refined by the robot's pieces
     score: float
     position: tuple[float, float, float] | None  # world, floor-projected centre; None: no depth
+    detector_box: tuple[float, float, float, float]  # the detector's own box
 
 
 @dataclass(frozen=True, slots=True)
@@ -403,7 +449,8 @@ class WidePerception:
         t2 = time.perf_counter()
         classes = self.classifier.classify(pieces.crops, pieces.sizes)
         t3 = time.perf_counter()
-        dets = self.detector.detect(f.rgb)
+        # one working robot: its best box, however modest the score, beats none
+        dets = self.detector.detect(f.rgb, score_threshold=p.robot_min_score)[:1]
         t4 = time.perf_counter()
         stride = pieces.stride
         flat = pieces.points.reshape(-1, 3)
@@ -432,7 +479,8 @@ class WidePerception:
                 s.pixels for s, c in zip(pieces.segments, classes, strict=True) if c.is_robot
             ]
             pos = self._robot_position(dets[0], robot_pixels, pieces)
-            robot = RobotObservation(dets[0].box, dets[0].score, pos)
+            box = refine_robot_box(dets[0].box, pieces, classes, self.params.robot_box_margin)
+            robot = RobotObservation(box, dets[0].score, pos, dets[0].box)
         t5 = time.perf_counter()
         timings = {
             "validate": (t1 - t0) * 1e3,

@@ -40,6 +40,7 @@ from agents.perception.classifier import (
     MONITOR_ROBOT,
     ROBOT_PART,
     UNKNOWN,
+    Classification,
     ObjectClassifier,
     ObjectClassifierNet,
     crop_window,
@@ -52,6 +53,7 @@ from agents.perception.detector import (
     INPUT_H,
     INPUT_W,
     STRIDE,
+    RobotDetection,
     RobotDetector,
     RobotDetectorNet,
     box_iou,
@@ -62,11 +64,16 @@ from agents.perception.pipeline import (
     FrameRejected,
     PerceptionParams,
     Pieces,
+    WidePerception,
     cut_pieces,
+    group_pieces,
     validate_frame,
 )
-from agents.perception.weights import save_model
+from agents.perception.weights import WeightsError, save_model
 
+# Held-out renders use a seed training never uses; `eval_scenes` > 0 in train_* scores
+# the new model on such a render and records it in the model card.
+EVAL_SEED = 1_000_003
 TRAIN_THREADS = 1  # the machine is shared: two threads beside another busy process run slower
 
 
@@ -280,7 +287,8 @@ def train_classifier(
     val_fraction: float = 0.15,
     target_learned_rejected: float = 0.025,
     outlier_classes: tuple[str, ...] = (),
-    outlier_weight: float = 0.5,
+    eval_scenes: int = 0,
+    eval_seed: int = EVAL_SEED,
     scenes: Iterable[LabelledScene] | None = None,
     crops: CropSet | None = None,
     progress: bool = True,
@@ -288,8 +296,8 @@ def train_classifier(
     """Render `n_scenes`, train, calibrate the open-set threshold, write classifier.pt/.json.
 
     `outlier_classes`: unlearned classes used for outlier exposure (their pieces
-    are pushed towards a flat distribution over the learned classes); the other
-    unlearned classes stay unseen, so evaluation on them is a fair open-set test.
+    train an explicit `unknown` output); the other unlearned classes stay unseen,
+    so evaluation on them is a fair open-set test.
     `crops` skips rendering (a CropSet made by `segment_crops` with the same seed).
     """
     torch.set_num_threads(TRAIN_THREADS)
@@ -313,7 +321,12 @@ def train_classifier(
         raise RuntimeError("no learned objects in the rendered data")
     internal = list(INTERNAL_CLASSES)
     outputs = [*classes, *internal]
-    y_all = _class_index(data.names, outputs)
+    outlier_names = {UNLEARNED + c for c in outlier_classes}
+    if outlier_classes:
+        # exposed outliers train an explicit `unknown` output; the other unlearned
+        # classes stay unseen
+        outputs.append(UNKNOWN)
+    y_all = _class_index([UNKNOWN if n in outlier_names else n for n in data.names], outputs)
     n_scenes_seen = int(data.scene.max()) + 1 if len(data) else 0
     # split by scene: crops of one scene never sit on both sides
     rng = np.random.default_rng(seed)
@@ -324,7 +337,6 @@ def train_classifier(
     learned = y_all >= 0
     tr = np.flatnonzero(learned & ~in_val)
     va = np.flatnonzero(learned & in_val)
-    outlier_names = {UNLEARNED + c for c in outlier_classes}
     is_outlier = np.array([n in outlier_names for n in data.names], dtype=bool)
     tr_out = np.flatnonzero(is_outlier & ~in_val)
     net = ObjectClassifierNet(len(outputs), width=width)
@@ -348,14 +360,6 @@ def train_classifier(
             x = _augment_crops(X[idx], S[idx], gen)
             s = S[idx] + 0.03 * torch.randn(len(idx), 3, generator=gen)
             loss = nnf.cross_entropy(net(x, s), Y[idx], weight=weights, label_smoothing=0.05)
-            if len(tr_out):
-                # outlier exposure: flat over the learned classes, none on the internal ones
-                pick = torch.from_numpy(tr_out)[
-                    torch.randint(len(tr_out), (max(8, len(idx) // 4),), generator=gen)
-                ]
-                xo = _augment_crops(X[pick], S[pick], gen)
-                logp = torch.log_softmax(net(xo, S[pick]), dim=1)
-                loss = loss - outlier_weight * logp[:, : len(classes)].mean()
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -368,6 +372,7 @@ def train_classifier(
     card: dict[str, Any] = {
         "classes": classes,
         "internal_classes": internal,
+        "explicit_unknown": bool(outlier_classes),
         "architecture": {
             "kind": "cnn",
             "crop": CROP,
@@ -410,6 +415,7 @@ def train_classifier(
     card["reject_threshold"] = threshold
     card["open_set"] = {
         "score": "max softmax over the learned classes",
+        "outlier_classes": sorted(outlier_classes),
         "calibration": f"{target_learned_rejected:.1%} quantile on held-out learned pieces",
     }
     clf = ObjectClassifier(net, card)
@@ -418,6 +424,10 @@ def train_classifier(
         **_classifier_scores(clf, X[va].numpy(), S[va].numpy(), [data.names[i] for i in va]),
     }
     save_model(out_dir, ObjectClassifier.NAME, net, card)
+    if eval_scenes:
+        fresh = eval_classifier(out_dir, n_scenes=eval_scenes, seed=eval_seed, progress=progress)
+        card["held_out_eval"] = {"split": f"fresh render, seed {eval_seed}", **fresh}
+        save_model(out_dir, ObjectClassifier.NAME, net, card)
     return card
 
 
@@ -450,14 +460,21 @@ def _classifier_scores(
 ) -> dict[str, Any]:
     """DESIGN §9 classifier scores over labelled pieces.
 
-    top-k over learned-object pieces: the true class among the k best names
-    (an object taken for an internal class or rejected as unknown is a miss).
+    top-k over learned-object pieces: the true class among the k most probable
+    learned classes (an object taken for an internal class is a miss; rejection
+    as unknown is reported apart, in learned_rejected).
     unknown_rejected: unlearned pieces named `unknown` (taking one for the robot,
     the monitor robot or background is not a rejection); learned_rejected:
     learned pieces named `unknown`. internal_accuracy: robot parts handed to the
     robot, monitor-robot and background pieces recognised as such.
     """
     results = _classify_batched(clf, crops.astype(np.float32), sizes.astype(np.float32))
+    return _score(clf, results, names)
+
+
+def _score(
+    clf: ObjectClassifier, results: list[Classification], names: list[str]
+) -> dict[str, Any]:
     hits = np.zeros(3)
     n_learned = learned_rej = unk_rej = n_unk = 0
     internal_ok: dict[str, list[int]] = {c: [0, 0] for c in INTERNAL_CLASSES}
@@ -477,20 +494,29 @@ def _classifier_scores(
             per_unknown[name[len(UNLEARNED) :]][1] += 1
             continue
         n_learned += 1
-        top = [n for n, _ in r.names] if r.is_object else []
-        learned_rej += int(bool(top) and top[0] == UNKNOWN)
+        # top-k ranks the learned classes whatever the open-set decision (which
+        # learned_rejected reports); a piece taken for an internal class is a miss
+        top = [clf.classes[k] for k in np.argsort(-r.probabilities)[:3]] if r.is_object else []
+        learned_rej += int(r.is_object and r.names[0][0] == UNKNOWN)
         for k in range(3):
             hits[k] += int(name in top[: k + 1])
         per_class[name][0] += int(bool(top) and top[0] == name)
         per_class[name][1] += 1
     n = max(n_learned, 1)
+    exposed = set(clf.card.get("open_set", {}).get("outlier_classes", []))
+    held = [v for c, v in per_unknown.items() if c not in exposed]
+    held_rej, held_n = sum(v[0] for v in held), sum(v[1] for v in held)
     return {
         "top1": float(hits[0] / n),
         "top2": float(hits[1] / n),
         "top3": float(hits[2] / n),
         "per_class": {c: (v[0] / v[1] if v[1] else None) for c, v in per_class.items()},
-        "unknown_rejected": unk_rej / n_unk if n_unk else None,
+        # the headline counts only unlearned classes the classifier never saw, not even
+        # as exposed outliers (the card's open_set.outlier_classes)
+        "unknown_rejected": held_rej / held_n if held_n else None,
+        "unknown_rejected_all": unk_rej / n_unk if n_unk else None,
         "unknown_rejected_per_class": {c: v[0] / v[1] for c, v in sorted(per_unknown.items())},
+        "unknown_classes_held_out": sorted(c for c in per_unknown if c not in exposed),
         "learned_rejected": learned_rej / n,
         "internal_accuracy": {c: (v[0] / v[1] if v[1] else None) for c, v in internal_ok.items()},
         "n_learned": n_learned,
@@ -503,17 +529,65 @@ def eval_classifier(
     model_dir: Path,
     *,
     n_scenes: int = 150,
-    seed: int = 1_000_003,
+    seed: int = EVAL_SEED,
     scenes: Iterable[LabelledScene] | None = None,
     progress: bool = True,
 ) -> dict[str, Any]:
-    """Scores of the shipped classifier on a fresh render (a seed training never used)."""
+    """Scores of the shipped classifier on a fresh render (a seed training never used).
+
+    The headline numbers are per object, as the wide view reports them: the
+    pieces of each frame are classified in one batch and grouped
+    (`group_pieces`); each ground-truth object is scored by the biggest group
+    made mostly of it (purity >= MIN_PURITY). Objects with no such group (cut
+    away as floor, taken for the robot) are counted in `objects_missed`, not in
+    the top-k. `pieces` holds the same scores per piece, before grouping.
+    """
     torch.set_num_threads(TRAIN_THREADS)
     clf = ObjectClassifier.load(model_dir)
+    p = PerceptionParams()
     source = render_scenes(n_scenes, seed) if scenes is None else scenes
-    data = segment_crops(source, progress=progress, total=n_scenes)
-    out = _classifier_scores(clf, data.crops, data.sizes, data.names)
-    return {**out, "n_scenes": int(data.scene.max()) + 1 if len(data) else 0, "seed": seed}
+    group_cls: list[Classification] = []
+    group_names: list[str] = []
+    piece_cls: list[Classification] = []
+    piece_names: list[str] = []
+    missed = 0
+    n_seen = 0
+    for sc in _progress(source, n_scenes, "evaluating classifier", progress):
+        n_seen += 1
+        got = scene_pieces(sc, p)
+        if got is None:
+            continue
+        pieces, truth = got
+        classes = clf.classify(pieces.crops, pieces.sizes)
+        for c, name in zip(classes, piece_labels(sc, pieces, truth), strict=True):
+            if name is not None:
+                piece_cls.append(c)
+                piece_names.append(name)
+        flat = truth.ravel()
+        best: dict[int, tuple[int, Classification]] = {}
+        for g in group_pieces(pieces, classes, clf.classes):
+            ids, counts = np.unique(flat[g.pixels], return_counts=True)
+            j = int(np.argmax(counts))
+            if (
+                counts[j] >= MIN_PURITY * len(g.pixels)
+                and len(g.pixels) > best.get(int(ids[j]), (0, g.classification))[0]
+            ):
+                best[int(ids[j])] = (len(g.pixels), g.classification)
+        for inst in sc.instances:
+            name = inst.cls if inst.learned else UNLEARNED + inst.cls
+            if int(inst.instance_id) in best:
+                group_cls.append(best[int(inst.instance_id)][1])
+                group_names.append(name)
+            elif inst.visible_px * (1.0 / pieces.stride**2) >= 4 * p.min_object_pixels:
+                missed += 1
+    out = _score(clf, group_cls, group_names)
+    return {
+        **out,
+        "objects_missed": missed,
+        "pieces": _score(clf, piece_cls, piece_names),
+        "n_scenes": n_seen,
+        "seed": seed,
+    }
 
 
 # --- detector data and training -----------------------------------------------------
@@ -623,6 +697,8 @@ def train_detector(
     lr: float = 3e-3,
     width: int = 16,
     val_fraction: float = 0.1,
+    eval_scenes: int = 0,
+    eval_seed: int = EVAL_SEED,
     scenes: Iterable[LabelledScene] | None = None,
     samples: DetectorSet | None = None,
     progress: bool = True,
@@ -703,6 +779,10 @@ def train_detector(
         **_detector_scores(det, data.images[va], data.boxes[va], data.sizes[va]),
     }
     save_model(out_dir, RobotDetector.NAME, net, card)
+    if eval_scenes:
+        fresh = eval_detector(out_dir, n_scenes=eval_scenes, seed=eval_seed, progress=progress)
+        card["held_out_eval"] = {"split": f"fresh render, seed {eval_seed}", **fresh}
+        save_model(out_dir, RobotDetector.NAME, net, card)
     return card
 
 
@@ -759,16 +839,90 @@ def eval_detector(
     model_dir: Path,
     *,
     n_scenes: int = 200,
-    seed: int = 1_000_003,
+    seed: int = EVAL_SEED,
     scenes: Iterable[LabelledScene] | None = None,
     progress: bool = True,
 ) -> dict[str, Any]:
+    """Robot boxes on a fresh render: as the wide view reports them, and the detector's own.
+
+    `mean_iou` / `map50`: the box the pipeline publishes (the detector's box snapped
+    to the robot's pieces, `refine_robot_box`; needs the classifier of `model_dir`).
+    `detector_only`: the same scores of the network's boxes alone.
+    """
     torch.set_num_threads(TRAIN_THREADS)
     det = RobotDetector.load(model_dir)
+    try:
+        perception: WidePerception | None = WidePerception(ObjectClassifier.load(model_dir), det)
+    except WeightsError:  # a detector trained alone: only its own boxes can be scored
+        perception = None
     source = render_scenes(n_scenes, seed) if scenes is None else scenes
-    data = detector_samples(source, progress=progress, total=n_scenes)
+    raw: list[tuple[list[RobotDetection], NDArray[np.float32]]] = []
+    refined: list[tuple[list[RobotDetection], NDArray[np.float32]]] = []
+    for k, sc in enumerate(_progress(source, n_scenes, "evaluating detector", progress)):
+        box = sc.robot_box
+        gt = np.full(4, np.nan, np.float32) if box is None else np.array(box, np.float32)
+        dets = det.detect(sc.rgb, score_threshold=0.05)
+        raw.append((dets, gt))
+        if perception is None:
+            continue
+        frame = _SceneFrame(float(k), sc.K, sc.world_T_camera, sc.rgb, sc.depth)
+        try:
+            per = perception.perceive(frame)
+        except FrameRejected:
+            refined.append((dets, gt))
+            continue
+        if per.robot is not None and dets:
+            dets = [RobotDetection(per.robot.box, dets[0].score), *dets[1:]]
+        refined.append((dets, gt))
+    min_score = PerceptionParams().robot_min_score  # the pipeline takes its best box above this
+    alone = _box_scores(raw, min_score)
+    out = _box_scores(refined, min_score) if perception is not None else alone
     return {
-        **_detector_scores(det, data.images, data.boxes, data.sizes),
-        "n_scenes": len(data),
+        **out,
+        "refined_by_pieces": perception is not None,
+        "detector_only": alone,
+        "n_scenes": len(raw),
         "seed": seed,
     }
+
+
+def _box_scores(
+    frames: list[tuple[list[RobotDetection], NDArray[np.float32]]], threshold: float
+) -> dict[str, Any]:
+    """mean IoU of the best box (above `threshold`) with the true one (0 if none), AP@0.5."""
+    ious: list[float] = []
+    scored: list[tuple[float, bool]] = []
+    n_gt = 0
+    for dets, gt in frames:
+        has = bool(np.isfinite(gt).all())
+        n_gt += int(has)
+        if has:
+            best = [d for d in dets if d.score >= threshold][:1]
+            iou = box_iou(np.array([best[0].box]), gt[None])[0, 0] if best else 0.0
+            ious.append(float(iou))
+        matched = False
+        for d in dets:
+            tp = has and not matched and box_iou(np.array([d.box]), gt[None])[0, 0] >= 0.5
+            matched = matched or bool(tp)
+            scored.append((d.score, bool(tp)))
+    return {
+        "mean_iou": float(np.mean(ious)) if ious else None,
+        "map50": _average_precision(scored, n_gt),
+        "n_images": len(frames),
+        "n_with_robot": n_gt,
+    }
+
+
+def _average_precision(scored: list[tuple[float, bool]], n_gt: int) -> float:
+    """VOC all-point interpolated AP."""
+    if not n_gt or not scored:
+        return 0.0
+    scored = sorted(scored, key=lambda x: -x[0])
+    tps = np.cumsum([t for _, t in scored])
+    fps = np.cumsum([not t for _, t in scored])
+    recall = tps / n_gt
+    precision = tps / np.maximum(tps + fps, 1)
+    mrec = np.concatenate([[0.0], recall, [1.0]])
+    mpre = np.concatenate([[1.0], precision, [0.0]])
+    mpre = np.maximum.accumulate(mpre[::-1])[::-1]
+    return float(np.sum((mrec[1:] - mrec[:-1]) * mpre[1:]))
