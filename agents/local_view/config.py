@@ -78,8 +78,10 @@ class LocalViewConfig:
     travel_scale_m: float = 2.0
     # Weights of the composition score's parts.
     weights: dict[str, float] = field(default_factory=_default_weights)
-    # The best candidate must beat the current target by this to replace it (no jitter).
+    # The best candidate must beat the current target by this to replace it (no jitter),
+    # and a new target is kept at least min_dwell_s unless it turns unsafe.
     hysteresis: float = 0.08
+    min_dwell_s: float = 1.5
     # Candidates reported on P/local/viewpoint.
     top_k: int = 5
     # The floor the local robot may use: x_min, y_min, x_max, y_max (m).
@@ -180,6 +182,7 @@ class LocalViewConfig:
             travel_scale_m=self.travel_scale_m,
             weights=dict(self.weights),
             hysteresis=self.hysteresis,
+            min_dwell_s=self.min_dwell_s,
             top_k=self.top_k,
         )
 

@@ -260,7 +260,7 @@ class LocalViewCore:
 
         selection = None
         if lease is None and members:
-            selection = self.selector.select(scene, odom.pose)
+            selection = self.selector.select(scene, odom.pose, odom.stamp)
         self.last_selection = selection
 
         mode: ViewpointMode

@@ -7,8 +7,9 @@ working robot, or outside the site, are discarded. The rest are scored:
 - visibility: every member inside the field of view (with a margin), within the depth range,
   and its lines of sight (to its centre and both sides) not blocked by another object or the
   working robot. Obstacles are vertical cylinders over their footprints (2.5-D: a line of sight
-  passes over a low box); an obstacle whose footprint contains the sighted point does not block
-  it (a carried object inside the robot's footprint is not hidden by the robot's own disc);
+  passes over a low box); an obstacle whose footprint contains the member's centre does not
+  block it (a carried object inside the robot's footprint is not hidden by the robot's own
+  disc), but one that merely touches it does (a robot pushing a crate hides its near side);
 - framing: the ROI's angular extent as a share of the horizontal field of view;
 - centring: how far the ROI centroid projects from the image centre;
 - side: the viewing direction perpendicular to the line from the robot to the ROI (a side
@@ -130,6 +131,9 @@ class ViewpointParams:
         }
     )
     hysteresis: float = 0.08  # the best must beat the current target by this to win
+    # After a switch, keep the new target at least this long (s) unless it becomes unsafe:
+    # an ROI whose members flicker must not send the base back and forth across the site.
+    min_dwell_s: float = 1.5
     top_k: int = 5  # candidates reported with the choice
 
     def __post_init__(self) -> None:
@@ -248,12 +252,14 @@ def sight_blocked(
     o_r: FloatArray,
     z_lo: FloatArray,
     z_hi: FloatArray,
+    anchor: FloatArray | None = None,
 ) -> BoolArray:
     """Whether each obstacle blocks each line of sight from `cam` to `point`.
 
     cam, point: (..., 3); obstacles (J,). Returns (..., J). A line of sight is blocked where
     its floor projection crosses the footprint circle at a height inside the cylinder's z
-    range. An obstacle whose footprint contains the sighted point is ignored (see module doc).
+    range. An obstacle whose footprint contains `anchor` (..., 2 or 3; default the sighted
+    point itself) is ignored: the member's centre, for the sight lines to its sides.
     """
     c2 = cam[..., None, :2]
     d = point[..., None, :2] - c2  # (..., 1, 2)
@@ -272,7 +278,8 @@ def sight_blocked(
     za = zc + t0 * (zp - zc)
     zb = zc + t1 * (zp - zc)
     hit &= (np.maximum(za, zb) >= z_lo) & (np.minimum(za, zb) <= z_hi)
-    contains = np.sum((point[..., None, :2] - o_xy) ** 2, axis=-1) <= o_r * o_r
+    held = point if anchor is None else anchor
+    contains = np.sum((held[..., None, :2] - o_xy) ** 2, axis=-1) <= o_r * o_r
     result: BoolArray = hit & ~contains
     return result
 
@@ -327,14 +334,21 @@ def score_poses(
 
     o_xy, o_r, z_lo, z_hi, owner = _obstacles(scene, sight=True)
     blocked = sight_blocked(
-        np.broadcast_to(cam[:, None, None, :], points.shape), points, o_xy, o_r, z_lo, z_hi
+        np.broadcast_to(cam[:, None, None, :], points.shape),
+        points,
+        o_xy,
+        o_r,
+        z_lo,
+        z_hi,
+        anchor=np.broadcast_to(centre[None, :, None, :], points.shape),
     )  # (K, M, S, J)
     member_index = np.arange(len(members))[None, :, None, None]
     blocked &= owner[None, None, None, :] != member_index  # a member does not hide itself
     clear = ~blocked.any(axis=3)
     seen = in_h & in_v[..., None] & in_range & clear  # (K, M, S)
     member_frac = seen.mean(axis=2)  # (K, M)
-    member_visible = seen[..., 0] & (member_frac >= 2.0 / 3.0)
+    # Every sight line clear: the measure it answers to tolerates almost no occlusion.
+    member_visible = seen.all(axis=2)
     all_visible = member_visible.all(axis=1)
     visibility = 0.5 * member_frac.mean(axis=1) + 0.5 * all_visible
 
@@ -425,13 +439,17 @@ class ViewpointSelector:
         self.current: tuple[int, int] | None = None
         self.anchor: tuple[float, float] | None = None
         self.switches = 0
+        self.since = -math.inf  # when the current target was chosen
 
     def reset(self) -> None:
         self.current = None
         self.anchor = None
 
-    def select(self, scene: Scene, base_pose: Pose2) -> Selection | None:
-        """The target for this tick, or None when there is no ROI or no valid candidate."""
+    def select(self, scene: Scene, base_pose: Pose2, stamp: float = 0.0) -> Selection | None:
+        """The target for this tick, or None when there is no ROI or no valid candidate.
+
+        stamp: the time now (s, any clock that only moves forward) for the dwell time.
+        """
         if not scene.members:
             return None
         p = self.params
@@ -459,14 +477,22 @@ class ViewpointSelector:
         switched = False  # the first target is an acquisition, not a switch
         if self.current is not None:
             current = keys.index(self.current) if self.current in keys else None
+            # A target that still sees every member is worth keeping: leaving it costs a
+            # transit during which the view is worse, so it takes twice the margin.
+            margin = p.hysteresis
+            if current is not None and scores.all_visible[current]:
+                margin *= 2.0
+            dwelling = stamp - self.since < p.min_dwell_s
             if (
                 current is None
                 or not scores.valid[current]
-                or scores.total[best] > scores.total[current] + p.hysteresis
+                or (not dwelling and scores.total[best] > scores.total[current] + margin)
             ):
                 switched = self.current != keys[best]
             else:
                 chosen = current
+        if switched or self.current is None:
+            self.since = stamp
         if switched:
             self.switches += 1
         key = keys[chosen]

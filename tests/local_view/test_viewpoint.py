@@ -111,11 +111,11 @@ def test_members_hide_each_other() -> None:
 
 def test_hysteresis_keeps_the_target_until_beaten_by_the_margin() -> None:
     selector = ViewpointSelector(PARAMS, CAMERA)
-    first = selector.select(SCENE, (2.0, 0.0, 0.0))
+    first = selector.select(SCENE, (2.0, 0.0, 0.0), 0.0)
     assert first is not None and first.key == (2, 0)
     # From (3.93, -0.52) the neighbour (2, 23) costs no travel: it scores a little better
     # (travel counts 0.1), but not by the 0.08 margin, so the target stays.
-    second = selector.select(SCENE, (3.93, -0.52, 0.0))
+    second = selector.select(SCENE, (3.93, -0.52, 0.0), 5.0)
     assert second is not None and second.key == (2, 0) and not second.switched
     assert second.candidates[0].score > second.score
     # The scene moves 0.3 m along −x: the target moves with it, which is no switch.
@@ -124,7 +124,7 @@ def test_hysteresis_keeps_the_target_until_beaten_by_the_margin() -> None:
         others=[SceneObject(2, (0.7, 0.0, 0.3), (0.3, 0.3, 0.6))],
         robot=WorkingRobot((1.7, 0.8)),
     )
-    third = selector.select(moved, (3.9, 0.0, 0.0))
+    third = selector.select(moved, (3.9, 0.0, 0.0), 6.0)
     assert third is not None and third.key == (2, 0) and not third.switched
     assert third.target[:2] == pytest.approx((3.7, 0.0))
     # A tall box appears east of the target: the current view is hidden, so it switches.
@@ -133,9 +133,16 @@ def test_hysteresis_keeps_the_target_until_beaten_by_the_margin() -> None:
         others=[WALL, SceneObject(3, (3.0, 0.0, 0.3), (0.3, 0.3, 0.6))],
         robot=ROBOT,
     )
-    fourth = selector.select(blocked, (4.0, 0.0, 0.0))
+    fourth = selector.select(blocked, (4.0, 0.0, 0.0), 7.0)
     assert fourth is not None and fourth.switched and fourth.key != (2, 0)
     assert fourth.breakdown["all_visible"] == 1.0
+    # The box goes again. Within the dwell time (1.5 s) the new target stays whatever the
+    # scores say; after it, it still stays: it sees everything, and the old view is not
+    # better by twice the margin (leaving a full view costs a transit).
+    back = selector.select(SCENE, (4.0, 0.0, 0.0), 8.0)
+    assert back is not None and back.key == fourth.key and not back.switched
+    later = selector.select(SCENE, (4.0, 0.0, 0.0), 9.0)
+    assert later is not None and later.key == fourth.key and not later.switched
     assert selector.switches == 1
 
 
