@@ -105,6 +105,16 @@ def build_parser() -> argparse.ArgumentParser:
     e2e.add_argument("--duration", type=float, default=30.0, metavar="S")
     e2e.add_argument("--warmup", type=float, default=20.0, metavar="S")
     e2e.add_argument("--config", metavar="FILE")
+    wide = bench_sub.add_parser(
+        "wide", help="wide-view perception per frame on one core, by object count"
+    )
+    wide.add_argument("--json", action="store_true")
+    wide.add_argument("--width", type=int, default=640)
+    wide.add_argument("--frames", type=int, default=20)
+    wide.add_argument("--objects", type=int, nargs="+", default=[5, 20, 50])
+    sim = bench_sub.add_parser("sim", help="simulator render and control-tick times")
+    sim.add_argument("--json", action="store_true")
+    sim.add_argument("--repeat", type=int, default=30)
     for name, (help_text, choices) in _extension_commands().items():
         if not choices:
             continue
@@ -201,7 +211,18 @@ def _dispatch(args: argparse.Namespace) -> int:
     if args.command == "bench":
         from team import bench
 
-        if args.bench == "e2e":
+        if args.bench == "wide":
+            from agents.perception import bench as perception_bench
+
+            result = perception_bench.run(args.objects, args.width, args.frames)
+            times = {n: result[str(n)]["median_ms"] for n in args.objects}  # type: ignore[index]
+            if 5 in times and 50 in times:
+                result["ratio_50_over_5"] = round(times[50] / times[5], 2)
+        elif args.bench == "sim":
+            from agents.worker_sim import bench as sim_bench
+
+            result = dict(sim_bench.bench(repeat=args.repeat))
+        elif args.bench == "e2e":
             result = bench.bench_e2e(
                 duration_s=args.duration, warmup_s=args.warmup, config=args.config
             )
