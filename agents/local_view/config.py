@@ -75,7 +75,7 @@ class LocalViewConfig:
     # The ROI's ideal share of the horizontal field of view.
     framing_share: float = 0.5
     # Travel score exp(-distance / scale).
-    travel_scale_m: float = 2.0
+    travel_scale_m: float = 1.5
     # Weights of the composition score's parts.
     weights: dict[str, float] = field(default_factory=_default_weights)
     # The best candidate must beat the current target by this to replace it (no jitter),

@@ -120,14 +120,16 @@ class ViewpointParams:
     # may stand around it.
     site: tuple[float, float, float, float] = (-2.5, -2.7, 2.5, 2.7)
     framing_share: float = 0.5  # the ROI's best share of the horizontal field of view
-    travel_scale_m: float = 2.0  # travel score exp(-d / scale)
+    travel_scale_m: float = 1.5  # travel score exp(-d / scale)
+    # Visibility first (it is what the view is for); travel next, since the ROI is badly
+    # seen while the base is on its way (tuned on the scenarios, see evaluation.py).
     weights: dict[str, float] = field(
         default_factory=lambda: {
             "visibility": 0.45,
-            "framing": 0.15,
+            "framing": 0.10,
             "centring": 0.15,
-            "side": 0.15,
-            "travel": 0.10,
+            "side": 0.10,
+            "travel": 0.20,
         }
     )
     hysteresis: float = 0.08  # the best must beat the current target by this to win

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -20,7 +21,14 @@ from agents.local_view.viewpoint import (
 )
 
 # Pinned here, not the defaults, so that the worked numbers below stay true.
-PARAMS = ViewpointParams(radii=(1.0, 1.5, 2.0), base_radius=0.25, site=(0.0, -2.0, 4.5, 2.0))
+WEIGHTS = {"visibility": 0.45, "framing": 0.15, "centring": 0.15, "side": 0.15, "travel": 0.10}
+PARAMS = ViewpointParams(
+    radii=(1.0, 1.5, 2.0),
+    base_radius=0.25,
+    site=(0.0, -2.0, 4.5, 2.0),
+    weights=WEIGHTS,
+    travel_scale_m=2.0,
+)
 CAMERA = CameraModel(
     hfov=math.radians(60.0),
     vfov=math.radians(46.8),
@@ -69,7 +77,7 @@ def test_the_occluded_side_and_the_robots_side() -> None:
 
 def test_candidates_outside_the_site_are_discarded() -> None:
     # Shrinking the site to x <= 3.5 removes every candidate beyond x = 3.25 (base radius 0.25).
-    params = ViewpointParams(radii=PARAMS.radii, base_radius=0.25, site=(0.0, -2.0, 3.5, 2.0))
+    params = dataclasses.replace(PARAMS, site=(0.0, -2.0, 3.5, 2.0))
     poses, _ = candidate_poses(np.array([2.0, 0.0]), params)
     scores = score_poses(poses, SCENE, (2.0, 0.0), CAMERA, params)
     assert not scores.valid[poses[:, 0] > 3.25].any()
