@@ -150,6 +150,7 @@ class Classification:
     internal: str | None  # an internal class (robot part, monitor robot, background) or None
     known_score: float  # best learned-class softmax (the open-set score)
     probabilities: NDArray[np.float32]  # over the learned classes, sums to 1
+    best: str = ""  # most probable learned class, or UNKNOWN if the explicit unknown wins
 
     @property
     def is_robot(self) -> bool:
@@ -222,12 +223,16 @@ class ObjectClassifier:
             if explicit:
                 internal = None
             score = float(known[i].max())
+            top = self.classes[int(np.argmax(known[i]))]
+            if self.explicit_unknown and logits[i, -1] > logits[i, :n_cls].max():
+                top = UNKNOWN
             if explicit or score < self.threshold:
                 names = [(UNKNOWN, 1.0)]
             else:
                 order = np.argsort(-known[i])[:TOP_K]
                 names = [(self.classes[j], float(known[i, j])) for j in order]
-            out.append(Classification(names, internal, score, known[i].astype(np.float32)))
+            probs = known[i].astype(np.float32)
+            out.append(Classification(names, internal, score, probs, top))
         return out
 
 

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agents.perception.classifier import (
+    TOP_K,
     UNKNOWN,
     Classification,
     ObjectClassifier,
@@ -314,11 +315,18 @@ class PieceGroup:
 
 
 def group_pieces(
-    pieces: Pieces, classes: list[Classification], class_names: list[str]
+    pieces: Pieces,
+    classes: list[Classification],
+    class_names: list[str],
+    reject_threshold: float = 0.0,
+    bridge_px: int = 8,
 ) -> list[PieceGroup]:
     """Join touching non-robot pieces whose best name agrees (`unknown` counts as a name).
 
-    The names of a group are the pixel-weighted mean of its pieces' probabilities.
+    "Best" is the most probable learned class (or the explicit unknown output),
+    before the open-set threshold: a piece just under it still joins its object.
+    A group's probabilities and open-set score are the pixel-weighted means of its
+    pieces'; the threshold then decides the group's names.
     Robot parts are never joined to objects: what the gripper holds stays apart.
     """
     n = len(pieces.segments)
@@ -346,14 +354,18 @@ def group_pieces(
             if j in robot:
                 touches_robot[i] = True
                 held_by.setdefault(j, []).append(i)
-            elif j > i and classes[i].names[0][0] == classes[j].names[0][0]:
+            elif j > i and classes[i].best == classes[j].best:
                 parent[find(i)] = find(j)
     # a finger or the forearm across a held object cuts it in two: pieces of one name
-    # that touch the same robot piece are one object
-    for held in held_by.values():
-        for a in held:
-            for b in held:
-                if a < b and classes[a].names[0][0] == classes[b].names[0][0]:
+    # that both touch the robot and lie within `bridge_px` of each other are one object
+    held = sorted({i for group in held_by.values() for i in group})
+    for a in held:
+        for b in held:
+            if a < b and classes[a].best == classes[b].best:
+                ba, bb = pieces.segments[a].box, pieces.segments[b].box
+                gap_x = max(ba[0] - bb[2], bb[0] - ba[2], 0)
+                gap_y = max(ba[1] - bb[3], bb[1] - ba[3], 0)
+                if max(gap_x, gap_y) <= bridge_px:
                     parent[find(a)] = find(b)
     members: dict[int, list[int]] = {}
     for i in range(n):
@@ -369,12 +381,12 @@ def group_pieces(
         else:
             probs = np.average([classes[i].probabilities for i in idx], axis=0, weights=weights)
             score = float(np.average([classes[i].known_score for i in idx], weights=weights))
-            if first.names[0][0] == UNKNOWN:
-                names = first.names
+            if first.best == UNKNOWN or score < reject_threshold:
+                names = [(UNKNOWN, 1.0)]
             else:
-                order = np.argsort(-probs)[: len(first.names)]
+                order = np.argsort(-probs)[:TOP_K]
                 names = [(class_names[int(k)], float(probs[k])) for k in order]
-            cls = Classification(names, None, score, probs.astype(np.float32))
+            cls = Classification(names, None, score, probs.astype(np.float32), first.best)
         groups.append(
             PieceGroup(
                 members=idx,
@@ -455,7 +467,8 @@ class WidePerception:
         stride = pieces.stride
         flat = pieces.points.reshape(-1, 3)
         objects: list[DetectedObject] = []
-        for g in group_pieces(pieces, classes, self.classifier.classes):
+        clf = self.classifier
+        for g in group_pieces(pieces, classes, clf.classes, clf.threshold):
             # a group that touches the robot and nowhere meets the floor may be in the
             # gripper: its own lowest point is its bottom
             lifted = g.touches_robot and not g.on_floor

@@ -277,16 +277,16 @@ def _class_index(names: list[str], outputs: list[str]) -> NDArray[np.int64]:
 def train_classifier(
     out_dir: Path,
     *,
-    n_scenes: int = 600,
+    n_scenes: int = 500,
     seed: int = 0,
-    epochs: int = 12,
+    epochs: int = 10,
     batch_size: int = 128,
     lr: float = 3e-3,
     width: int = 24,
     jitter: int = 1,
     val_fraction: float = 0.15,
-    target_learned_rejected: float = 0.025,
-    outlier_classes: tuple[str, ...] = (),
+    target_learned_rejected: float = 0.08,
+    outlier_classes: tuple[str, ...] = ("random_object",),
     eval_scenes: int = 0,
     eval_seed: int = EVAL_SEED,
     scenes: Iterable[LabelledScene] | None = None,
@@ -322,6 +322,7 @@ def train_classifier(
     internal = list(INTERNAL_CLASSES)
     outputs = [*classes, *internal]
     outlier_names = {UNLEARNED + c for c in outlier_classes}
+    outlier_classes = tuple(c for c in outlier_classes if UNLEARNED + c in set(data.names))
     if outlier_classes:
         # exposed outliers train an explicit `unknown` output; the other unlearned
         # classes stay unseen
@@ -565,7 +566,7 @@ def eval_classifier(
                 piece_names.append(name)
         flat = truth.ravel()
         best: dict[int, tuple[int, Classification]] = {}
-        for g in group_pieces(pieces, classes, clf.classes):
+        for g in group_pieces(pieces, classes, clf.classes, clf.threshold):
             ids, counts = np.unique(flat[g.pixels], return_counts=True)
             j = int(np.argmax(counts))
             if (
@@ -690,7 +691,7 @@ def _augment_images(
 def train_detector(
     out_dir: Path,
     *,
-    n_scenes: int = 1200,
+    n_scenes: int = 1000,
     seed: int = 0,
     epochs: int = 30,
     batch_size: int = 32,

@@ -44,7 +44,7 @@ class EveryPieceIsAnObject(ObjectClassifier):
         self, crops: NDArray[np.float32], sizes: NDArray[np.float32]
     ) -> list[Classification]:
         one = np.ones(1, dtype=np.float32)
-        return [Classification([("box", 1.0)], None, 1.0, one) for _ in range(len(crops))]
+        return [Classification([("box", 1.0)], None, 1.0, one, "box") for _ in crops]
 
 
 class NoRobot(RobotDetector):

@@ -31,7 +31,7 @@ def test_train_and_eval_classifier_smoke(tmp_path: Path) -> None:
     assert on_disk["data"]["seed"] == 0 and on_disk["training"]["epochs"] == 1
     assert set(on_disk["held_out"]) >= CLASSIFIER_KEYS
     clf = ObjectClassifier.load(tmp_path)
-    assert clf.outputs[3:] == list(INTERNAL_CLASSES)
+    assert clf.outputs[3:] == list(INTERNAL_CLASSES), "no unlearned pieces: no explicit unknown"
     scores = eval_classifier(tmp_path, scenes=synthetic_scenes(3, seed=9), progress=False)
     assert set(scores) >= CLASSIFIER_KEYS
     json.dumps(scores)  # one JSON object

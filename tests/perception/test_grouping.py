@@ -1,0 +1,81 @@
+"""Grouping pieces into objects and snapping the robot box, on analytic frames."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from agents.perception.classifier import ROBOT_PART, Classification
+from agents.perception.floor import FloorModel
+from agents.perception.pipeline import (
+    PerceptionParams,
+    cut_pieces,
+    group_pieces,
+    refine_robot_box,
+    validate_frame,
+)
+from agents.perception.synthetic import SyntheticBox, render_boxes, wide_camera
+
+NAMES = ["pipe", "crate"]
+
+
+class _Frame:
+    def __init__(self, boxes: list[SyntheticBox]) -> None:
+        K, T = wide_camera()
+        f = render_boxes(K, T, 320, 240, boxes)
+        self.stamp, self.K, self.world_T_camera = 0.0, K, T
+        self.rgb, self.depth, self.seg = f.rgb, f.depth, f.seg
+
+
+def _classes(frame: _Frame, pieces, kinds: dict[int, str]) -> list[Classification]:
+    """What a perfect classifier would say: each piece named by the box under most of it."""
+    out = []
+    for s in pieces.segments:
+        ids = frame.seg[:: pieces.stride, :: pieces.stride].ravel()[s.pixels]
+        kind = kinds[int(np.bincount(ids + 1).argmax()) - 1]
+        probs = np.array([kind == n for n in NAMES], dtype=np.float32)
+        if kind == ROBOT_PART:
+            out.append(
+                Classification(
+                    [("pipe", 0.5)], ROBOT_PART, 0.5, np.full(2, 0.5, np.float32), "pipe"
+                )
+            )
+        else:
+            out.append(Classification([(kind, 1.0)], None, 1.0, probs, kind))
+    return out
+
+
+def test_a_finger_across_a_carried_pipe_does_not_make_two_pipes() -> None:
+    body = SyntheticBox((1.6, 0.0, 0.2), (0.5, 0.4, 0.4), 0.0, (240, 180, 20))
+    pipe = SyntheticBox((1.6, 0.45, 0.5), (0.08, 0.5, 0.08), 0.0, (40, 90, 200))
+    finger = SyntheticBox((1.6, 0.45, 0.5), (0.14, 0.04, 0.16), 0.0, (140, 140, 145))
+    arm = SyntheticBox((1.6, 0.2, 0.58), (0.05, 0.5, 0.04), 0.0, (140, 140, 145))
+    crate = SyntheticBox((2.4, -0.6, 0.15), (0.3, 0.3, 0.3), 0.3, (150, 100, 50))
+    frame = _Frame([body, pipe, finger, arm, crate])
+    pieces, _ = cut_pieces(validate_frame(frame), FloorModel(), PerceptionParams(depth_median=0))
+    kinds = {0: ROBOT_PART, 1: "pipe", 2: ROBOT_PART, 3: ROBOT_PART, 4: "crate"}
+    classes = _classes(frame, pieces, kinds)
+    assert sum(c.is_object and c.names[0][0] == "pipe" for c in classes) == 2, "cut in two"
+    groups = group_pieces(pieces, classes, NAMES)
+    names = sorted(g.classification.names[0][0] for g in groups)
+    assert names == ["crate", "pipe"]
+    (held,) = [g for g in groups if g.classification.names[0][0] == "pipe"]
+    assert held.touches_robot and not held.on_floor
+
+    # the detector's rough box snaps to the robot's pieces, arm included
+    true_robot = frame.seg[np.isin(frame.seg, [0, 2, 3])]
+    assert len(true_robot)
+    ys, xs = np.nonzero(np.isin(frame.seg, [0, 2, 3]))
+    truth = (xs.min(), ys.min(), xs.max() + 1, ys.max() + 1)
+    rough = (truth[0] + 6.0, truth[1] + 5.0, truth[2] - 8.0, truth[3] - 4.0)
+    snapped = refine_robot_box(rough, pieces, classes, margin=0.1)
+    assert np.allclose(snapped, truth, atol=1.0)
+
+
+def test_touching_pieces_of_different_names_stay_apart() -> None:
+    pipe = SyntheticBox((1.6, 0.0, 0.04), (0.08, 0.6, 0.08), 0.0, (40, 90, 200))
+    crate = SyntheticBox((1.6, 0.45, 0.04), (0.3, 0.3, 0.08), 0.0, (150, 100, 50))
+    frame = _Frame([pipe, crate])
+    pieces, _ = cut_pieces(validate_frame(frame), FloorModel(), PerceptionParams(depth_median=0))
+    classes = _classes(frame, pieces, {0: "pipe", 1: "crate"})
+    groups = group_pieces(pieces, classes, NAMES)
+    assert sorted(g.classification.names[0][0] for g in groups) == ["crate", "pipe"]
