@@ -238,29 +238,58 @@ def _log(text: str) -> None:
 
 
 class _Models:
-    """The wide view's pipeline and the local view's perception, loaded once."""
+    """The networks (both views' perception) and the wide view's situation model, loaded once.
+
+    Either may be missing: without the networks the local view runs without its own
+    perception; without the situation model (or the networks) the wide view cannot run, and
+    the proposal comes from the reference ROI.
+    """
 
     def __init__(self, model_dir: Path) -> None:
-        from agents.local_view.own_view import local_perception
-        from agents.perception.pipeline import WidePerception
         from agents.relations import RelationParams, load_wordnet
-        from agents.situation import SituationModel
         from agents.wide_view.config import WideViewConfig
 
         self.model_dir = model_dir
-        wide = WideViewConfig()
-        self.relation_params = RelationParams(tool_names=wide.tool_names)
-        self.situation = SituationModel.load(model_dir / "situation")
-        self.make_wide_perception = lambda: WidePerception.from_model_dir(model_dir)
-        self.make_local_perception = lambda: local_perception(model_dir)
-        WidePerception.from_model_dir(model_dir)  # fail here, not in the first episode
-        load_wordnet()
+        self.relation_params = RelationParams(tool_names=WideViewConfig().tool_names)
+        self.perception_error = ""
+        self.wide_error = ""
+        self.situation: Any = None
+        try:
+            from agents.perception.pipeline import WidePerception
+
+            WidePerception.from_model_dir(model_dir)  # fail here, not in the first episode
+            self.perception = True
+        except Exception as exc:
+            self.perception = False
+            self.perception_error = f"{type(exc).__name__}: {exc}"
+        try:
+            from agents.situation import SituationModel
+
+            self.situation = SituationModel.load(model_dir / "situation")
+        except Exception as exc:
+            self.wide_error = f"{type(exc).__name__}: {exc}"
+        if not self.perception:
+            self.wide_error = self.wide_error or self.perception_error
+        if self.perception:
+            load_wordnet()
+
+    @property
+    def wide_available(self) -> bool:
+        return self.perception and self.situation is not None
+
+    def local_perception(self) -> PerceptionStep | None:
+        from agents.local_view.own_view import local_perception
+
+        return local_perception(self.model_dir) if self.perception else None
 
     def wide_pipeline(self) -> Any:
+        from agents.perception.pipeline import WidePerception
         from agents.wide_view.pipeline import WideViewPipeline
 
         return WideViewPipeline(
-            self.make_wide_perception(), self.situation, params=self.relation_params
+            WidePerception.from_model_dir(self.model_dir),
+            self.situation,
+            params=self.relation_params,
         )
 
 
@@ -286,11 +315,9 @@ def run_episode(
     layout = resolve(spec, episode)
     config = settings.config
     perception: PerceptionStep | None = None
-    pipeline = None
-    if roi_source == "wide":
-        assert models is not None
-        pipeline = models.wide_pipeline()
-        perception = models.make_local_perception() if config.own_perception else None
+    if models is not None and config.own_perception:
+        perception = models.local_perception()
+    pipeline = models.wide_pipeline() if roi_source == "wide" and models is not None else None
     core = LocalViewCore(config, perception)
     visibility = VisibilityParams()
     with Site(layout, episode=episode) as site:
@@ -442,22 +469,24 @@ def eval_viewpoint(args: argparse.Namespace) -> dict[str, Any]:
 def evaluate(settings: EvalSettings) -> dict[str, Any]:
     from team.config import REPO_ROOT
 
+    import torch
+
+    # As the agents run: one core for the networks (more threads only contend here).
+    torch.set_num_threads(settings.config.torch_threads)
     model_dir = settings.model_dir or REPO_ROOT / "models"
-    models: _Models | None = None
+    models = _Models(model_dir)
     source = settings.roi_source
-    if source in (None, "wide"):
-        try:
-            models = _Models(model_dir)
-            source = "wide"
-        except Exception as exc:
-            if settings.roi_source == "wide":
-                raise
+    if source == "wide" and not models.wide_available:
+        raise RuntimeError(f"eval viewpoint: the wide view cannot run: {models.wide_error}")
+    if source is None:
+        source = "wide" if models.wide_available else "reference"
+        if source == "reference":
             _log(
-                f"eval viewpoint: the wide view's models did not load ({exc}); the proposal "
+                f"eval viewpoint: the wide view cannot run ({models.wide_error}); the proposal "
                 "comes from the simulator's reference ROI, so this measures the viewpoint alone"
             )
-            source = "reference"
-    assert source is not None
+    if not models.perception:
+        _log(f"eval viewpoint: no local perception ({models.perception_error})")
     tally = Tally()
     started = time.monotonic()
     for scenario in settings.scenarios:
