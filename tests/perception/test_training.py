@@ -9,6 +9,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from agents.perception.classifier import INTERNAL_CLASSES, ObjectClassifier
 from agents.perception.detector import RobotDetector
 from agents.perception.synthetic import synthetic_scenes
@@ -24,7 +26,9 @@ CLASSIFIER_KEYS = {"top1", "top2", "top3", "per_class", "unknown_rejected", "lea
 
 def test_train_and_eval_classifier_smoke(tmp_path: Path) -> None:
     scenes = synthetic_scenes(8, seed=0)
-    card = train_classifier(tmp_path, scenes=scenes, n_scenes=8, epochs=1, progress=False)
+    card = train_classifier(
+        tmp_path, scenes=scenes, n_scenes=8, epochs=1, eval_scenes=0, progress=False
+    )
     assert (tmp_path / "classifier.pt").stat().st_size < 2_000_000
     on_disk = json.loads((tmp_path / "classifier.json").read_text())
     assert on_disk["classes"] == ["crate", "pillar", "plank"] == card["classes"]
@@ -39,7 +43,9 @@ def test_train_and_eval_classifier_smoke(tmp_path: Path) -> None:
 
 def test_train_and_eval_detector_smoke(tmp_path: Path) -> None:
     scenes = synthetic_scenes(8, seed=0)
-    train_detector(tmp_path, scenes=scenes, n_scenes=8, epochs=1, batch_size=4, progress=False)
+    train_detector(
+        tmp_path, scenes=scenes, n_scenes=8, epochs=1, batch_size=4, eval_scenes=0, progress=False
+    )
     assert (tmp_path / "detector.pt").stat().st_size < 3_000_000
     card = json.loads((tmp_path / "detector.json").read_text())
     assert {"mean_iou", "map50"} <= set(card["held_out"])
@@ -47,3 +53,16 @@ def test_train_and_eval_detector_smoke(tmp_path: Path) -> None:
     scores = eval_detector(tmp_path, scenes=synthetic_scenes(3, seed=9), progress=False)
     assert {"mean_iou", "map50"} <= set(scores)
     json.dumps(scores)
+
+
+@pytest.mark.slow
+def test_train_on_simulator_renders_smoke(tmp_path: Path) -> None:
+    """The `team train` path end to end: render, train, evaluate on a fresh seed, write."""
+    card = train_classifier(tmp_path, n_scenes=4, epochs=1, eval_scenes=2, progress=False)
+    assert card["held_out_eval"]["n_scenes"] == 2
+    assert "random_object" in card["open_set"]["outlier_classes"] or not card["explicit_unknown"]
+    det = train_detector(
+        tmp_path, n_scenes=4, epochs=1, batch_size=2, eval_scenes=2, progress=False
+    )
+    assert det["held_out_eval"]["refined_by_pieces"] is True
+    assert {"mean_iou", "map50"} <= set(det["held_out_eval"])
