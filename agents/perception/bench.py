@@ -75,21 +75,26 @@ def run(counts: list[int], width: int, frames: int) -> dict[str, object]:
         f = render_boxes(K, T, width, height, scene(n))
         perception = WidePerception(clf, det)
         totals: list[float] = []
+        cpu: list[float] = []
         sections: dict[str, list[float]] = {}
         for k in range(frames + 3):
             frame = _Frame(0.1 * k, K, T, f.rgb, f.depth)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             _, _, per = perception.step(frame)
             dt = (time.perf_counter() - t0) * 1e3
             if k < 3:  # warm-up: first floor fit, lazy allocations
                 continue
             totals.append(dt)
+            cpu.append((time.process_time() - c0) * 1e3)
             for name, ms in per.timings_ms.items():
                 sections.setdefault(name, []).append(ms)
         out[str(n)] = {
             "objects_found": len(per.objects),
             "median_ms": round(float(np.median(totals)), 2),
             "p90_ms": round(float(np.percentile(totals, 90)), 2),
+            # CPU time of the process: what the frame costs one core when the machine
+            # is shared (wall time then includes waiting for the core)
+            "median_cpu_ms": round(float(np.median(cpu)), 2),
             "sections_median_ms": {k: round(float(np.median(v)), 2) for k, v in sections.items()},
         }
     return out
@@ -108,17 +113,19 @@ def run_sim(n_scenes: int, width: int, repeats: int) -> dict[str, object]:
     for k, sc in enumerate(scenes):
         frame = _Frame(0.1 * k, sc.K, sc.world_T_camera, sc.rgb, sc.depth)
         perception.step(frame)  # warm-up (and the floor fit on the first)
-        times = []
+        times, cpu = [], []
         for r in range(repeats):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             _, _, per = perception.step(_Frame(0.1 * k + 0.01 * (r + 1), *_arrays(sc)))
             times.append((time.perf_counter() - t0) * 1e3)
+            cpu.append((time.process_time() - c0) * 1e3)
         rows.append(
             {
                 "truth_objects": len(sc.instances),
                 "pieces": len(per.segmentation.segments),
                 "objects_found": len(per.objects),
                 "median_ms": round(float(np.median(times)), 2),
+                "median_cpu_ms": round(float(np.median(cpu)), 2),
                 "sections_ms": {k: round(v, 2) for k, v in per.timings_ms.items()},
             }
         )
