@@ -467,9 +467,9 @@ def eval_viewpoint(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def evaluate(settings: EvalSettings) -> dict[str, Any]:
-    from team.config import REPO_ROOT
-
     import torch
+
+    from team.config import REPO_ROOT
 
     # As the agents run: one core for the networks (more threads only contend here).
     torch.set_num_threads(settings.config.torch_threads)
