@@ -21,7 +21,10 @@ from team.config import ZenohConfig
 class TeamProcess:
     """`team up` in its own session; lines collected in a thread; stopped with SIGINT."""
 
-    def __init__(self, args: Sequence[str], env: dict[str, str], cwd: Path) -> None:
+    def __init__(
+        self, args: Sequence[str], env: dict[str, str], cwd: Path, endpoint: str = ""
+    ) -> None:
+        self.endpoint = endpoint  # where the launcher listens, for clients of the test
         self.lines: list[str] = []
         self._cond = threading.Condition()
         self.proc = subprocess.Popen(
@@ -74,6 +77,27 @@ class TeamProcess:
     def output(self) -> str:
         with self._cond:
             return "\n".join(self.lines)
+
+
+def start_team(
+    config: Path, tmp_path: Path, port: int, env: dict[str, str], *extra: str
+) -> TeamProcess:
+    """`team up` of `config` listening on `port`, its runs/ under `tmp_path`."""
+    endpoint = f"tcp/127.0.0.1:{port}"
+    return TeamProcess(
+        [
+            "--config",
+            str(config),
+            "--set",
+            f'zenoh.listen=["{endpoint}"]',
+            "--set",
+            f'launcher.runs_dir="{tmp_path / "runs"}"',
+            *extra,
+        ],
+        env,
+        cwd=tmp_path,
+        endpoint=endpoint,
+    )
 
 
 def team_status(

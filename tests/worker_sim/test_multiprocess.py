@@ -22,7 +22,7 @@ import pytest
 from agents.worker_sim.scenario import load_scenario
 from team import codec, keys
 from team.messages import LocalOdometry, RgbdFrame, SimTruth, WorkerCommand, WorkerState
-from tests.team.harness import TeamProcess, plain_session
+from tests.team.harness import TeamProcess, plain_session, start_team
 
 CONFIG = Path(__file__).with_name("sim_team.toml")
 TEAM = "simtest"
@@ -74,22 +74,7 @@ class Listener:
 
 
 def start(tmp_path: Path, port: int, env: dict[str, str], *extra: str) -> TeamProcess:
-    endpoint = f"tcp/127.0.0.1:{port}"
-    proc = TeamProcess(
-        [
-            "--config",
-            str(CONFIG),
-            "--set",
-            f'zenoh.listen=["{endpoint}"]',
-            "--set",
-            f'launcher.runs_dir="{tmp_path / "runs"}"',
-            *extra,
-        ],
-        env,
-        cwd=tmp_path,
-    )
-    proc.endpoint = endpoint  # type: ignore[attr-defined]
-    return proc
+    return start_team(CONFIG, tmp_path, port, env, *extra)
 
 
 def _run_scenario(name: str, tmp_path: Path, port: int, env: dict[str, str]) -> None:
