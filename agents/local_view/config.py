@@ -82,6 +82,10 @@ class LocalViewConfig:
     # and a new target is kept at least min_dwell_s unless it turns unsafe.
     hysteresis: float = 0.08
     min_dwell_s: float = 1.5
+    # The viewpoint follows an ROI member only once it has been one this long (s), and keeps
+    # following one that left for member_leave_s: an ROI that flickers moves nothing.
+    member_join_s: float = 0.3
+    member_leave_s: float = 0.5
     # Candidates reported on P/local/viewpoint.
     top_k: int = 5
     # The floor the local robot may use: x_min, y_min, x_max, y_max (m).

@@ -27,6 +27,7 @@ from agents.local_view.viewpoint import (
     Scene,
     SceneObject,
     Selection,
+    SteadyMembers,
     ViewpointSelector,
     WorkingRobot,
     roi_centroid,
@@ -67,6 +68,7 @@ class LocalViewCore:
         self.relations = OwnRelations(config.relation_params())
         self.merge_params = config.merge_params()
         self.selector = ViewpointSelector(config.viewpoint_params(), config.camera())
+        self.steady = SteadyMembers(config.member_join_s, config.member_leave_s)
         self.motion = MotionController(config.motion_params(), config.geometry())
         self.lease = OverrideLease(config.max_lease_s)
         self.geometry = config.geometry()
@@ -228,9 +230,12 @@ class LocalViewCore:
         if odom is None:  # no odometry, no motion: the base's deadman holds it
             return TickOutput(roi_msg, None, None)
 
-        # The scene: the merged members, every other object either view knows, the robot.
-        members = [SceneObject(m.id, m.position, m.size) for m in merge.members]
-        member_ids = {m.id for m in merge.members}
+        # The scene: the merged members (steadied: a flickering member does not move the
+        # base), every other object either view knows, the robot.
+        members = self.steady.update(
+            [SceneObject(m.id, m.position, m.size) for m in merge.members], odom.stamp
+        )
+        member_ids = {m.id for m in members}
         paired_local = set(merge.pairs.values())
         others = [
             SceneObject(o.id, o.position, o.size) for o in wide_objects if o.id not in member_ids

@@ -410,6 +410,44 @@ def score_poses(
     return Scores(poses, total, components, all_visible, clearance, valid)
 
 
+class SteadyMembers:
+    """The ROI as the viewpoint sees it: members that flicker in and out do not move the base.
+
+    A new member counts once it has been in the ROI for `join_s`; a member that left still
+    counts for `leave_s` (at its last position), so an ROI that changes for a frame or two
+    leaves the viewpoint where it is. When none is steady yet (at the start, or after a
+    complete change) the ROI counts as it is. The published ROI is never filtered.
+    """
+
+    def __init__(self, join_s: float = 0.5, leave_s: float = 1.0) -> None:
+        self.join_s = join_s
+        self.leave_s = leave_s
+        self._first: dict[int, float] = {}
+        self._last: dict[int, tuple[float, SceneObject]] = {}
+
+    def update(self, members: Sequence[SceneObject], stamp: float) -> list[SceneObject]:
+        now_ids = {m.id for m in members}
+        for m in members:
+            self._first.setdefault(m.id, stamp)
+            self._last[m.id] = (stamp, m)
+        for key, (seen, _) in list(self._last.items()):
+            joined = seen - self._first[key] >= self.join_s
+            # Gone for good, or gone before it ever counted (its join clock starts afresh).
+            if stamp - seen > self.leave_s or (key not in now_ids and not joined):
+                del self._last[key]
+                self._first.pop(key, None)
+        for key in [k for k in self._first if k not in self._last]:
+            del self._first[key]
+        steady = [m for m in members if stamp - self._first[m.id] >= self.join_s]
+        lingering = [
+            obj for key, (seen, obj) in self._last.items() if key not in now_ids and seen < stamp
+        ]
+        steady += [
+            obj for obj in lingering if stamp - self._first.get(obj.id, stamp) >= self.join_s
+        ]
+        return steady if steady else list(members)
+
+
 @dataclass(frozen=True, slots=True)
 class Selection:
     target: Pose2

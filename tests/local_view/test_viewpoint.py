@@ -199,3 +199,22 @@ def test_staying_put_wins_when_the_view_from_here_is_good() -> None:
     again = selector.select(SCENE, (4.0, 0.25, 0.0))
     assert again is not None and again.target[:2] == pytest.approx(near[:2])
     assert not again.switched
+
+
+def test_steady_members_ignore_a_flicker() -> None:
+    from agents.local_view.viewpoint import SteadyMembers
+
+    steady = SteadyMembers(join_s=0.5, leave_s=1.0)
+    a = SceneObject(1, (1.0, 0.0, 0.1), (0.1, 0.1, 0.1))
+    b = SceneObject(2, (2.0, 0.0, 0.1), (0.1, 0.1, 0.1))
+    # Nothing steady yet: the ROI as it is.
+    assert [m.id for m in steady.update([a], 0.0)] == [1]
+    assert [m.id for m in steady.update([a], 0.6)] == [1]
+    # b shows up for 0.2 s: never counted.
+    assert [m.id for m in steady.update([a, b], 0.7)] == [1]
+    assert [m.id for m in steady.update([a, b], 0.9)] == [1]
+    assert [m.id for m in steady.update([a], 1.0)] == [1]
+    # a leaves: it still counts for 1 s at its last place, then it is gone (and the ROI,
+    # now b alone and new, counts as it is).
+    assert [m.id for m in steady.update([b], 1.5)] == [1]
+    assert [m.id for m in steady.update([b], 2.1)] == [2]
