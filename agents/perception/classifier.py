@@ -46,6 +46,7 @@ BACKGROUND = "background"  # a piece of floor lifted by depth noise: nothing
 INTERNAL_CLASSES = (ROBOT_PART, MONITOR_ROBOT, BACKGROUND)
 UNKNOWN = "unknown"
 TOP_K = 3
+LOCAL_NAME = "classifier_local"  # the local view's variant, trained on its renders as well
 HEIGHT_SCALE = 0.25  # m per unit of the height channel
 CROP_MARGIN = 0.15  # of the segment box's longer side, on each side
 
@@ -166,7 +167,9 @@ class ObjectClassifier:
 
     NAME = "classifier"
 
-    def __init__(self, net: ObjectClassifierNet, card: dict[str, Any]) -> None:
+    def __init__(
+        self, net: ObjectClassifierNet, card: dict[str, Any], camera: str = "wide"
+    ) -> None:
         self.net = net.eval()
         self.card = card
         self.classes: list[str] = list(card["classes"])
@@ -175,13 +178,21 @@ class ObjectClassifier:
         self.explicit_unknown = bool(card.get("explicit_unknown", False))
         extra = [UNKNOWN] if self.explicit_unknown else []
         self.outputs: list[str] = [*self.classes, *self.internal, *extra]
-        self.threshold = float(card.get("reject_threshold", 0.0))
+        # the open-set threshold is calibrated per camera: the local view sees objects
+        # closer and from the side, less confidently than the wide view from above
+        by_camera = card.get("reject_threshold_by_camera", {})
+        self.threshold = float(by_camera.get(camera, card.get("reject_threshold", 0.0)))
         self.temperature = float(card.get("temperature", 1.0))
 
     @classmethod
-    def load(cls, model_dir: Path = DEFAULT_MODEL_DIR) -> ObjectClassifier:
-        card = load_card(model_dir, cls.NAME)
-        path = Path(model_dir) / f"{cls.NAME}.pt"
+    def load(cls, model_dir: Path = DEFAULT_MODEL_DIR, camera: str = "wide") -> ObjectClassifier:
+        """The camera's classifier: `classifier_local` for the local view when it exists
+        (trained on local renders too), else `classifier`."""
+        name = cls.NAME
+        if camera == "local" and (Path(model_dir) / f"{LOCAL_NAME}.json").is_file():
+            name = LOCAL_NAME
+        card = load_card(model_dir, name)
+        path = Path(model_dir) / f"{name}.pt"
         try:
             classes = list(card["classes"])
             width = int(card["architecture"]["width"])
@@ -189,14 +200,14 @@ class ObjectClassifier:
             assert all(isinstance(c, str) for c in classes) and classes
         except (KeyError, TypeError, ValueError, AssertionError) as exc:
             raise WeightsError(
-                f"{Path(model_dir) / 'classifier.json'}: card lacks classes or architecture "
+                f"{Path(model_dir) / (name + '.json')}: card lacks classes or architecture "
                 f"({exc!r}); {remedy(cls.NAME)}"
             ) from exc
         internal = list(card.get("internal_classes", [ROBOT_PART]))
         extra = 1 if card.get("explicit_unknown", False) else 0
         net = ObjectClassifierNet(len(classes) + len(internal) + extra, width=width)
-        load_into(net, load_state(model_dir, cls.NAME), path, cls.NAME)
-        return cls(net, card)
+        load_into(net, load_state(model_dir, name), path, name)
+        return cls(net, card, camera)
 
     def logits(self, crops: NDArray[np.float32], sizes: NDArray[np.float32]) -> NDArray[np.float32]:
         if len(crops) == 0:

@@ -441,10 +441,14 @@ class WidePerception:
         *,
         params: PerceptionParams | None = None,
         floor: FloorModel | None = None,
+        camera: str = "wide",
     ) -> WidePerception:
-        """Load both networks (WeightsError names the path and `team train ...`)."""
+        """Load both networks (WeightsError names the path and `team train ...`).
+
+        `camera` ("wide" or "local") picks the classifier's open-set threshold.
+        """
         return cls(
-            ObjectClassifier.load(model_dir),
+            ObjectClassifier.load(model_dir, camera),
             RobotDetector.load(model_dir),
             params=params,
             floor=floor,

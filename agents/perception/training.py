@@ -37,6 +37,7 @@ from agents.perception.classifier import (
     CHANNELS,
     CROP,
     INTERNAL_CLASSES,
+    LOCAL_NAME,
     MONITOR_ROBOT,
     ROBOT_PART,
     UNKNOWN,
@@ -112,12 +113,25 @@ def render_scenes(
     include_unlearned: bool = True,
     width: int = 320,
     height: int = 240,
+    cameras: tuple[str, ...] = ("wide",),
 ) -> Iterator[LabelledScene]:
-    """Labelled wide-camera renders from the simulator (imported here: only training needs it)."""
+    """Labelled renders from the simulator (imported here: only training needs it)."""
     dataset = importlib.import_module("agents.worker_sim.dataset")
     yield from dataset.render_dataset(
-        n_scenes, seed, include_unlearned=include_unlearned, width=width, height=height
+        n_scenes,
+        seed,
+        include_unlearned=include_unlearned,
+        width=width,
+        height=height,
+        cameras=cameras,
     )
+
+
+def training_scenes(n_wide: int, n_local: int, seed: int) -> Iterator[LabelledScene]:
+    """Wide-camera renders, then local-camera ones (the local view runs the same classifier)."""
+    yield from render_scenes(n_wide, seed)
+    if n_local:
+        yield from render_scenes(n_local, seed + 1, cameras=("local",))
 
 
 def seed_everything(seed: int) -> None:
@@ -139,6 +153,10 @@ class CropSet:
     sizes: NDArray[np.float32]  # (N, 3) size features
     names: list[str]  # per crop: a class name, ROBOT_PART, or "unlearned:<cls>"
     scene: NDArray[np.int64]  # which scene each crop came from
+    cameras: list[str] | None = None  # per crop: "wide" or "local" (None: all wide)
+
+    def camera(self, i: int) -> str:
+        return "wide" if self.cameras is None else self.cameras[i]
 
     def __len__(self) -> int:
         return len(self.names)
@@ -168,17 +186,20 @@ def segment_crops(
     sizes: list[NDArray[np.float32]] = []
     names: list[str] = []
     scene_ids: list[int] = []
+    cameras: list[str] = []
     for k, sc in enumerate(_progress(scenes, total, "segmenting scenes", progress)):
         for crop, size, name in _scene_crops(sc, p, jitter, rng):
             crops.append(crop.astype(np.float16))
             sizes.append(size)
             names.append(name)
             scene_ids.append(k)
+            cameras.append(str(getattr(sc, "camera", "wide")))
     return CropSet(
         crops=np.stack(crops) if crops else np.zeros((0, CHANNELS, CROP, CROP), np.float16),
         sizes=np.stack(sizes) if sizes else np.zeros((0, 3), np.float32),
         names=names,
         scene=np.asarray(scene_ids, dtype=np.int64),
+        cameras=cameras,
     )
 
 
@@ -194,8 +215,10 @@ class _SceneFrame:
 def scene_pieces(sc: LabelledScene, p: PerceptionParams) -> tuple[Pieces, NDArray[np.int32]] | None:
     """The run-time front end on one scene, and the truth segmentation at work resolution."""
     frame = _SceneFrame(0.0, sc.K, sc.world_T_camera, sc.rgb, sc.depth)
+    # the local view moves: it takes the floor from its pose, as it does at run time
+    floor = FloorModel(mode="known_pose" if getattr(sc, "camera", "wide") == "local" else "ransac")
     try:
-        pieces, _ = cut_pieces(validate_frame(frame, p), FloorModel(), p)
+        pieces, _ = cut_pieces(validate_frame(frame, p), floor, p)
     except FrameRejected:
         return None
     truth = np.asarray(sc.seg)[:: pieces.stride, :: pieces.stride]
@@ -278,6 +301,8 @@ def train_classifier(
     out_dir: Path,
     *,
     n_scenes: int = 500,
+    local_scenes: int = 0,
+    name: str = "classifier",
     seed: int = 0,
     epochs: int = 10,
     batch_size: int = 128,
@@ -293,7 +318,10 @@ def train_classifier(
     crops: CropSet | None = None,
     progress: bool = True,
 ) -> dict[str, Any]:
-    """Render `n_scenes`, train, calibrate the open-set threshold, write classifier.pt/.json.
+    """Render `n_scenes`, train, calibrate the open-set threshold, write `<name>.pt/.json`.
+
+    The wide view's classifier (`classifier`) learns from wide renders only; the local
+    view's (`name="classifier_local"`, `local_scenes=300`) from local renders as well.
 
     `outlier_classes`: unlearned classes used for outlier exposure (their pieces
     train an explicit `unknown` output); the other unlearned classes stay unseen,
@@ -304,13 +332,13 @@ def train_classifier(
     seed_everything(seed)
     t_start = time.time()
     if crops is None:
-        source = render_scenes(n_scenes, seed) if scenes is None else scenes
+        source = training_scenes(n_scenes, local_scenes, seed) if scenes is None else scenes
         crops = segment_crops(
             source,
             jitter=jitter,
             rng=np.random.default_rng(seed),
             progress=progress,
-            total=n_scenes,
+            total=n_scenes + local_scenes,
         )
     data = crops
     t_data = time.time() - t_start
@@ -385,7 +413,10 @@ def train_classifier(
         "data": {
             "source": "agents.worker_sim.dataset.render_dataset",
             "n_scenes": n_scenes_seen,
+            "wide_scenes": n_scenes if scenes is None else None,
+            "local_scenes": local_scenes if scenes is None else None,
             "seed": seed,
+            "seed_local": seed + 1,
             "crops_train": int(len(tr)),
             "crops_val": int(len(va)),
             "jitter_crops_per_piece": jitter,
@@ -412,23 +443,38 @@ def train_classifier(
     clf = ObjectClassifier(net, {**card, "reject_threshold": 0.0})
     val_obj = va[y_all[va] < len(classes)]
     scores = _known_scores(clf, X[val_obj].numpy(), S[val_obj].numpy())
-    threshold = float(np.quantile(scores, target_learned_rejected)) if len(scores) else 0.0
-    card["reject_threshold"] = threshold
+    by_camera: dict[str, float] = {}
+    for cam in sorted({data.camera(int(i)) for i in val_obj}):
+        mine = np.array([data.camera(int(i)) == cam for i in val_obj])
+        by_camera[cam] = float(np.quantile(scores[mine], target_learned_rejected))
+    card["reject_threshold"] = by_camera.get("wide", 0.0)
+    card["reject_threshold_by_camera"] = by_camera
     card["open_set"] = {
-        "score": "max softmax over the learned classes",
+        "score": (
+            "explicit unknown output (trained on the exposed outliers), else the max "
+            "softmax over the learned classes below the camera's threshold"
+            if outlier_classes
+            else "max softmax over the learned classes below the camera's threshold"
+        ),
         "outlier_classes": sorted(outlier_classes),
-        "calibration": f"{target_learned_rejected:.1%} quantile on held-out learned pieces",
+        "calibration": (
+            f"{target_learned_rejected:.1%} quantile per camera on held-out learned pieces "
+            "of the training seed"
+        ),
     }
     clf = ObjectClassifier(net, card)
     card["held_out"] = {
         "split": "scenes of the training seed held out from training",
         **_classifier_scores(clf, X[va].numpy(), S[va].numpy(), [data.names[i] for i in va]),
     }
-    save_model(out_dir, ObjectClassifier.NAME, net, card)
+    save_model(out_dir, name, net, card)
     if eval_scenes:
-        fresh = eval_classifier(out_dir, n_scenes=eval_scenes, seed=eval_seed, progress=progress)
+        cameras = ("local",) if name == LOCAL_NAME else ("wide",)
+        fresh = eval_classifier(
+            out_dir, n_scenes=eval_scenes, seed=eval_seed, cameras=cameras, progress=progress
+        )
         card["held_out_eval"] = {"split": f"fresh render, seed {eval_seed}", **fresh}
-        save_model(out_dir, ObjectClassifier.NAME, net, card)
+        save_model(out_dir, name, net, card)
     return card
 
 
@@ -532,6 +578,7 @@ def eval_classifier(
     n_scenes: int = 150,
     seed: int = EVAL_SEED,
     scenes: Iterable[LabelledScene] | None = None,
+    cameras: tuple[str, ...] = ("wide",),
     progress: bool = True,
 ) -> dict[str, Any]:
     """Scores of the shipped classifier on a fresh render (a seed training never used).
@@ -544,9 +591,9 @@ def eval_classifier(
     the top-k. `pieces` holds the same scores per piece, before grouping.
     """
     torch.set_num_threads(TRAIN_THREADS)
-    clf = ObjectClassifier.load(model_dir)
+    clf = ObjectClassifier.load(model_dir, cameras[0])
     p = PerceptionParams()
-    source = render_scenes(n_scenes, seed) if scenes is None else scenes
+    source = render_scenes(n_scenes, seed, cameras=cameras) if scenes is None else scenes
     group_cls: list[Classification] = []
     group_names: list[str] = []
     piece_cls: list[Classification] = []
@@ -587,6 +634,7 @@ def eval_classifier(
         "objects_missed": missed,
         "pieces": _score(clf, piece_cls, piece_names),
         "n_scenes": n_seen,
+        "cameras": list(cameras),
         "seed": seed,
     }
 

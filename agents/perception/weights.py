@@ -24,7 +24,8 @@ class WeightsError(RuntimeError):
 
 
 def remedy(name: str) -> str:
-    return f"make it with `team train {name}` (writes models/{name}.pt and models/{name}.json)"
+    command = name.removesuffix("_local")  # `team train classifier` makes both classifiers
+    return f"make it with `team train {command}` (writes models/{name}.pt and models/{name}.json)"
 
 
 def load_card(model_dir: Path, name: str) -> dict[str, Any]:

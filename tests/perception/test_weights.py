@@ -75,3 +75,15 @@ def test_round_trip(tmp_path: Path) -> None:
     det = RobotDetector.load(tmp_path)
     assert json.loads((tmp_path / "detector.json").read_text())["model"] == "detector"
     assert det.card["weights_bytes"] == (tmp_path / "detector.pt").stat().st_size
+
+
+def test_local_view_takes_its_own_classifier_when_there_is_one(tmp_path: Path) -> None:
+    save_model(tmp_path, "classifier", ObjectClassifierNet(3, width=8), _classifier_card())
+    assert ObjectClassifier.load(tmp_path, camera="local").card["model"] == "classifier"
+    local = {**_classifier_card(), "reject_threshold_by_camera": {"local": 0.3, "wide": 0.6}}
+    save_model(tmp_path, "classifier_local", ObjectClassifierNet(3, width=8), local)
+    clf = ObjectClassifier.load(tmp_path, camera="local")
+    assert clf.card["model"] == "classifier_local" and clf.threshold == 0.3
+    (tmp_path / "classifier_local.pt").write_bytes(b"junk")
+    with pytest.raises(WeightsError, match=r"classifier_local\.pt.*`team train classifier`"):
+        ObjectClassifier.load(tmp_path, camera="local")
