@@ -122,7 +122,10 @@ def run_sim(n_scenes: int, width: int, repeats: int) -> dict[str, object]:
         rows.append(
             {
                 "truth_objects": len(sc.instances),
-                "pieces": len(per.segmentation.segments),
+                "pieces_classified": sum(
+                    len(s.pixels) >= perception.params.min_object_pixels
+                    for s in per.segmentation.segments
+                ),
                 "objects_found": len(per.objects),
                 "median_ms": round(float(np.median(times)), 2),
                 "median_cpu_ms": round(float(np.median(cpu)), 2),
