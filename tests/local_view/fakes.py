@@ -2,9 +2,10 @@
 
 FakeBase is an ideal omni base: it drives the wheel speeds (or twist) of P/local/base/cmd,
 stops when commands stop (deadman), and publishes P/local/base/odom. FakeWide publishes a
-fixed ROI proposal on P/wide/roi (and the robot on P/wide/objects) and answers queries for
-the latest one, as the wide view does, or only answers queries (`publish = false`), which is
-what a late joiner sees of a wide view that has gone quiet. Not product code.
+fixed ROI proposal on P/wide/roi (its objects and the robot on P/wide/objects) and answers
+queries for the latest one, as the wide view does, or only answers queries (`publish =
+false`), which is what a late joiner sees of a wide view that has gone quiet. Not product
+code.
 """
 
 from __future__ import annotations
@@ -19,10 +20,12 @@ from team.agent import Agent
 from team.messages import (
     LocalBaseCommand,
     LocalOdometry,
+    NameProbability,
     RelationEntry,
     RobotTrack,
     RoiMember,
     RoiProposal,
+    TrackedObject,
     WideObjects,
 )
 
@@ -86,6 +89,8 @@ class FakeWideConfig:
     member_size: tuple[float, float, float] = (0.16, 0.16, 0.16)
     # The working robot's position.
     robot_position: tuple[float, float, float] = (0.0, 0.6, 0.0)
+    # Other objects it tracks, each (id, x, y, z, size x, size y, size z).
+    others: tuple[tuple[float, ...], ...] = ()
     # First roi_seq; false: never publish, only answer queries.
     first_seq: int = 1
     publish: bool = True
@@ -118,7 +123,29 @@ class FakeWide(Agent[FakeWideConfig]):
         self.seq += 1
         self.latest = self._proposal()
         self.roi.put(self.latest)
-        self.objects.put(WideObjects(self.latest.stamp, self.seq, [], self.robot, time.time()))
+        c = self.config
+        member = TrackedObject(
+            c.member_id,
+            [NameProbability(c.member_name, 1.0)],
+            c.member_position,
+            (0.0, 0.0, 0.0),
+            c.member_size,
+            (0.0, 0.0, 0.0, 0.0),
+        )
+        others = [
+            TrackedObject(
+                int(o[0]),
+                [NameProbability("crate", 1.0)],
+                (o[1], o[2], o[3]),
+                (0.0, 0.0, 0.0),
+                (o[4], o[5], o[6]),
+                (0.0, 0.0, 0.0, 0.0),
+            )
+            for o in c.others
+        ]
+        self.objects.put(
+            WideObjects(self.latest.stamp, self.seq, [member, *others], self.robot, time.time())
+        )
 
     def info(self) -> dict[str, str]:
         return {"roi_seq": str(self.seq)}

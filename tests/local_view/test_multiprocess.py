@@ -30,16 +30,16 @@ TEAM = "lvtest"
 class Listener:
     """A plain session keeping the latest odometry, viewpoint and merged ROIs."""
 
-    def __init__(self, endpoint: str) -> None:
+    def __init__(self, endpoint: str, team: str = TEAM) -> None:
         self.session = plain_session(endpoint)
         self.lock = threading.Lock()
         self.odom: LocalOdometry | None = None
         self.viewpoint: Viewpoint | None = None
         self.rois: list[MergedRoi] = []
         self.subs = [
-            self.session.declare_subscriber(keys.key(TEAM, keys.LOCAL_ODOM), self._odom),
-            self.session.declare_subscriber(keys.key(TEAM, keys.LOCAL_VIEWPOINT), self._vp),
-            self.session.declare_subscriber(keys.key(TEAM, keys.LOCAL_ROI), self._roi),
+            self.session.declare_subscriber(keys.key(team, keys.LOCAL_ODOM), self._odom),
+            self.session.declare_subscriber(keys.key(team, keys.LOCAL_VIEWPOINT), self._vp),
+            self.session.declare_subscriber(keys.key(team, keys.LOCAL_ROI), self._roi),
         ]
 
     def _odom(self, sample: object) -> None:
@@ -187,3 +187,100 @@ def test_a_late_joiner_fetches_the_latest_proposal(
     # Once stale, asking again brings the same proposal, which is no news: no second merge.
     last_merged = max(i for i, r in enumerate(rois) if r.mode == "merged")
     assert all(r.mode == "merged" for r in rois[first : last_merged + 1])
+
+
+SIM_CONFIG = Path(__file__).with_name("sim_team.toml")
+
+
+def test_in_the_simulator_the_roi_moves_the_local_robot_to_a_view_that_sees_it(
+    tmp_path: Path, port: int, child_env: dict[str, str]
+) -> None:
+    # The simulator's own site, base and camera (tests/local_view/data/lookout.toml: the
+    # local robot starts in the far corner, turned away from the valve); the wide view is a
+    # stand-in proposing the valve as the ROI. Judged by the simulator's ground truth: the
+    # valve's mask in the local camera, big enough and whole in the frame, once the base
+    # has driven (not just turned) to the viewpoint it chose.
+    pytest.importorskip("pybullet")
+    from agents.worker_sim.scenario import load_scenario, resolve
+    from team.messages import SimTruth
+
+    scenario = Path(__file__).parent / "data" / "lookout.toml"
+    layout = resolve(load_scenario(scenario), 0)
+    valve_id = layout.object_id("valve")
+    vx, vy = layout.object("valve").position
+    crate_id = layout.object_id("crate")
+    kx, ky = layout.object("crate").position
+    rx, ry, _ = layout.robot_start
+    start = layout.local_start
+    endpoint = f"tcp/127.0.0.1:{port}"
+    team = TeamProcess(
+        [
+            "--config",
+            str(SIM_CONFIG),
+            "--set",
+            f'zenoh.listen=["{endpoint}"]',
+            "--set",
+            f'launcher.runs_dir="{tmp_path / "runs"}"',
+            "--set",
+            f'agents.worker_sim.settings.scenario="{scenario}"',
+            "--set",
+            f"agents.wide.settings.member_id={valve_id}",
+            "--set",
+            'agents.wide.settings.member_name="valve"',
+            "--set",
+            f"agents.wide.settings.member_position=[{vx}, {vy}, 0.12]",
+            "--set",
+            "agents.wide.settings.member_size=[0.3, 0.3, 0.25]",
+            "--set",
+            f"agents.wide.settings.robot_position=[{rx}, {ry}, 0.0]",
+            "--set",
+            # The crate as the wide view would track it: a 0.77 x 0.72 x 0.63 m box.
+            f"agents.wide.settings.others=[[{crate_id}, {kx}, {ky}, 0.32, 0.77, 0.72, 0.63]]",
+        ],
+        child_env,
+        cwd=tmp_path,
+    )
+    listener: Listener | None = None
+    truths: list[SimTruth] = []
+    try:
+        listener = Listener(endpoint, "lvsim")
+        truth_sub = listener.session.declare_subscriber(
+            keys.key("lvsim", keys.SIM_TRUTH),
+            lambda s: truths.append(codec.decode_as(SimTruth, s.payload.to_bytes())),
+        )
+        listener.subs.append(truth_sub)
+        team.wait_for("all 3 agents announced themselves", timeout=90)
+        deadline = time.monotonic() + 60.0
+        seen = False
+        odom = vp = None
+        while time.monotonic() < deadline and not seen:
+            time.sleep(0.3)
+            with listener.lock:
+                odom, vp = listener.odom, listener.viewpoint
+            if not truths or odom is None or vp is None or vp.mode != "auto":
+                continue
+            valve = next(o for o in truths[-1].objects if o.id == valve_id)
+            box = valve.visible_px.get("local", 0) >= 100 and valve.boxes.get("local")
+            seen = (
+                math.dist(odom.pose[:2], vp.target[:2]) < 0.05
+                and abs(wrap_angle(odom.pose[2] - vp.target[2])) < 0.05
+                and bool(box)
+                # whole: not touching the border of the 320 x 240 image
+                and box[0] > 0
+                and box[1] > 0
+                and box[2] < 320
+                and box[3] < 240
+            )
+        assert seen, (
+            f"the valve never came into view: odom {odom}, viewpoint {vp}, "
+            f"truth {truths[-1] if truths else None}"
+        )
+        assert odom is not None and math.dist(odom.pose[:2], start[:2]) > 0.5
+        # At the start, turned away, the camera did not have it whole.
+        first = next(o for o in truths[0].objects if o.id == valve_id)
+        assert first.visible_px.get("local", 0) < 100 or truths[0].local_pose != start
+    finally:
+        if listener is not None:
+            listener.close()
+        code = team.stop()
+    assert code == 0, team.output()[-3000:]
