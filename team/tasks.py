@@ -23,8 +23,16 @@ def _lazy(path: str) -> Task:
     return run
 
 
-TRAINERS: dict[str, Task] = {}
-EVALUATIONS: dict[str, Task] = {}
-TRAINERS["situation"] = _lazy("agents.evaluation.situation:train_situation")
-EVALUATIONS["situation"] = _lazy("agents.evaluation.situation:eval_situation")
-EVALUATIONS["roi"] = _lazy("agents.evaluation.roi:eval_roi")
+TRAINERS: dict[str, Task] = {
+    "classifier": _lazy("agents.perception.tasks:train_classifier_task"),
+    "detector": _lazy("agents.perception.tasks:train_detector_task"),
+    "situation": _lazy("agents.evaluation.situation:train_situation"),
+}
+EVALUATIONS: dict[str, Task] = {
+    "classifier": _lazy("agents.perception.tasks:eval_classifier_task"),
+    "detector": _lazy("agents.perception.tasks:eval_detector_task"),
+    "tracking": _lazy("agents.perception.tasks:eval_tracking_task"),
+    "situation": _lazy("agents.evaluation.situation:eval_situation"),
+    "roi": _lazy("agents.evaluation.roi:eval_roi"),
+    "viewpoint": _lazy("agents.local_view.evaluation:eval_viewpoint"),
+}
