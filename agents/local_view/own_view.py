@@ -40,7 +40,7 @@ def local_perception(model_dir: Any) -> PerceptionStep:
     from agents.perception.pipeline import WidePerception
 
     perception: PerceptionStep = WidePerception.from_model_dir(
-        model_dir, floor=FloorModel(mode="known_pose")
+        model_dir, floor=FloorModel(mode="known_pose"), camera="local"
     )
     return perception
 
