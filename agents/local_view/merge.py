@@ -104,6 +104,18 @@ def associate(wide_xy: np.ndarray, local_xy: np.ndarray, gate_m: float) -> list[
     return [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if distance[r, c] <= gate_m]
 
 
+def _within_gate(
+    wide_xy: Sequence[tuple[float, float]], local_xy: Sequence[tuple[float, float]], gate_m: float
+) -> set[int]:
+    """Rows of local_xy with some wide object within the gate."""
+    if not wide_xy or not local_xy:
+        return set()
+    wide = np.asarray(wide_xy, dtype=np.float64)
+    loc = np.asarray(local_xy, dtype=np.float64)
+    distance = np.linalg.norm(loc[:, None, :] - wide[None, :, :], axis=2)
+    return {int(j) for j in np.flatnonzero(distance.min(axis=1) <= gate_m)}
+
+
 def is_stale(proposal_wall: float | None, now_wall: float, timeout_s: float) -> bool:
     """DESIGN §7 step 4: no proposal, or the last one came longer than the timeout ago."""
     return proposal_wall is None or now_wall - proposal_wall > timeout_s
@@ -154,7 +166,10 @@ def merge_roi(
     local_xy = [(obj.position[0], obj.position[1]) for obj in local]
     pairs = associate(np.array(wide_xy), np.array(local_xy), p.gate_m)
     local_of_wide = {wide_ids[i]: local[j] for i, j in pairs}
-    seen_by_wide = {j for _, j in pairs}
+    # Hidden from the wide view means no wide object within the gate, paired or not: the
+    # local segmentation may cut one object in two (a valve's wheel and body), and the
+    # second piece is no more hidden than the first.
+    seen_by_wide = {j for _, j in pairs} | _within_gate(wide_xy, local_xy, p.gate_m)
 
     members: list[MergedMember] = []
     for m in proposal.members:

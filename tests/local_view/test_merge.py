@@ -153,3 +153,13 @@ def test_own_relations_hand_checked() -> None:
     assert seen.id == 5 and seen.value == pytest.approx(0.5968, abs=1e-4)
     (blind,) = relations.evaluate([obj], None)
     assert blind.value == 0.0
+
+
+def test_a_second_piece_of_a_wide_object_is_not_local_only() -> None:
+    # The local segmentation cut the valve in two (locals 11 and 16, 4 cm apart): the
+    # assignment pairs one with wide member 3; the other is within the gate of it too, so it
+    # is not "hidden from the wide view", whatever its E.
+    prop = proposal(member(3, "valve", -0.57, -1.27, 0.8))
+    pieces = [local(11, -0.57, -1.27, 0.9, "valve"), local(16, -0.57, -1.23, 0.85, "unknown")]
+    result = merge_roi(prop, 0.0, pieces, 0.1)
+    assert [(m.id, m.source) for m in result.members] == [(3, "both")]
