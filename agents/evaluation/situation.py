@@ -4,20 +4,36 @@ Training: scripted episodes of the single-situation scenarios, each run through 
 view's own pipeline (built without a situation model, so only its SituationTracker writes
 documents). Every `DOCUMENT_STRIDE`-th frame, each track within `NEAR_ROBOT_M` of the robot
 (the pipeline's own distance) that stands for a ground-truth object gives one labelled
-document: what the robot does relative to that object. Transportation and avoidance
-episodes label every such object with the episode's situation. In a collision episode only
-the object the robot hits (first contact in the ground truth) is "collision"; the robot
-moves past the others, which are labelled avoidance. Tracks that stand for no object are
-left out (no identity, no label). Then `train_situation_model` (K = 3, α 0.5, η 0.1),
-a held-out score on fresh episodes, and the model with its card in models/situation/.
+document: what the robot does relative to that object.
 
-The held-out score re-assesses the held-out episodes' documents with the trained model
-through `assess_frame`, the very call the pipeline makes: the documents do not depend on
-the model, so this gives the numbers the pipeline would, without a second simulation.
+- Transportation and avoidance episodes label every such object with their situation.
+- Collision episodes: the object the robot hits (first contact in the ground truth) is
+  "collision" while the robot is on a collision course with it: the document's robot moved
+  throughout (no `robot_standing`) and every approach in it has a short time to contact (no
+  `approach_slow_*`). Before that, the robot stands or sets off, as in every other
+  situation; labelled collision, those words made a standing robot red in transport. The
+  objects it passes are avoidance. After the first contact nothing is labelled: a pushed
+  crate moves with the robot and reads as carried, the words of transportation.
+- Tracks that stand for no object are left out (no identity, no label).
+- Balance: collision documents are few and short-worded (a few seconds per episode against
+  tens of seconds of transport), so each situation's documents are repeated to about the
+  token count of the largest. Without it LDA's collision topic drifted to whatever frequent
+  words co-occur (standing, approaching a pick) and the tie to the labels named the wrong
+  thing collision.
+
+Then `train_situation_model` (K = 3, α 0.5, η 0.1), a held-out score on fresh episodes, and
+the model with its card in models/situation/. The held-out score re-assesses the held-out
+episodes' documents with the trained model through `assess_frame`, the very call the
+pipeline makes: the documents do not depend on the model, so this gives the numbers the
+pipeline would, without a second simulation.
 
 Evaluation: fresh episodes (seeds.EVAL) through the pipeline with the model loaded as the
-wide view loads it. CR and AP per situation over the frames with a θ; the warning's lead
-before the first contact in collision episodes; the share of red frames in transportation.
+wide view loads it. A frame's situation is that of its ROI: the mean θ of the ROI members
+(the per-object θ of P/wide/situation, the members of P/wide/roi; assess_frame's ROI
+weighting). The E-weighted mean over every object (FrameAssessment.theta) is reported
+beside it: there the bystanders of a collision outvote the obstacle. CR and AP per
+situation over the frames with a θ; the warning's lead before the first contact in
+collision episodes; the share of red frames in transportation.
 """
 
 from __future__ import annotations
@@ -36,6 +52,7 @@ from agents.evaluation.episodes import EpisodeRun, EpisodeStats, pipeline_factor
 from agents.evaluation.pool import DEFAULT_WORKERS, run_jobs, stdout_to_stderr
 from agents.situation import (
     SITUATIONS,
+    FrameAssessment,
     Level,
     ObjectDocument,
     Situation,
@@ -43,11 +60,13 @@ from agents.situation import (
     SituationModel,
     assess_frame,
     collision_lead_time,
+    frame_theta,
     red_fraction,
     situation_scores,
     train_situation_model,
     warned_fraction,
 )
+from agents.situation.sentence import APPROACH_SLOW, ROBOT_STANDING
 from agents.wide_view.config import WideViewConfig
 from agents.wide_view.pipeline import resolve_model_dir
 from agents.worker_sim.scenario import load_scenario
@@ -83,6 +102,7 @@ class FrameDocs:
     index: int
     stamp: float
     objects: tuple[ObjectDoc, ...]
+    roi: frozenset[int] = frozenset()  # track ids of the frame's ROI members
 
 
 @dataclass(slots=True)
@@ -135,8 +155,10 @@ def collect_documents(job: DocumentJob) -> EpisodeDocuments:
             for track_id, doc in record.documents.items()
             if job.max_distance_m is None or doc.sentence.distance <= job.max_distance_m
         )
+        roi = record.output.roi
+        members = frozenset(m.id for m in roi.members) if roi is not None else frozenset()
         if kept:
-            result.frames.append(FrameDocs(record.index, record.frame.stamp, kept))
+            result.frames.append(FrameDocs(record.index, record.frame.stamp, kept, members))
     result.first_contact = dict(run.stats.first_contact)
     result.stats = run.stats
     return result
@@ -151,6 +173,12 @@ def hit_object(first_contact: Mapping[int, float], target_id: int | None) -> int
     return min(first_contact, key=lambda i: (first_contact[i], i))
 
 
+def on_collision_course(tokens: Sequence[str]) -> bool:
+    """The document shows the robot driving at the object: moving throughout, and every
+    approach in it with a short time to contact (agents.situation.sentence)."""
+    return not any(t == ROBOT_STANDING or t.startswith(APPROACH_SLOW) for t in tokens)
+
+
 def labelled_documents(
     episode: EpisodeDocuments, *, max_distance_m: float = NEAR_ROBOT_M
 ) -> list[tuple[tuple[str, ...], Situation]]:
@@ -161,21 +189,39 @@ def labelled_documents(
     """
     label = episode.situation
     hit: int | None = None
+    contact = math.inf
     if label is Situation.COLLISION:
         hit = hit_object(episode.first_contact, episode.target_id)
         if hit is None:
             return []
+        contact = episode.first_contact[hit]
     out: list[tuple[tuple[str, ...], Situation]] = []
     for frame in episode.frames:
+        if frame.stamp > contact:
+            break
         for obj in frame.objects:
-            if obj.truth_id is None or obj.distance > max_distance_m or not obj.document.tokens:
+            tokens = obj.document.tokens
+            if obj.truth_id is None or obj.distance > max_distance_m or not tokens:
                 continue
-            if label is Situation.COLLISION:
-                own = Situation.COLLISION if obj.truth_id == hit else Situation.AVOIDANCE
-            else:
-                own = label
-            out.append((obj.document.tokens, own))
+            own = label
+            if label is Situation.COLLISION and obj.truth_id != hit:
+                own = Situation.AVOIDANCE
+            elif label is Situation.COLLISION and not on_collision_course(tokens):
+                continue
+            out.append((tokens, own))
     return out
+
+
+def balance_documents(
+    docs: Sequence[tuple[tuple[str, ...], Situation]],
+) -> tuple[list[tuple[tuple[str, ...], Situation]], dict[str, int]]:
+    """Repeat each situation's documents so its token count comes near the largest one's;
+    returns the documents and the repeat factor of each situation (see the docstring)."""
+    tokens = {s: sum(len(t) for t, label in docs if label is s) for s in SITUATIONS}
+    largest = max(tokens.values())
+    factors = {s: max(1, round(largest / tokens[s])) if tokens[s] else 1 for s in SITUATIONS}
+    out = [doc for doc in docs for _ in range(factors[doc[1]])]
+    return out, {s.value: factors[s] for s in SITUATIONS}
 
 
 # --- scores ----------------------------------------------------------------------------
@@ -184,8 +230,19 @@ def labelled_documents(
 @dataclass(frozen=True, slots=True)
 class FrameSituation:
     stamp: float
-    theta: dict[Situation, float] | None  # the frame's θ (E-weighted over its objects)
+    theta: dict[Situation, float] | None  # the frame's θ: the mean over its ROI members
     level: Level  # the frame's warning level; stale when the wide view gave no warning
+    theta_all: dict[Situation, float] | None = None  # E-weighted over every object
+
+
+def roi_theta(assessment: FrameAssessment, members: Iterable[int]) -> dict[Situation, float] | None:
+    """The frame's situation as that of its ROI: the mean θ of the members (assess_frame's
+    ROI weighting, DESIGN §5's ROI being the objects that take part in what the robot does).
+    A frame whose ROI has no document falls back to the plain mean over its objects."""
+    roi = set(members)
+    return frame_theta(
+        (o.theta, 1.0 if object_id in roi else 0.0) for object_id, o in assessment.objects.items()
+    )
 
 
 @dataclass(slots=True)
@@ -204,14 +261,18 @@ class EpisodeSituation:
         return None if hit is None else self.first_contact[hit]
 
 
-def summarise(episodes: Sequence[EpisodeSituation]) -> dict[str, Any]:
-    """CR/AP per situation and the warning numbers of DESIGN §9."""
-    frames = [(e.situation, f.theta) for e in episodes for f in e.frames if f.theta is not None]
+def _scores(frames: Iterable[tuple[Situation, Mapping[Situation, float]]]) -> dict[str, Any]:
     scores = situation_scores(frames)
-    out: dict[str, Any] = {
+    return {
         s.value: {"CR": scores[s]["CR"], "AP": scores[s]["AP"]} if s in scores else None
         for s in SITUATIONS
     }
+
+
+def summarise(episodes: Sequence[EpisodeSituation]) -> dict[str, Any]:
+    """CR/AP per situation and the warning numbers of DESIGN §9."""
+    frames = [(e.situation, f.theta) for e in episodes for f in e.frames if f.theta is not None]
+    out: dict[str, Any] = _scores(frames)
     collisions = [e for e in episodes if e.situation is Situation.COLLISION]
     touched = [e for e in collisions if e.contact_stamp is not None]
     leads: list[float | None] = []
@@ -234,6 +295,9 @@ def summarise(episodes: Sequence[EpisodeSituation]) -> dict[str, Any]:
         "collision_episodes_without_contact": len(collisions) - len(touched),
         "lead_times_s": [None if lead is None else round(lead, 3) for lead in leads],
     }
+    out["e_weighted"] = _scores(
+        (e.situation, f.theta_all) for e in episodes for f in e.frames if f.theta_all is not None
+    )
     out["frames"] = {s.value: sum(1 for label, _ in frames if label is s) for s in SITUATIONS}
     out["frames_without_theta"] = sum(1 for e in episodes for f in e.frames if f.theta is None)
     return out
@@ -252,7 +316,12 @@ def assess_documents(model: SituationModel, episode: EpisodeDocuments) -> Episod
         documents = {o.track_id: o.document for o in frame.objects}
         assessment = assess_frame(model, documents, stamp=frame.stamp, now=0.0)
         result.frames.append(
-            FrameSituation(frame.stamp, assessment.theta, assessment.warning.level)
+            FrameSituation(
+                frame.stamp,
+                roi_theta(assessment, frame.roi),
+                assessment.warning.level,
+                assessment.theta,
+            )
         )
     return result
 
@@ -325,7 +394,8 @@ def train_situation(args: argparse.Namespace) -> dict[str, Any]:
     simulated_s = time.perf_counter() - started
     train_runs.sort(key=lambda r: (r.scenario, r.episode))
     held_out_runs.sort(key=lambda r: (r.scenario, r.episode))
-    docs = [doc for run in train_runs for doc in labelled_documents(run)]
+    labelled = [doc for run in train_runs for doc in labelled_documents(run)]
+    docs, repeats = balance_documents(labelled)
     model = train_situation_model(
         docs, seed=seed, config=situation_config, alpha=LDA_ALPHA, eta=LDA_ETA
     )
@@ -344,6 +414,12 @@ def train_situation(args: argparse.Namespace) -> dict[str, Any]:
             "source": "scripted simulator episodes through the wide view's pipeline "
             "(agents.evaluation.situation)",
             "near_robot_m": NEAR_ROBOT_M,
+            "labelled_documents": len(labelled),
+            "labelled_documents_per_situation": {
+                s.value: sum(1 for _, label in labelled if label is s) for s in SITUATIONS
+            },
+            "balance_repeats": repeats,
+            "labelling": "see agents/evaluation/situation.py (module docstring)",
             "document_stride": DOCUMENT_STRIDE,
             "train_episodes": _episode_table(train_runs),
             "held_out_episodes": _episode_table(held_out_runs),
@@ -362,7 +438,8 @@ def train_situation(args: argparse.Namespace) -> dict[str, Any]:
     model.save(out_dir)
     return {
         "model": str(out_dir),
-        "documents": len(docs),
+        "documents": len(labelled),
+        "balance_repeats": repeats,
         "documents_per_situation": card_data.get("documents_per_situation"),
         "train_episodes": len(train_runs),
         "held_out_episodes": len(held_out_runs),
@@ -417,9 +494,13 @@ def situation_episode(job: SituationJob) -> EpisodeSituation:
     for record in run:
         out = record.output
         warning = out.warning if out is not None else None
-        theta = record.assessment.theta if record.assessment is not None else None
         level = warning.level if warning is not None else Level.STALE
-        result.frames.append(FrameSituation(record.frame.stamp, theta, level))
+        assessment = record.assessment
+        if out is None or out.roi is None or assessment is None:
+            result.frames.append(FrameSituation(record.frame.stamp, None, level))
+            continue
+        theta = roi_theta(assessment, (m.id for m in out.roi.members))
+        result.frames.append(FrameSituation(record.frame.stamp, theta, level, assessment.theta))
     result.first_contact = dict(run.stats.first_contact)
     result.stats = run.stats
     return result

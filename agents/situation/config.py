@@ -47,9 +47,12 @@ class SituationConfig:
     # Φ rising at least this fast (1/s) while the robot moves: the object is leaving the
     # path (the robot steers away or passes it), the mark of avoidance.
     leaving_path_rate: float = 1.0
-    # Approaching with distance / closing speed below this (s): "ttc_short". Centre distance,
-    # so the true time to contact is shorter; the margin serves the 1 s warning lead (§9).
-    ttc_short_s: float = 3.0
+    # Approaching with distance / closing speed below this (s): "ttc_short", otherwise the
+    # approach is "approach_slow". Centre distance, so the true time to contact is shorter; the
+    # margin serves the 1 s warning lead (§9). 4 s: in the scripted episodes a robot rammed at
+    # 0.3 m/s is on it from about 1.2 m (2 s before contact), while the careful 0.15 m/s
+    # approach to a pick or a destination stays above it (team train situation, model card).
+    ttc_short_s: float = 4.0
     # Robot speed falling at least this fast (m/s²): "robot_slowing". An operator slows for a
     # destination and does not for an obstacle it is about to hit.
     slowing: float = 0.15

@@ -26,7 +26,12 @@ Every threshold lives in SituationConfig. The words:
   path, close": avoidance also comes close (off the path) and also starts with an obstacle on
   the path (still far). A bag of separate words loses which of them came together.
 - leaving_path: Φ rises fast while the robot moves: it steers away from or passes the object.
-- ttc_short: approaching and distance / closing speed < ttc_short_s.
+- ttc_short: approaching and distance / closing speed < ttc_short_s. An approach without a
+  short time to contact is a word of its own, `approach_slow_<zone>`: an operator brings the
+  robot slowly to what it is about to handle, and an obstacle it does not see is approached
+  at speed. LDA explains each word by one topic, so a shared `approach_on_path_close` would
+  go to whichever situation has the most concentrated words (collision), and every careful
+  approach to a pick or a destination would read as one.
 - While the robot carries something, every relation word but `has` is prefixed `carrying_`.
   LDA explains a document as a mixture of topics word by word, so a loaded robot approaching
   its destination, written in the words of a collision plus "robot_carrying", came out as
@@ -86,8 +91,11 @@ _ZONES: Final[tuple[str, ...]] = (
     FAR,
 )
 _TRENDS: Final[tuple[Trend, ...]] = (Trend.APPROACH, Trend.AWAY, Trend.NEAR, Trend.STEADY)
+#: The trend word of an approach whose time to contact is not short (see the docstring).
+APPROACH_SLOW: Final = "approach_slow"
 _RELATION_WORDS: Final[tuple[str, ...]] = (
     *(f"{trend.value}_{zone}" for trend in _TRENDS for zone in _ZONES),
+    *(f"{APPROACH_SLOW}_{zone}" for zone in _ZONES),
     *_ZONES,
     LEAVING_PATH,
     TTC_SHORT,
@@ -234,13 +242,15 @@ def build_sentence(
             on_path = _on_path(statistics.median(s.continuity for s in recent), distance, config)
             zone = f"{ON_PATH if on_path else OFF_PATH}_{bucket}"
             leaving_path = _leaving_path(window, config)
-        relation.append(zone if trend is Trend.UNKNOWN else f"{trend.value}_{zone}")
-        if leaving_path:
-            relation.append(LEAVING_PATH)
         if trend is Trend.APPROACH and closing_speed is not None and closing_speed > 0:
             time_to_contact = distance / closing_speed
-            if time_to_contact < config.ttc_short_s:
-                relation.append(TTC_SHORT)
+        ttc_short = time_to_contact is not None and time_to_contact < config.ttc_short_s
+        trend_word = APPROACH_SLOW if trend is Trend.APPROACH and not ttc_short else trend.value
+        relation.append(zone if trend is Trend.UNKNOWN else f"{trend_word}_{zone}")
+        if leaving_path:
+            relation.append(LEAVING_PATH)
+        if ttc_short:
+            relation.append(TTC_SHORT)
     if trend is Trend.HAS:
         tokens.append(Trend.HAS.value)
     # A loaded robot's relations are words of their own: see the module docstring.

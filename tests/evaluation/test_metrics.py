@@ -13,8 +13,10 @@ from agents.evaluation.situation import (
     FrameDocs,
     FrameSituation,
     ObjectDoc,
+    balance_documents,
     hit_object,
     labelled_documents,
+    on_collision_course,
     summarise,
 )
 from agents.situation import Level, ObjectDocument, Situation, build_sentence
@@ -106,20 +108,23 @@ def test_seed_ranges_do_not_overlap() -> None:
 # --- labelling -------------------------------------------------------------------------
 
 
-def _doc(track_id: int, distance: float, token_hint: float = 0.0) -> ObjectDocument:
+def _doc(track_id: int, distance: float, speed: float = 0.3) -> ObjectDocument:
+    # One sample: no trend yet, so the words are the robot's motion and the zone.
     sample = GestaltSample(
-        stamp=1.0, robot_speed=0.3, distance=distance, common_fate=False, continuity=token_hint
+        stamp=1.0, robot_speed=speed, distance=distance, common_fate=False, continuity=0.0
     )
     sentence = build_sentence([sample], "crate")
     return ObjectDocument(track_id, "crate", sentence, sentence.tokens, 0.5)
 
 
-def _episode(situation: Situation, contacts: dict[int, float]) -> EpisodeDocuments:
+def _episode(
+    situation: Situation, contacts: dict[int, float], speed: float = 0.3
+) -> EpisodeDocuments:
     objects = (
-        ObjectDoc(10, 1, 0.6, _doc(10, 0.6)),  # the target, near
-        ObjectDoc(11, 2, 1.2, _doc(11, 1.2)),  # another object
-        ObjectDoc(12, None, 0.4, _doc(12, 0.4)),  # a track of nothing
-        ObjectDoc(13, 3, 2.5, _doc(13, 2.5)),  # too far to describe
+        ObjectDoc(10, 1, 0.6, _doc(10, 0.6, speed)),  # the target, near
+        ObjectDoc(11, 2, 1.2, _doc(11, 1.2, speed)),  # another object
+        ObjectDoc(12, None, 0.4, _doc(12, 0.4, speed)),  # a track of nothing
+        ObjectDoc(13, 3, 2.5, _doc(13, 2.5, speed)),  # too far to describe
     )
     return EpisodeDocuments(
         "scratch",
@@ -127,22 +132,42 @@ def _episode(situation: Situation, contacts: dict[int, float]) -> EpisodeDocumen
         situation,
         target_id=1,
         first_contact=contacts,
-        frames=[FrameDocs(0, 1.0, objects)],
+        frames=[FrameDocs(0, 1.0, objects), FrameDocs(60, 5.0, objects)],
     )
 
 
-def test_collision_labels_only_the_object_hit() -> None:
+def test_collision_labels_only_the_object_hit_until_contact() -> None:
+    # Frame 0 (1.0 s) is before the contact at 3.9 s: the target is hit, the other passed;
+    # nothing far, nothing for a track of nothing. Frame 60 (5.0 s) is after the contact.
     labels = [label for _, label in labelled_documents(_episode(C, {1: 3.9}))]
-    assert labels == [C, A]  # the target is hit; the other is passed; no far, no nobody
+    assert labels == [C, A]
+
+
+def test_a_standing_robot_is_on_no_collision_course() -> None:
+    # robot_speed 0.01 < v_min: "robot_standing"; the target's documents are left out.
+    assert [label for _, label in labelled_documents(_episode(C, {1: 3.9}, 0.01))] == [A]
+    assert on_collision_course(("robot_moving", "approach_on_path_mid", "ttc_short"))
+    assert not on_collision_course(("robot_moving", "approach_slow_on_path_mid"))
+    assert not on_collision_course(("robot_standing", "approach_on_path_mid"))
+
+
+def test_balance_repeats_the_smaller_situations_to_the_largest_token_count() -> None:
+    # transportation 3 docs x 4 tokens = 12, avoidance 1 x 6 = 6, collision 1 x 2 = 2:
+    # repeats 1, 2, 6.
+    docs = [(("a",) * 4, T)] * 3 + [(("b",) * 6, A), (("c", "c"), C)]
+    balanced, repeats = balance_documents(docs)
+    assert repeats == {"transportation": 1, "avoidance": 2, "collision": 6}
+    assert [label for _, label in balanced].count(C) == 6
+    assert len(balanced) == 3 + 2 + 6
 
 
 def test_collision_without_contact_gives_no_documents() -> None:
     assert labelled_documents(_episode(C, {})) == []
 
 
-def test_other_situations_label_every_near_object() -> None:
-    assert [label for _, label in labelled_documents(_episode(T, {}))] == [T, T]
-    assert [label for _, label in labelled_documents(_episode(A, {2: 5.0}))] == [A, A]
+def test_other_situations_label_every_near_object_in_every_frame() -> None:
+    assert [label for _, label in labelled_documents(_episode(T, {}))] == [T, T] * 2
+    assert [label for _, label in labelled_documents(_episode(A, {2: 5.0}))] == [A, A] * 2
 
 
 def test_the_object_hit_is_the_target_if_touched_else_the_first_touched() -> None:
