@@ -236,14 +236,17 @@ class LocalViewCore:
             [SceneObject(m.id, m.position, m.size) for m in merge.members], odom.stamp
         )
         member_ids = {m.id for m in members}
-        paired_local = set(merge.pairs.values())
         others = [
             SceneObject(o.id, o.position, o.size) for o in wide_objects if o.id not in member_ids
         ]
+        # Of the local view's own objects only those the wide view does not have, and not the
+        # pieces of the working robot its segmentation cuts out (inside the robot's circle).
         others += [
             SceneObject(local_member_id(o.id), o.position, o.size)
             for o in local
-            if o.id not in paired_local and local_member_id(o.id) not in member_ids
+            if o.id in merge.hidden
+            and local_member_id(o.id) not in member_ids
+            and not (robot_xy is not None and math.dist(o.position[:2], robot_xy) <= c.robot_radius)
         ]
         working = (
             WorkingRobot(

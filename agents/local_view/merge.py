@@ -7,7 +7,7 @@
 2. Merge: members both see (source "both"), members only the wide view has ("wide"), and
    objects only the local view sees — hidden from the wide view — whose relation value E
    passes the local view's own ROI threshold ("local", by `agents.relations.select_roi` over
-   the local view's own values).
+   the local view's own values), and the wide view's threshold T too.
 3. A proposal older than the timeout is no proposal: the local view runs on its own ROI and
    says so (mode "own_roi", based_on −1).
 
@@ -71,6 +71,9 @@ class MergeResult:
     mode: MergeMode
     local_threshold: float  # the local view's own T over its own values
     pairs: dict[int, int]  # wide id -> local track id, for every associated pair
+    # Local track ids of the objects the wide view does not see (none within the gate of a
+    # wide object), members or not; on the own ROI, every local object.
+    hidden: frozenset[int] = frozenset()
 
     def to_message(self, stamp: float, sent_wall: float, *, override: bool = False) -> MergedRoi:
         """P/local/roi; while the operator holds the robot the mode says "override"."""
@@ -154,7 +157,8 @@ def merge_roi(
         own = own._replace(members=outside)
     if proposal is None or is_stale(proposal_wall, now_wall, p.proposal_timeout_s):
         own_members = [_local_member(obj) for obj in local if obj.id in own.members]
-        return MergeResult(own_members, -1, own.threshold, "own_roi", own.threshold, {})
+        everything = frozenset(obj.id for obj in local)
+        return MergeResult(own_members, -1, own.threshold, "own_roi", own.threshold, {}, everything)
 
     # Everything the wide view sees, members first so their proposal positions win.
     wide_ids: list[int] = [m.id for m in proposal.members]
@@ -182,10 +186,13 @@ def merge_roi(
             members.append(
                 MergedMember(m.id, m.name, mine.position, mine.size, m.relation.value, "both")
             )
+    # A hidden object joins on its own threshold (DESIGN §7) and, since it will sit in the
+    # team's ROI beside the wide view's members, never below the wide view's threshold: the
+    # local view's few close objects can make its own Otsu split lenient.
     members.extend(
         _local_member(obj)
         for j, obj in enumerate(local)
-        if j not in seen_by_wide and obj.id in own.members
+        if j not in seen_by_wide and obj.id in own.members and obj.value >= proposal.threshold
     )
     return MergeResult(
         members,
@@ -194,6 +201,7 @@ def merge_roi(
         "merged",
         own.threshold,
         {wide_id: obj.id for wide_id, obj in local_of_wide.items()},
+        frozenset(obj.id for j, obj in enumerate(local) if j not in seen_by_wide),
     )
 
 

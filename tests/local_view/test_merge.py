@@ -163,3 +163,12 @@ def test_a_second_piece_of_a_wide_object_is_not_local_only() -> None:
     pieces = [local(11, -0.57, -1.27, 0.9, "valve"), local(16, -0.57, -1.23, 0.85, "unknown")]
     result = merge_roi(prop, 0.0, pieces, 0.1)
     assert [(m.id, m.source) for m in result.members] == [(3, "both")]
+
+
+def test_a_hidden_object_must_also_pass_the_wide_views_threshold() -> None:
+    # Locally, E 0.5 vs 0.1 splits at T = 0.3, so local 2 passes its own threshold; but the
+    # wide view's T is 0.55, and a member below it would not be one of the team's ROI.
+    prop = proposal(member(10, "pipe", 1.1, 0.0, 0.8))
+    mine = [local(1, 1.0, 0.0, 0.9), local(2, 2.0, 1.0, 0.5), local(3, 3.0, -1.0, 0.1)]
+    result = merge_roi(prop, 0.0, mine, 0.1)
+    assert {m.id for m in result.members} == {10}
