@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import time
+from collections import Counter
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -29,6 +30,7 @@ from agents.evaluation.pool import DEFAULT_WORKERS, run_jobs, stdout_to_stderr
 from agents.relations import FACTORS, Factor
 from agents.wide_view.config import WideViewConfig
 from agents.worker_sim.scenario import SCENARIOS
+from team.messages import SimTruth
 
 #: Every non-empty subset of the four factors, in FACTORS order within and by size.
 FACTOR_SUBSETS: tuple[tuple[Factor, ...], ...] = tuple(
@@ -73,6 +75,31 @@ def roi_agreement(
     return agree, len(objects) + len(spurious)
 
 
+def roi_disagreements(
+    members: Iterable[int],
+    tracks: Iterable[int],
+    association: Mapping[int, int],
+    truth: SimTruth,
+    visible: Iterable[int],
+) -> Counter[str]:
+    """Why a frame's ROI differs from the reference, object by object (for the report):
+    missed_<role> (the reference has it, the wide view not; role target, carried, other),
+    extra (the wide view has an object the reference does not), spurious_in (a track of
+    nothing in the ROI), untracked_<role> (the reference has it, no track stands for it)."""
+    roi = set(members)
+    tracked = {association[t] for t in tracks if t in association}
+    called_in = {association[t] for t in roi if t in association}
+    reference = set(truth.reference_roi)
+    targets, grasped = set(truth.target_ids), set(truth.grasped)
+    out: Counter[str] = Counter()
+    for o in (set(visible) | tracked) & reference - called_in:
+        role = "carried" if o in grasped else "target" if o in targets else "other"
+        out[f"{'missed' if o in tracked else 'untracked'}_{role}"] += 1
+    out["extra"] += len(called_in - reference)
+    out["spurious_in"] += sum(1 for t in roi if t not in association)
+    return out
+
+
 @dataclass(slots=True)
 class Agreement:
     agree: int = 0
@@ -108,6 +135,7 @@ class RoiEpisode:
     subsets: dict[str, Agreement] = field(default_factory=dict)
     frames: int = 0
     frames_without_roi: int = 0
+    disagreements: Counter[str] = field(default_factory=Counter)
     stats: EpisodeStats | None = None
 
 
@@ -148,6 +176,9 @@ def roi_episode(job: RoiJob) -> RoiEpisode:
             continue
         members = [m.id for m in out.roi.members]
         result.full.add(roi_agreement(members, track_ids, association, reference, visible))
+        result.disagreements.update(
+            roi_disagreements(members, track_ids, association, truth, visible)
+        )
         for subset in subsets:
             _, roi = pipeline.relate(record.frame, tracks, robot, subset)
             result.subsets[subset_key(subset)].add(
@@ -181,6 +212,7 @@ def eval_roi(args: argparse.Namespace) -> dict[str, Any]:
     overall = Agreement()
     ablation = {subset_key(s): Agreement() for s in FACTOR_SUBSETS}
     frames = frames_without_roi = 0
+    disagreements: Counter[str] = Counter()
     runs: list[EpisodeStats] = []
     with stdout_to_stderr():
         for result in run_jobs(roi_episode, jobs, workers=DEFAULT_WORKERS, desc="eval roi"):
@@ -190,6 +222,7 @@ def eval_roi(args: argparse.Namespace) -> dict[str, Any]:
                 ablation[key].merge(agreement)
             frames += result.frames
             frames_without_roi += result.frames_without_roi
+            disagreements.update(result.disagreements)
             if result.stats is not None:
                 runs.append(result.stats)
     return {
@@ -199,6 +232,9 @@ def eval_roi(args: argparse.Namespace) -> dict[str, Any]:
         "frames": frames,
         "frames_without_roi": frames_without_roi,
         "objects_seen": overall.seen,
+        # Object-frames behind 1 - P (see roi_disagreements); spurious tracks left out of
+        # the ROI agree with the reference and are not listed.
+        "disagreements": dict(sorted(disagreements.items())),
         "episodes": {name: sorted(r.episode for r in runs if r.scenario == name) for name in names},
         "episode_wall_s_median": _median([r.wall_s for r in runs]),
         "wall_s": round(time.perf_counter() - started, 1),

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from agents.evaluation import associate, roi_agreement, subset_key
-from agents.evaluation.roi import FACTOR_SUBSETS
+from agents.evaluation.roi import FACTOR_SUBSETS, roi_disagreements
 from agents.evaluation.seeds import EVAL, HELD_OUT, TRAIN, episodes
 from agents.evaluation.situation import (
     EpisodeDocuments,
@@ -21,6 +21,7 @@ from agents.evaluation.situation import (
 )
 from agents.situation import Level, ObjectDocument, Situation, build_sentence
 from agents.situation.series import GestaltSample
+from team.messages import SimTruth
 
 T, A, C = Situation.TRANSPORTATION, Situation.AVOIDANCE, Situation.COLLISION
 
@@ -202,3 +203,27 @@ def test_summary_scores_and_warnings() -> None:
     assert warning["collision_episodes_warned_1s"] == pytest.approx(0.5)
     assert warning["red_frames_in_transport"] == pytest.approx(0.05)
     assert warning["collision_episodes_without_contact"] == 1
+
+
+def test_roi_disagreements_say_why() -> None:
+    # The frame of test_roi_agreement_on_a_hand_made_frame, object 3 being the task target:
+    # 2 is tracked but left out (missed_other), 3 has no track (untracked_target), 4 is an
+    # extra, track 13 (nothing) is in the ROI. The 4 disagreements of 6.
+    truth = SimTruth(
+        stamp=0.0,
+        scenario="scratch",
+        episode=0,
+        situation=Situation.TRANSPORTATION,
+        objects=[],
+        robot_pose=(0.0, 0.0, 0.0),
+        robot_velocity=(0.0, 0.0, 0.0),
+        robot_boxes={},
+        robot_mask_ids={},
+        contacts=[],
+        grasped=[],
+        reference_roi=[1, 2, 3],
+        target_ids=[3],
+    )
+    association = {10: 1, 11: 2, 12: 4}
+    why = roi_disagreements([10, 12, 13], [10, 11, 12, 13], association, truth, [1, 2, 3, 4, 5])
+    assert why == {"missed_other": 1, "untracked_target": 1, "extra": 1, "spurious_in": 1}
