@@ -15,11 +15,11 @@ document: what the robot does relative to that object.
   objects it passes are avoidance. After the first contact nothing is labelled: a pushed
   crate moves with the robot and reads as carried, the words of transportation.
 - Tracks that stand for no object are left out (no identity, no label).
-- Balance: collision documents are few and short-worded (a few seconds per episode against
-  tens of seconds of transport), so each situation's documents are repeated to about the
-  token count of the largest. Without it LDA's collision topic drifted to whatever frequent
-  words co-occur (standing, approaching a pick) and the tie to the labels named the wrong
-  thing collision.
+- Balance, then a seeded shuffle: collision documents are few and short-worded (a few
+  seconds per episode against tens of seconds of transport), so each situation's documents
+  are repeated to about the token count of the largest. Without it LDA's collision topic
+  drifted to whatever frequent words co-occur (standing, approaching a pick) and the tie to
+  the labels named the wrong thing collision. The shuffle: see train_situation.
 
 Then `train_situation_model` (K = 3, α 0.5, η 0.1), a held-out score on fresh episodes, and
 the model with its card in models/situation/. The held-out score re-assesses the held-out
@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import random
 import statistics
 import time
 from collections.abc import Iterable, Mapping, Sequence
@@ -396,6 +397,10 @@ def train_situation(args: argparse.Namespace) -> dict[str, Any]:
     held_out_runs.sort(key=lambda r: (r.scenario, r.episode))
     labelled = [doc for run in train_runs for doc in labelled_documents(run)]
     docs, repeats = balance_documents(labelled)
+    # gensim's LDA learns online, chunk by chunk: in episode order (and with each repeat
+    # beside its original) the topics depend on that order. Shuffled with the seed they do
+    # not (held-out CR within 0.01 over shuffle seeds; unshuffled, avoidance lost 0.13).
+    random.Random(seed).shuffle(docs)
     model = train_situation_model(
         docs, seed=seed, config=situation_config, alpha=LDA_ALPHA, eta=LDA_ETA
     )
@@ -419,6 +424,7 @@ def train_situation(args: argparse.Namespace) -> dict[str, Any]:
                 s.value: sum(1 for _, label in labelled if label is s) for s in SITUATIONS
             },
             "balance_repeats": repeats,
+            "shuffled_with_seed": seed,
             "labelling": "see agents/evaluation/situation.py (module docstring)",
             "document_stride": DOCUMENT_STRIDE,
             "train_episodes": _episode_table(train_runs),
