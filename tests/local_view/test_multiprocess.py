@@ -21,7 +21,7 @@ from agents.local_view.viewpoint import Scene, SceneObject, WorkingRobot, score_
 from team import codec, keys
 from team.messages import LocalOdometry, MergedRoi, Viewpoint
 from tests.local_view.fakes import FakeWideConfig
-from tests.team.harness import TeamProcess, plain_session
+from tests.team.harness import TeamProcess, plain_session, start_team
 
 CONFIG = Path(__file__).with_name("local_team.toml")
 TEAM = "lvtest"
@@ -64,22 +64,7 @@ class Listener:
 
 
 def start(tmp_path: Path, port: int, env: dict[str, str], *extra: str) -> TeamProcess:
-    endpoint = f"tcp/127.0.0.1:{port}"
-    proc = TeamProcess(
-        [
-            "--config",
-            str(CONFIG),
-            "--set",
-            f'zenoh.listen=["{endpoint}"]',
-            "--set",
-            f'launcher.runs_dir="{tmp_path / "runs"}"',
-            *extra,
-        ],
-        env,
-        cwd=tmp_path,
-    )
-    proc.endpoint = endpoint  # type: ignore[attr-defined]
-    return proc
+    return start_team(CONFIG, tmp_path, port, env, *extra)
 
 
 def test_the_wide_views_roi_moves_the_local_robot_to_a_view_that_sees_it(
