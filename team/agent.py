@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import faulthandler
 import logging
 import os
 import signal
@@ -145,6 +146,8 @@ def run_agent(
     stop = threading.Event()
 
     def on_signal(signum: int, _frame: Any) -> None:
+        if not stop.is_set():
+            _arm_stop_watchdog()  # the deadline counts from the request
         stop.set()
 
     signal.signal(signal.SIGINT, on_signal)
@@ -216,7 +219,8 @@ def run_agent(
             bus.wake.clear()
 
     agent.state = "stopping"
-    _arm_stop_watchdog(spec.name)
+    if not stop.is_set():  # ended by duration or failures, not by a signal
+        _arm_stop_watchdog()
     try:
         agent.close()
     finally:
@@ -230,14 +234,11 @@ def _short_trace() -> str:
     return "\n".join(lines[-8:])
 
 
-def _arm_stop_watchdog(name: str) -> None:
-    """If close() hangs, leave anyway: the launcher's stop must stay bounded."""
+def _arm_stop_watchdog() -> None:
+    """If the stop hangs, leave anyway: the launcher's stop must stay bounded.
 
-    def fire() -> None:
-        print(f"agent {name}: close() exceeded {STOP_DEADLINE_S} s, exiting hard", flush=True)
-        sys.stdout.flush()
-        os._exit(3)
-
-    timer = threading.Timer(STOP_DEADLINE_S, fire)
-    timer.daemon = True
-    timer.start()
+    faulthandler's timer is a C thread: it fires even when the main thread holds
+    the GIL inside a native call (a wedged Zenoh or pybullet call), and it dumps
+    every thread's stack first, so the log shows where the stop hung. Exit code 1.
+    """
+    faulthandler.dump_traceback_later(STOP_DEADLINE_S, exit=True, file=sys.stderr)

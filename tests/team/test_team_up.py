@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
 import time
 from pathlib import Path
 
@@ -155,3 +156,29 @@ def test_duration_stops_everything_cleanly(
     assert proc.proc.wait(timeout=40) == 0, proc.output()
     proc.stop()
     assert "4 s elapsed: stopping" in proc.output()
+
+
+def test_a_stop_that_hangs_with_the_gil_held_still_ends_in_time_and_says_where(
+    tmp_path: Path, port: int, child_env: dict[str, str], team_cmd: list[str]
+) -> None:
+    proc = subprocess.Popen(
+        [*team_cmd, "run", "wedged", "--config", str(CONFIG), "--listen", f"tcp/127.0.0.1:{port}"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=child_env,
+        cwd=tmp_path,
+    )
+    try:
+        assert proc.stdout is not None
+        assert "running" in proc.stdout.readline()
+        proc.send_signal(signal.SIGINT)
+        asked = time.monotonic()
+        _out, err = proc.communicate(timeout=20)
+        took = time.monotonic() - asked
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1
+    assert took < 2.0 + 1.5, f"stop took {took:.1f} s"
+    assert "Timeout" in err and "teardown" in err, err  # faulthandler's dump of the stacks
