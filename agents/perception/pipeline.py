@@ -320,14 +320,19 @@ def group_pieces(
     class_names: list[str],
     reject_threshold: float = 0.0,
     bridge_px: int = 8,
+    join_gap_m: float = 0.10,
 ) -> list[PieceGroup]:
-    """Join touching non-robot pieces whose best name agrees (`unknown` counts as a name).
+    """Join non-robot pieces whose best name agrees (`unknown` counts as a name) and that
+    touch in the image or come within `join_gap_m` of each other on the floor.
 
     "Best" is the most probable learned class (or the explicit unknown output),
     before the open-set threshold: a piece just under it still joins its object.
     A group's probabilities and open-set score are the pixel-weighted means of its
     pieces'; the threshold then decides the group's names.
     Robot parts are never joined to objects: what the gripper holds stays apart.
+    The floor gap joins what the image shows apart but is one thing: the stones of a
+    debris pile with floor between them (measured: 4-8 cm), a pipe end beyond the
+    gripper's finger. Two things of one name closer than that read as one to a person too.
     """
     n = len(pieces.segments)
     parent = list(range(n))
@@ -356,16 +361,29 @@ def group_pieces(
                 held_by.setdefault(j, []).append(i)
             elif j > i and classes[i].best == classes[j].best:
                 parent[find(i)] = find(j)
-    # a finger or the forearm across a held object cuts it in two: pieces of one name
-    # that both touch the robot and lie within `bridge_px` of each other are one object
+    gaps = _FloorGaps(pieces)
+    best = [c.best for c in classes]
+    # a finger or the forearm across a held object cuts it in two, and the stub beyond
+    # the finger is often too short to name: held pieces of one name, or one unnamed,
+    # close in the image or on the floor are one object
     held = sorted({i for group in held_by.values() for i in group})
-    for a in held:
-        for b in held:
-            if a < b and classes[a].best == classes[b].best:
+    for k, a in enumerate(held):
+        for b in held[k + 1 :]:
+            if best[a] == best[b]:
                 ba, bb = pieces.segments[a].box, pieces.segments[b].box
                 gap_x = max(ba[0] - bb[2], bb[0] - ba[2], 0)
                 gap_y = max(ba[1] - bb[3], bb[1] - ba[3], 0)
-                if max(gap_x, gap_y) <= bridge_px:
+                if max(gap_x, gap_y) <= bridge_px or gaps.within(a, b, join_gap_m):
+                    parent[find(a)] = find(b)
+    # pieces of one name close on the floor: a debris pile's stones
+    by_name: dict[str, list[int]] = {}
+    for i, c in enumerate(classes):
+        if c.is_object:
+            by_name.setdefault(c.best, []).append(i)
+    for idx in by_name.values():
+        for k, a in enumerate(idx):
+            for b in idx[k + 1 :]:
+                if find(a) != find(b) and gaps.within(a, b, join_gap_m):
                     parent[find(a)] = find(b)
     members: dict[int, list[int]] = {}
     for i in range(n):
@@ -375,18 +393,18 @@ def group_pieces(
     for idx in members.values():
         segs = [pieces.segments[i] for i in idx]
         weights = np.array([len(s.pixels) for s in segs], dtype=np.float64)
-        first = classes[idx[0]]
+        lead = classes[idx[int(np.argmax(weights))]]  # the biggest piece names the object
         if len(idx) == 1:
-            cls = first
+            cls = lead
         else:
             probs = np.average([classes[i].probabilities for i in idx], axis=0, weights=weights)
             score = float(np.average([classes[i].known_score for i in idx], weights=weights))
-            if first.best == UNKNOWN or score < reject_threshold:
+            if lead.best == UNKNOWN or score < reject_threshold:
                 names = [(UNKNOWN, 1.0)]
             else:
                 order = np.argsort(-probs)[:TOP_K]
                 names = [(class_names[int(k)], float(probs[k])) for k in order]
-            cls = Classification(names, None, score, probs.astype(np.float32), first.best)
+            cls = Classification(names, None, score, probs.astype(np.float32), lead.best)
         groups.append(
             PieceGroup(
                 members=idx,
@@ -403,6 +421,56 @@ def group_pieces(
             )
         )
     return groups
+
+
+# Outline points per piece for the gap test: enough to find the near edges, cheap to compare.
+_GAP_SAMPLE = 160
+
+
+class _FloorGaps:
+    """Planar gaps between pieces' floor footprints, from their outline points (cached)."""
+
+    def __init__(self, pieces: Pieces) -> None:
+        self.pieces = pieces
+        labels = pieces.segmentation.labels
+        # the nearest points of two pieces lie on their outlines
+        edge = np.zeros(labels.shape, dtype=bool)
+        edge[:-1] |= labels[:-1] != labels[1:]
+        edge[1:] |= labels[1:] != labels[:-1]
+        edge[:, :-1] |= labels[:, :-1] != labels[:, 1:]
+        edge[:, 1:] |= labels[:, 1:] != labels[:, :-1]
+        self._edge = edge.ravel()
+        self._outline: dict[int, FloatArray] = {}
+
+    def outline(self, i: int) -> FloatArray:
+        """(N, 2) world xy of piece i's outline projected onto the floor."""
+        out = self._outline.get(i)
+        if out is None:
+            pcs = self.pieces
+            pix = pcs.segments[i].pixels
+            on_edge = self._edge[pix]
+            if on_edge.any():
+                pix = pix[on_edge]
+            if len(pix) > _GAP_SAMPLE:
+                pix = pix[:: math.ceil(len(pix) / _GAP_SAMPLE)]
+            pts = pcs.points.reshape(-1, 3)[pix]
+            foot = pts - pcs.plane.height(pts)[:, None] * pcs.plane.normal
+            T = pcs.world_T_camera
+            out = (foot @ T[:3, :3].T + T[:3, 3])[:, :2]
+            self._outline[i] = out
+        return out
+
+    def within(self, a: int, b: int, gap_m: float) -> bool:
+        if gap_m <= 0:
+            return False
+        pa, pb = self.outline(a), self.outline(b)
+        # boxes farther apart than the gap cannot hold points nearer than it
+        if (
+            np.maximum(pa.min(axis=0) - pb.max(axis=0), pb.min(axis=0) - pa.max(axis=0)) > gap_m
+        ).any():
+            return False
+        d = pa[:, None, :] - pb[None, :, :]
+        return float(np.einsum("ijk,ijk->ij", d, d).min()) <= gap_m * gap_m
 
 
 @dataclass(slots=True)

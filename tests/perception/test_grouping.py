@@ -79,3 +79,17 @@ def test_touching_pieces_of_different_names_stay_apart() -> None:
     classes = _classes(frame, pieces, {0: "pipe", 1: "crate"})
     groups = group_pieces(pieces, classes, NAMES)
     assert sorted(g.classification.names[0][0] for g in groups) == ["crate", "pipe"]
+
+
+def test_pieces_of_one_name_close_on_the_floor_are_one_object_far_apart_two() -> None:
+    # a pile: two stones 6 cm apart with floor between them; a third of its kind 40 cm off
+    a = SyntheticBox((1.6, 0.0, 0.04), (0.15, 0.12, 0.08), 0.0, (150, 100, 50))
+    b = SyntheticBox((1.6, 0.195, 0.04), (0.15, 0.12, 0.08), 0.0, (150, 100, 50))
+    far = SyntheticBox((1.6, 0.65, 0.04), (0.15, 0.12, 0.08), 0.0, (150, 100, 50))
+    frame = _Frame([a, b, far])
+    pieces, _ = cut_pieces(validate_frame(frame), FloorModel(), PerceptionParams(depth_median=0))
+    classes = _classes(frame, pieces, {0: "crate", 1: "crate", 2: "crate"})
+    assert len(pieces.segments) == 3, "the image shows three pieces"
+    groups = group_pieces(pieces, classes, NAMES, join_gap_m=0.10)
+    assert sorted(len(g.members) for g in groups) == [1, 2]
+    assert len(group_pieces(pieces, classes, NAMES, join_gap_m=0.0)) == 3

@@ -71,12 +71,15 @@ def test_shipped_detector_beats_a_floor() -> None:
 
 
 @pytest.mark.slow
-def test_tracking_keeps_the_carried_object_and_positions() -> None:
-    from agents.perception.tracking_eval import eval_tracking
+def test_tracking_keeps_the_carried_pipe_and_positions_in_transportation() -> None:
+    from agents.perception.tracking_eval import eval_transport
 
-    out = eval_tracking(DEFAULT_MODEL_DIR, n_episodes=1, seconds=5.0, progress=False)
+    # DESIGN §9: <= 5 cm median position error; the carried object keeps its id
+    # through >= 90 % of the transportation frames
+    out = eval_transport(DEFAULT_MODEL_DIR, episodes=(1,), progress=False)
+    assert out["transport_frames"] > 50, out
     assert out["median_position_error_m"] <= 0.05, out
-    assert out["carried_id_kept"] >= 0.8, out
+    assert out["carried_id_kept"] >= 0.9, out
 
 
 class _Frame:
