@@ -8,6 +8,10 @@ and every track that stands for no object (spurious: the reference leaves it out
 agrees only when the ROI does too). A frame in which the wide view found no robot has
 an empty ROI: its objects count as called out.
 
+`P_truth_inputs` scores the same relations and ROI rule fed the ground truth (true
+objects, names, velocities and robot) instead of perception: the method's own ceiling
+against this reference, which no perception work can lift.
+
 The ablation (DESIGN §9, the paper's factor study) scores the same frames with each of the
 15 non-empty subsets of the four factors: perception and the common-fate latch run once
 per frame, the relations and the Otsu split once per subset (`WideViewPipeline.relate`).
@@ -24,13 +28,14 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from agents.evaluation import seeds
-from agents.evaluation.association import associate_tracks, visible_objects
+from agents.evaluation.association import WIDE, associate_tracks, visible_objects
 from agents.evaluation.episodes import EpisodeRun, EpisodeStats, pipeline_factory, wide_view_config
 from agents.evaluation.pool import DEFAULT_WORKERS, run_jobs, stdout_to_stderr
-from agents.relations import FACTORS, Factor
+from agents.relations import FACTORS, UNKNOWN, Factor
 from agents.wide_view.config import WideViewConfig
+from agents.wide_view.pipeline import WideViewPipeline
 from agents.worker_sim.scenario import SCENARIOS
-from team.messages import SimTruth
+from team.messages import NameProbability, RgbdFrame, RobotTrack, SimTruth, TrackedObject
 
 #: Every non-empty subset of the four factors, in FACTORS order within and by size.
 FACTOR_SUBSETS: tuple[tuple[Factor, ...], ...] = tuple(
@@ -136,6 +141,8 @@ class RoiEpisode:
     frames: int = 0
     frames_without_roi: int = 0
     disagreements: Counter[str] = field(default_factory=Counter)
+    # The same relations and ROI rule fed the ground truth instead of perception.
+    truth_inputs: Agreement = field(default_factory=Agreement)
     stats: EpisodeStats | None = None
 
 
@@ -150,11 +157,14 @@ def roi_episode(job: RoiJob) -> RoiEpisode:
     subsets = FACTOR_SUBSETS if job.ablation else ()
     for key in map(subset_key, subsets):
         result.subsets[key] = Agreement()
+    # its own latch, following the true objects
+    on_truth = pipeline_factory(job.config, situation=SituationConfig())()
     for record in run:
         result.frames += 1
         truth = record.truth
         visible = visible_objects(truth)
         reference = truth.reference_roi
+        result.truth_inputs.add(_truth_inputs_agreement(on_truth, record.frame, truth, visible))
         if record.output is None:  # rejected frame: the wide view publishes nothing
             result.frames_without_roi += 1
             counts = roi_agreement((), (), {}, reference, visible)
@@ -190,6 +200,36 @@ def roi_episode(job: RoiJob) -> RoiEpisode:
     return result
 
 
+def _truth_inputs_agreement(
+    pipeline: WideViewPipeline, frame: RgbdFrame, truth: SimTruth, visible: set[int]
+) -> tuple[int, int]:
+    """Agreement of the ROI the relations pick from the true objects the camera shows
+    (their true class, `unknown` for unlearned ones; true positions and velocities) and
+    the true robot: what perfect perception would give, the method's own ceiling."""
+    objects = [
+        TrackedObject(
+            id=o.id,
+            names=[NameProbability(o.cls if o.learned else UNKNOWN, 1.0)],
+            position=o.position,
+            velocity=o.velocity,
+            size=o.size,
+            box=o.boxes.get(WIDE, (0.0, 0.0, 0.0, 0.0)),
+        )
+        for o in truth.objects
+        if o.id in visible
+    ]
+    x, y, _yaw = truth.robot_pose
+    robot = RobotTrack(
+        (x, y, 0.0), truth.robot_velocity, truth.robot_boxes.get(WIDE, (0.0, 0.0, 0.0, 0.0)), 1.0
+    )
+    ids = [o.id for o in objects]
+    if not ids:
+        return roi_agreement((), (), {}, truth.reference_roi, visible)
+    _, roi = pipeline.relate_given(frame, objects, robot)
+    members = [m.id for m in roi.members]
+    return roi_agreement(members, ids, {i: i for i in ids}, truth.reference_roi, visible)
+
+
 def eval_roi(args: argparse.Namespace) -> dict[str, Any]:
     """`team eval roi`: P overall, per scenario, and per factor subset, on fresh episodes."""
     quick = bool(getattr(args, "quick", False))
@@ -210,6 +250,7 @@ def eval_roi(args: argparse.Namespace) -> dict[str, Any]:
     started = time.perf_counter()
     per_scenario: dict[str, Agreement] = {name: Agreement() for name in names}
     overall = Agreement()
+    truth_inputs = {name: Agreement() for name in names}
     ablation = {subset_key(s): Agreement() for s in FACTOR_SUBSETS}
     frames = frames_without_roi = 0
     disagreements: Counter[str] = Counter()
@@ -218,6 +259,7 @@ def eval_roi(args: argparse.Namespace) -> dict[str, Any]:
         for result in run_jobs(roi_episode, jobs, workers=DEFAULT_WORKERS, desc="eval roi"):
             per_scenario[result.scenario].merge(result.full)
             overall.merge(result.full)
+            truth_inputs[result.scenario].merge(result.truth_inputs)
             for key, agreement in result.subsets.items():
                 ablation[key].merge(agreement)
             frames += result.frames
@@ -229,6 +271,10 @@ def eval_roi(args: argparse.Namespace) -> dict[str, Any]:
         "P": overall.P,
         "per_scenario": {name: a.P for name, a in per_scenario.items()},
         "ablation": {key: a.P for key, a in ablation.items()},
+        # The relations and ROI rule fed ground truth instead of perception: the part
+        # of 1 - P that better perception cannot remove.
+        "P_truth_inputs": _total(truth_inputs.values()).P,
+        "per_scenario_truth_inputs": {name: a.P for name, a in truth_inputs.items()},
         "frames": frames,
         "frames_without_roi": frames_without_roi,
         "objects_seen": overall.seen,
@@ -239,6 +285,13 @@ def eval_roi(args: argparse.Namespace) -> dict[str, Any]:
         "episode_wall_s_median": _median([r.wall_s for r in runs]),
         "wall_s": round(time.perf_counter() - started, 1),
     }
+
+
+def _total(parts: Iterable[Agreement]) -> Agreement:
+    total = Agreement()
+    for part in parts:
+        total.merge(part)
+    return total
 
 
 def _median(values: list[float]) -> float | None:

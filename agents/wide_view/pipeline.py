@@ -164,6 +164,14 @@ class WideViewPipeline:
         cf = np.array([self._common_fate.get(o.id, False) for o in objects], dtype=np.bool_)
         return self._relations(frame, objects, robot, cf, check_factors(factors))
 
+    def relate_given(
+        self, frame: RgbdFrame, objects: Sequence[TrackedObject], robot: RobotTrack
+    ) -> tuple[Relations, RoiProposal]:
+        """Relations and ROI of objects from elsewhere, stepping the common-fate latch as
+        `process` does. For the evaluation that feeds ground truth to the relations alone
+        (use a pipeline of its own: this one's latch then follows those objects)."""
+        return self._relate(frame, objects, robot)
+
     def _relate(
         self, frame: RgbdFrame, objects: Sequence[TrackedObject], robot: RobotTrack
     ) -> tuple[Relations, RoiProposal]:

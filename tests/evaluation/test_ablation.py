@@ -89,3 +89,48 @@ def test_relate_with_all_factors_is_what_process_published_and_steps_nothing() -
     values = {e.id: e.value for e in relations.entries}
     assert values[2] == 1.0 and values[3] < 0.5
     assert pipeline.roi_seq == 5
+
+
+def test_the_relations_fed_ground_truth_score_against_the_reference() -> None:
+    from agents.evaluation.roi import _truth_inputs_agreement
+    from agents.situation import Situation
+    from team.messages import SimTruth, TruthObject
+
+    def truth(t: float, reference: list[int]) -> SimTruth:
+        x = 0.3 * t
+
+        def obj(i: int, p: tuple[float, float], v: float) -> TruthObject:
+            # unlearned shapes: named `unknown`, E_s = 0, as in Tracks
+            return TruthObject(i, "duck", False, (p[0], p[1], 0.1), 0.0, (v, 0.0, 0.0), (0.2,) * 3)
+
+        return SimTruth(
+            stamp=t,
+            scenario="scratch",
+            episode=0,
+            situation=Situation.TRANSPORTATION,
+            objects=[obj(1, (x + 0.5, 0.0), 0.3), obj(2, (1.0, 0.0), 0.0), obj(3, (0.0, 1.2), 0.0)],
+            robot_pose=(x, 0.0, 0.0),
+            robot_velocity=(0.3, 0.0, 0.0),
+            robot_boxes={},
+            robot_mask_ids={},
+            contacts=[],
+            grasped=[1],
+            reference_roi=reference,
+        )
+
+    def scored(reference: list[int]) -> tuple[int, int]:
+        pipeline = WideViewPipeline(
+            Tracks(), None, params=RelationParams(), situation_config=SituationConfig()
+        )
+        counts = (0, 0)
+        for seq in range(5):
+            counts = _truth_inputs_agreement(
+                pipeline, frame(seq), truth(seq * DT, reference), {1, 2, 3}
+            )
+        return counts
+
+    # The carried object (E = 0.75) and the one straight ahead (0.62) are the ROI, the
+    # one abeam (0.16) is not: a reference of exactly that agrees on all three objects.
+    assert scored([1, 2]) == (3, 3)
+    assert scored([1, 2, 3]) == (2, 3)
+    assert scored([3]) == (0, 3)
