@@ -162,7 +162,15 @@ def test_a_stop_that_hangs_with_the_gil_held_still_ends_in_time_and_says_where(
     tmp_path: Path, port: int, child_env: dict[str, str], team_cmd: list[str]
 ) -> None:
     proc = subprocess.Popen(
-        [*team_cmd, "run", "wedged", "--config", str(CONFIG), "--listen", f"tcp/127.0.0.1:{port}"],
+        [
+            *team_cmd,
+            "run",
+            "wedged",
+            "--config",
+            str(FIXTURES / "wedged_team.toml"),
+            "--listen",
+            f"tcp/127.0.0.1:{port}",
+        ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
