@@ -311,7 +311,7 @@ def train_classifier(
     jitter: int = 1,
     val_fraction: float = 0.15,
     target_learned_rejected: float = 0.08,
-    outlier_classes: tuple[str, ...] = ("random_object", "blob"),
+    outlier_classes: tuple[str, ...] = ("random_object",),
     eval_scenes: int = 150,
     eval_seed: int = EVAL_SEED,
     scenes: Iterable[LabelledScene] | None = None,

@@ -1,5 +1,5 @@
 """The site's object classes: learned ones (the classifier is trained on them)
-and unlearned ones (shapes it never sees: from pybullet_data, and generated blobs).
+and unlearned ones (shapes it never sees, from pybullet_data).
 
 Learned class names are WordNet 3.0 nouns (DESIGN §5 measures semantic
 similarity on them); multi-word names use underscores. Every class draws its
@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agents.worker_sim.urdf import Box, Cylinder, Link, Part, Rgba, Sphere, robot_urdf
+from agents.worker_sim.urdf import Box, Cylinder, Link, Part, Rgba, robot_urdf
 
 Rgb = tuple[float, float, float]
 
@@ -39,23 +39,14 @@ UNLEARNED_CLASSES: dict[str, tuple[str, tuple[float, float]]] = {
     "random_object": ("random_urdfs/{:03d}/{:03d}.urdf", (2.0, 3.2)),
 }
 N_RANDOM_URDFS = 1000
-# Unlearned classes generated here rather than loaded: rounded clusters of spheres and
-# rods in any colour, outliers for the classifier's outlier exposure (training only
-# ever sees them as `unknown`, like random_object).
-GENERATED_UNLEARNED = ("blob",)
 
 
 def is_learned(cls: str) -> bool:
     return cls in LEARNED_CLASSES
 
 
-def is_generated(cls: str) -> bool:
-    """Built by this module (learned classes and the generated unlearned ones)."""
-    return cls in LEARNED_CLASSES or cls in GENERATED_UNLEARNED
-
-
 def known_class(cls: str) -> bool:
-    return cls in LEARNED_CLASSES or cls in UNLEARNED_CLASSES or cls in GENERATED_UNLEARNED
+    return cls in LEARNED_CLASSES or cls in UNLEARNED_CLASSES
 
 
 PALETTES: dict[str, tuple[Rgb, ...]] = {
@@ -117,17 +108,6 @@ PALETTES: dict[str, tuple[Rgb, ...]] = {
     "duck": ((1.0, 1.0, 0.4), (1.0, 0.85, 0.2), (0.95, 0.95, 0.95)),
     "teddy": ((1.0, 0.4, 0.4), (0.6, 0.4, 0.25), (0.85, 0.75, 0.6)),
     "soccer_ball": ((1.0, 1.0, 1.0), (0.9, 0.9, 0.2), (0.2, 0.5, 0.9)),
-    # any hue, dull to bright: a blob must not look like one learned class's colours
-    "blob": (
-        (0.75, 0.2, 0.2),
-        (0.55, 0.35, 0.2),
-        (0.85, 0.7, 0.5),
-        (0.3, 0.5, 0.8),
-        (0.25, 0.6, 0.3),
-        (0.6, 0.6, 0.6),
-        (0.85, 0.8, 0.2),
-        (0.5, 0.25, 0.55),
-    ),
     "random_object": (
         (0.4, 0.1, 0.6),
         (0.1, 0.7, 0.7),
@@ -487,43 +467,6 @@ def _cone(rng: np.random.Generator, s: float, rgb: Rgb, upright: bool) -> Shape:
     return Shape(_single("cone", parts, 1.0), (base, base, h), 1.0, 0.06, h * 0.8)
 
 
-def _blob(rng: np.random.Generator, s: float, rgb: Rgb, upright: bool) -> Shape:
-    """3-7 overlapping spheres, some joined by rods: rounded, lumpy, unlike any learned class."""
-    n = int(rng.integers(3, 8))
-    centres: list[np.ndarray] = [np.zeros(3)]
-    radii = [float(rng.uniform(0.06, 0.11)) * s]
-    for _ in range(n - 1):
-        k = int(rng.integers(len(centres)))
-        r = float(rng.uniform(0.03, 0.09)) * s
-        direction = rng.normal(size=3)
-        direction[2] = abs(direction[2]) * 0.6
-        direction /= float(np.linalg.norm(direction)) or 1.0
-        centres.append(centres[k] + direction * (radii[k] + r) * float(rng.uniform(0.5, 0.9)))
-        radii.append(r)
-    pts = np.array(centres)
-    rad = np.array(radii)
-    lo = (pts - rad[:, None]).min(axis=0)
-    hi = (pts + rad[:, None]).max(axis=0)
-    mid = (lo + hi) / 2
-    parts = []
-    for i, (c, r) in enumerate(zip(pts, rad, strict=True)):
-        shade = 0.8 + 0.35 * ((i * 0.41) % 1.0)
-        xyz = (float(c[0] - mid[0]), float(c[1] - mid[1]), float(c[2] - mid[2]))
-        parts.append(Part(Sphere(float(r)), xyz=xyz, rgba=_shade(rgb, shade)))
-        if i and rng.random() < 0.3:  # a limb: a rod out of this sphere
-            length = float(rng.uniform(1.5, 3.0)) * float(r)
-            parts.append(
-                Part(
-                    Cylinder(0.4 * float(r), length),
-                    xyz=(xyz[0], xyz[1], xyz[2]),
-                    rpy=(float(rng.uniform(0.6, 1.6)), 0.0, float(rng.uniform(-math.pi, math.pi))),
-                    rgba=_shade(rgb, shade * 0.9),
-                )
-            )
-    size = (float(hi[0] - lo[0]), float(hi[1] - lo[1]), float(hi[2] - lo[2]))
-    return Shape(_single("blob", parts, 0.5), size, 0.5, min(size[0], size[1]), size[2] / 2)
-
-
 # holder geometry shared with the peg-in-hole judge
 HOLDER_INNER_RADIUS = 0.045
 
@@ -572,11 +515,9 @@ BUILDERS: dict[str, Callable[[np.random.Generator, float, Rgb, bool], Shape]] = 
     "holder": _holder,
 }
 assert set(BUILDERS) == set(LEARNED_CLASSES)
-BUILDERS["blob"] = _blob
 
 
-def build_shape(cls: str, shape_seed: int, scale: float, colour: Rgb, upright: bool) -> Shape:
-    """The body of a generated class (see `is_generated`)."""
+def build_learned(cls: str, shape_seed: int, scale: float, colour: Rgb, upright: bool) -> Shape:
     rng = np.random.default_rng(shape_seed)
     return BUILDERS[cls](rng, scale, colour, upright)
 

@@ -22,13 +22,7 @@ import numpy as np
 
 from agents.worker_sim import robots as rb
 from agents.worker_sim.camera import SITE_HALF_X, SITE_HALF_Y, CameraModel, Lighting
-from agents.worker_sim.catalog import (
-    GENERATED_UNLEARNED,
-    LEARNED_CLASSES,
-    UNLEARNED_CLASSES,
-    is_learned,
-    sample_colour,
-)
+from agents.worker_sim.catalog import LEARNED_CLASSES, UNLEARNED_CLASSES, is_learned, sample_colour
 from agents.worker_sim.layout import Layout, PlacedObject
 from agents.worker_sim.site import LOCAL, WIDE, CameraConfig, Site, SiteConfig
 from team.messages import Situation
@@ -51,7 +45,6 @@ _RADIUS = {
     "teddy": 0.2,
     "soccer_ball": 0.15,
     "random_object": 0.2,
-    "blob": 0.2,
 }
 # What the gripper can carry in a dataset scene.
 _CARRIABLE = (
@@ -63,7 +56,6 @@ _CARRIABLE = (
     "duck",
     "soccer_ball",
     "random_object",
-    "blob",
 )
 _FLOOR_RGB = (
     (150, 148, 142),
@@ -167,7 +159,7 @@ def random_layout(
     crowd = rng.random() < 0.4  # pack objects near the robot: the detector must separate them
     for k in range(n):
         if include_unlearned and rng.random() < 0.22:
-            cls = str(rng.choice([*UNLEARNED_CLASSES, *GENERATED_UNLEARNED]))
+            cls = str(rng.choice(list(UNLEARNED_CLASSES)))
         else:
             cls = str(rng.choice(LEARNED_CLASSES))
         scale = float(rng.uniform(0.85, 1.15))

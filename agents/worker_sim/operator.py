@@ -24,7 +24,7 @@ from collections.abc import Callable, Generator
 from dataclasses import dataclass
 
 from agents.worker_sim import robots as rb
-from agents.worker_sim.catalog import build_shape, is_generated
+from agents.worker_sim.catalog import build_learned, is_learned
 from agents.worker_sim.geometry import wrap_angle
 from agents.worker_sim.layout import Layout, PlacedObject
 from agents.worker_sim.scenario import ScenarioSpec, Step
@@ -65,8 +65,8 @@ class ObjectInfo:
 
 
 def object_info(obj: PlacedObject) -> ObjectInfo:
-    if is_generated(obj.cls):
-        shape = build_shape(obj.cls, obj.shape_seed, obj.scale, obj.colour, obj.upright)
+    if is_learned(obj.cls):
+        shape = build_learned(obj.cls, obj.shape_seed, obj.scale, obj.colour, obj.upright)
         size, grip = shape.size, shape.grip_height
     else:
         size, grip = (0.25, 0.25, 0.25), 0.12

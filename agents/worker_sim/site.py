@@ -37,7 +37,7 @@ from agents.worker_sim.camera import (
     Renderer,
     wide_camera_pose,
 )
-from agents.worker_sim.catalog import build_shape, is_generated, is_learned, unlearned_source
+from agents.worker_sim.catalog import build_learned, is_learned, unlearned_source
 from agents.worker_sim.episode import EpisodeJudge, JudgeInput
 from agents.worker_sim.geometry import (
     pose_matrix,
@@ -241,8 +241,8 @@ class Site:
         c = self.client
         x, y = placed.position
         q = quat_from_yaw(placed.yaw)
-        if is_generated(placed.cls):
-            shape = build_shape(
+        if is_learned(placed.cls):
+            shape = build_learned(
                 placed.cls, placed.shape_seed, placed.scale, placed.colour, placed.upright
             )
             fixed = shape.mass == 0.0

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents.worker_sim.catalog import LEARNED_CLASSES, build_shape, known_class
-from agents.worker_sim.dataset import random_layout, render_dataset
-from agents.worker_sim.site import Site, SiteConfig
+from agents.worker_sim.catalog import LEARNED_CLASSES, UNLEARNED_CLASSES
+from agents.worker_sim.dataset import render_dataset
 
 
 def test_scenes_are_labelled_consistently() -> None:
@@ -20,7 +19,7 @@ def test_scenes_are_labelled_consistently() -> None:
         valid = scene.depth[scene.depth > 0]
         assert valid.min() >= 0.5 and valid.max() <= 3.5
         for inst in scene.instances:
-            assert known_class(inst.cls)
+            assert inst.cls in LEARNED_CLASSES or inst.cls in UNLEARNED_CLASSES
             assert inst.learned == (inst.cls in LEARNED_CLASSES)
             ys, xs = np.nonzero(scene.seg == inst.instance_id)
             assert len(xs) == inst.visible_px
@@ -40,20 +39,3 @@ def test_one_seed_gives_one_dataset() -> None:
         assert np.array_equal(sa.rgb, sb.rgb)
         assert np.array_equal(sa.depth, sb.depth)
         assert [i.cls for i in sa.instances] == [i.cls for i in sb.instances]
-
-
-def test_a_generated_blob_is_an_unlearned_object_of_its_generated_size() -> None:
-    rng = np.random.default_rng(3)
-    layout = next(
-        lay
-        for lay in (random_layout(rng, index=i) for i in range(200))
-        if any(o.cls == "blob" for o in lay.objects)
-    )
-    with Site(layout, SiteConfig()) as site:
-        truth = site.truth()
-    (blob, *_) = [o for o in truth.objects if o.cls == "blob"]
-    assert not blob.learned
-    placed = next(o for o in layout.objects if o.cls == "blob")
-    shape = build_shape("blob", placed.shape_seed, placed.scale, placed.colour, placed.upright)
-    assert 0.05 < max(shape.size) < 0.5
-    assert np.allclose(sorted(blob.size), sorted(shape.size), atol=0.02)
