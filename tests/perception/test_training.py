@@ -61,7 +61,7 @@ def test_train_on_simulator_renders_smoke(tmp_path: Path) -> None:
     card = train_classifier(tmp_path, n_scenes=4, epochs=1, eval_scenes=2, progress=False)
     assert card["held_out_eval"]["n_scenes"] == 2
     exposed = set(card["open_set"]["outlier_classes"])
-    assert exposed <= {"random_object", "blob"} and bool(exposed) == card["explicit_unknown"]
+    assert exposed <= {"random_object"} and bool(exposed) == card["explicit_unknown"]
     det = train_detector(
         tmp_path, n_scenes=4, epochs=1, batch_size=2, eval_scenes=2, progress=False
     )
