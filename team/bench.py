@@ -1,17 +1,25 @@
 """`team bench bus`: the typed bus against raw zenoh-python, between two processes.
 
-One-way latency is measured from the sender's wall clock carried in the
-payload to the receiver's wall clock after the sample is usable (for the
-typed bus: decoded and validated), on one host so the clocks agree.
-Throughput is a burst of samples sent back to back. The receiver runs as a
-separate process (`python -m team.bench receive ...`) with its own session.
+Raw and typed samples travel through the same pair of sessions, interleaved
+one by one with the same pacing and the same payload size, so both meet the
+same machine load; the first `WARMUP` of each are not counted. One-way latency
+runs from the sender's wall clock carried in the payload (taken before the
+typed message is even encoded) to the receiver's wall clock once the sample
+is usable: for raw, its bytes in hand; for typed, decoded and validated. Each
+case runs with the team's transport (shared memory on: frames go through the
+bus's pool, raw payloads through Zenoh's own) and over plain TCP loopback, in
+fresh processes per repetition; the report gives the median over repetitions
+of each percentile. Throughput is a burst of samples sent back to back.
+
+The receiver runs as a separate process (`python -m team.bench receive ...`)
+with its own session.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
+import os
 import socket
 import statistics
 import struct
@@ -31,6 +39,18 @@ from team.messages import Probe, RgbdFrame
 
 CASES = ("64B", "4KB", "rgbd_320x240", "rgbd_640x480")
 BENCH_TEAM = "bench"
+# Samples of each kind sent before the measured ones: connection set-up, first
+# page faults and the first SHM chunk are not what the bench is about.
+WARMUP = 30
+# Gap between two samples (raw and typed alternate): each arrives to a quiet bus.
+PACING_S = 0.004
+# Frames in a throughput burst are capped: 300 frames of 2 MB over TCP take seconds.
+FRAME_BURST = 100
+# Issue #2: typed within this factor of raw for small payloads, and frame p50s (us).
+SMALL_RATIO_TARGET = 1.2
+FRAME_P50_TARGET_US = {"rgbd_320x240": 280.0, "rgbd_640x480": 490.0}
+# The raw header: send wall time and sequence number.
+_RAW_HEADER = struct.Struct("<dQ")
 
 
 def _free_port() -> int:
@@ -64,134 +84,220 @@ def _topic(case: str) -> keys.Topic:
     return keys.CAM_WIDE if case.startswith("rgbd") else keys.Topic("bench/probe", Probe)
 
 
+def _raw_key(case: str) -> str:
+    return keys.key(BENCH_TEAM, _topic(case)) + "/raw"
+
+
 def receive(args: argparse.Namespace) -> None:
-    """The receiving process: prints 'ready', then one JSON line of results."""
+    """The receiving process: prints 'ready', then one JSON line of results.
+
+    Results per kind: [seq, latency_s, arrival_wall] for every sample received.
+    """
     settings = ZenohConfig(shared_memory=not args.no_shm)
-    latencies: list[float] = []
-    arrivals: list[float] = []
+    records: dict[str, list[tuple[int, float, float]]] = {"raw": [], "typed": []}
     done = threading.Event()
     total = args.n
 
-    def record(sent_wall: float) -> None:
+    def record(kind: str, seq: int, sent_wall: float) -> None:
         now = time.time()
-        latencies.append(now - sent_wall)
-        arrivals.append(now)
-        if len(latencies) >= total:
+        got = records[kind]
+        got.append((seq, now - sent_wall, now))
+        if len(got) >= total and all(len(r) >= total for r in records.values()):
             done.set()
 
-    key = keys.key(BENCH_TEAM, _topic(args.case))
-    if args.side == "raw":
-        session = zenoh.open(zenoh_config(settings, connect=(args.endpoint,)))
+    def on_raw(sample: zenoh.Sample) -> None:
+        data = sample.payload.to_bytes()
+        sent_wall, seq = _RAW_HEADER.unpack_from(data, 0)
+        record("raw", seq, sent_wall)
 
-        def on_raw(sample: zenoh.Sample) -> None:
-            data = sample.payload.to_bytes()
-            record(struct.unpack_from("<d", data, 0)[0])
+    def on_typed(msg: Probe | RgbdFrame) -> None:
+        record("typed", msg.seq, msg.sent_wall)
 
-        sub = session.declare_subscriber(key, on_raw)
+    with Bus(BENCH_TEAM, settings, connect=(args.endpoint,)) as bus:
+        bus.subscribe_raw(_raw_key(args.case), on_raw)
+        bus.subscribe(_topic(args.case), mode="fifo", on_message=on_typed)
         print("ready", flush=True)
         done.wait(args.timeout)
-        sub.undeclare()
-        session.close()
-    else:
-        bus = Bus(BENCH_TEAM, settings, connect=(args.endpoint,))
-        bus.subscribe(_topic(args.case), on_message=lambda msg: record(msg.sent_wall))
-        print("ready", flush=True)
-        done.wait(args.timeout)
-        bus.close()
-    print(json.dumps({"latencies": latencies, "arrivals": arrivals}), flush=True)
+        counters = bus.stats.snapshot()[1]
+    print(json.dumps({**records, "counters": counters}), flush=True)
 
 
-def _run_side(side: str, case: str, samples: int, shared_memory: bool) -> dict[str, Any]:
+def _percentiles(latencies: list[float]) -> dict[str, float]:
+    lat = sorted(latencies)
+    if not lat:
+        return {}
+    return {
+        "p50_us": round(statistics.median(lat) * 1e6, 1),
+        "p99_us": round(lat[min(len(lat) - 1, int(0.99 * len(lat)))] * 1e6, 1),
+    }
+
+
+def _run_pair(case: str, samples: int, shared_memory: bool) -> dict[str, Any]:
+    """One repetition: raw and typed interleaved through one pair of fresh processes."""
     port = _free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     settings = ZenohConfig(shared_memory=shared_memory)
-    burst = samples
+    burst = min(samples, FRAME_BURST) if case.startswith("rgbd") else samples
+    spaced = WARMUP + samples
     receiver = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "team.bench",
-            "receive",
-            side,
-            case,
-            endpoint,
-            "--n",
-            str(samples + burst),
-            "--timeout",
-            "60",
-        ]
+        [sys.executable, "-m", "team.bench", "receive", case, endpoint]
+        + ["--n", str(spaced + burst), "--timeout", "120"]
         + ([] if shared_memory else ["--no-shm"]),
         stdout=subprocess.PIPE,
         text=True,
     )
     assert receiver.stdout is not None
-    topic = _topic(case)
-    key = keys.key(BENCH_TEAM, topic)
-    bus = Bus(BENCH_TEAM, settings, listen=(endpoint,))
-    try:
-        if receiver.stdout.readline().strip() != "ready":
-            raise RuntimeError("bench receiver did not start")
-        if side == "raw":
+    prepared = [make_message(case, i) for i in range(4)]
+    payload_bytes = len(codec.encode(prepared[0]))
+    filler = bytes(max(payload_bytes - _RAW_HEADER.size, 0))
+    burst_start: dict[str, float] = {}
+    with Bus(BENCH_TEAM, settings, listen=(endpoint,)) as bus:
+        try:
+            if receiver.stdout.readline().strip() != "ready":
+                raise RuntimeError("bench receiver did not start")
+            # Both block rather than drop: the bench counts every sample.
             raw_pub = bus.session.declare_publisher(
-                key, congestion_control=zenoh.CongestionControl.BLOCK, express=True
+                _raw_key(case), congestion_control=zenoh.CongestionControl.BLOCK, express=True
             )
-            size = len(codec.encode(make_message(case, 0)))
-            filler = bytes(max(size - 8, 0))
+            pub = bus.publisher(_topic(case), congestion="block")
 
-            def send(seq: int) -> None:
-                raw_pub.put(struct.pack("<d", time.time()) + filler)
-        else:
-            pub = bus.publisher(topic)
-            pub._publisher = bus.session.declare_publisher(  # block, not drop, in a bench burst
-                key, congestion_control=zenoh.CongestionControl.BLOCK, express=True
-            )
-            prepared = [make_message(case, i) for i in range(4)]
+            def send_raw(seq: int) -> None:
+                raw_pub.put(_RAW_HEADER.pack(time.time(), seq) + filler)
 
-            def send(seq: int) -> None:
+            def send_typed(seq: int) -> None:
                 # Re-stamp a prepared message: the bench measures the bus, not the RNG.
-                pub.put(dataclasses.replace(prepared[seq % 4], sent_wall=time.time()))
+                # Built by its constructor, like an agent does (dataclasses.replace alone
+                # took ~30 us on a busy machine, more than the raw side's whole payload).
+                msg = prepared[seq % len(prepared)]
+                if isinstance(msg, Probe):
+                    pub.put(Probe(seq, time.time(), msg.payload))
+                else:
+                    pub.put(
+                        RgbdFrame(
+                            msg.camera,
+                            msg.stamp,
+                            seq,
+                            msg.K,
+                            msg.world_T_camera,
+                            msg.rgb,
+                            msg.depth,
+                            msg.depth_range,
+                            time.time(),
+                        )
+                    )
 
-        time.sleep(1.0)  # the receiver's subscription reaches the publisher
-        for seq in range(samples):  # latency: spaced samples
-            send(seq)
-            time.sleep(0.004)
-        burst_start = time.time()
-        for seq in range(burst):  # throughput: back to back
-            send(samples + seq)
-        out, _ = receiver.communicate(timeout=120)
-    finally:
-        bus.close()
-        if receiver.poll() is None:
-            receiver.kill()
+            time.sleep(1.0)  # the receiver's subscriptions reach the publishers
+            for seq in range(spaced):  # latency: spaced samples, raw and typed alternating
+                first, second = (send_raw, send_typed) if seq % 2 else (send_typed, send_raw)
+                first(seq)
+                time.sleep(PACING_S)
+                second(seq)
+                time.sleep(PACING_S)
+            time.sleep(0.5)
+            for kind, send in (("raw", send_raw), ("typed", send_typed)):
+                burst_start[kind] = time.time()
+                for seq in range(spaced, spaced + burst):  # throughput: back to back
+                    send(seq)
+                time.sleep(1.0)  # this burst drains before the next one starts
+            out, _ = receiver.communicate(timeout=180)
+            sender_counters = bus.stats.snapshot()[1]
+            raw_pub.undeclare()
+        finally:
+            if receiver.poll() is None:
+                receiver.kill()
     result = json.loads(out.strip().splitlines()[-1])
-    lat = sorted(result["latencies"][:samples])
-    arrivals = result["arrivals"][samples:]
-    payload = len(codec.encode(make_message(case, 0)))
-    stats: dict[str, Any] = {"received": len(result["latencies"]), "payload_bytes": payload}
-    if lat:
-        stats["p50_us"] = round(statistics.median(lat) * 1e6, 1)
-        stats["p99_us"] = round(lat[min(len(lat) - 1, int(0.99 * len(lat)))] * 1e6, 1)
-    if len(arrivals) > 1:
-        span = max(arrivals[-1] - burst_start, 1e-9)
-        stats["throughput_msg_s"] = round(len(arrivals) / span, 1)
-        stats["throughput_mb_s"] = round(len(arrivals) * payload / span / 1e6, 1)
-    return stats
+    report: dict[str, Any] = {}
+    for kind in ("raw", "typed"):
+        rows = result[kind]
+        stats: dict[str, Any] = {"received": len(rows), "payload_bytes": payload_bytes}
+        stats.update(_percentiles([lat for seq, lat, _ in rows if WARMUP <= seq < spaced]))
+        arrivals = [arrival for seq, _, arrival in rows if seq >= spaced]
+        if len(arrivals) > 1:
+            span = max(max(arrivals) - burst_start[kind], 1e-9)
+            stats["throughput_msg_s"] = round(len(arrivals) / span, 1)
+            stats["throughput_mb_s"] = round(len(arrivals) * payload_bytes / span / 1e6, 1)
+        report[kind] = stats
+    report["sender_counters"] = sender_counters
+    report["receiver_counters"] = result["counters"]
+    return report
 
 
-def bench_bus(*, samples: int = 300, shared_memory: bool = True) -> dict[str, Any]:
-    report: dict[str, Any] = {"samples": samples, "shared_memory": shared_memory, "cases": {}}
+def _median_over(reps: list[dict[str, Any]], kind: str) -> dict[str, Any]:
+    """Each metric's median over repetitions, and the per-repetition p50s."""
+    out: dict[str, Any] = {"payload_bytes": reps[0][kind]["payload_bytes"]}
+    for metric in ("p50_us", "p99_us", "throughput_msg_s", "throughput_mb_s"):
+        values = [r[kind][metric] for r in reps if metric in r[kind]]
+        if values:
+            out[metric] = round(statistics.median(values), 1)
+    out["p50_us_each"] = [r[kind].get("p50_us") for r in reps]
+    out["received_each"] = [r[kind]["received"] for r in reps]
+    return out
+
+
+def _summarise(reps: list[dict[str, Any]]) -> dict[str, Any]:
+    raw, typed = _median_over(reps, "raw"), _median_over(reps, "typed")
+    ratio: dict[str, Any] = {}
+    for metric in ("p50_us", "p99_us"):
+        pairs = [(r["typed"].get(metric), r["raw"].get(metric)) for r in reps]
+        each = [round(t / r, 3) for t, r in pairs if t and r]
+        if each:  # the median of paired ratios: both sides of a pair met the same load
+            ratio[metric] = round(statistics.median(each), 3)
+            ratio[f"{metric}_each"] = each
+    fallbacks = sum(r["sender_counters"].get("shm_fallback", 0) for r in reps)
+    return {"raw": raw, "typed": typed, "typed_over_raw": ratio, "shm_fallbacks": fallbacks}
+
+
+def _targets(cases: dict[str, Any]) -> dict[str, Any]:
+    """Issue #2's targets against what was measured."""
+    targets: dict[str, Any] = {}
+    for case in ("64B", "4KB"):
+        for transport, result in cases.get(case, {}).items():
+            ratio = result["typed_over_raw"].get("p50_us")
+            if ratio is not None:
+                targets[f"{case}_{transport}_p50_ratio"] = {
+                    "value": ratio,
+                    "limit": SMALL_RATIO_TARGET,
+                    "met": ratio <= SMALL_RATIO_TARGET,
+                }
+    for case, limit in FRAME_P50_TARGET_US.items():
+        shm = cases.get(case, {}).get("shm")
+        if shm is not None and "p50_us" in shm["typed"]:
+            value = shm["typed"]["p50_us"]
+            targets[f"{case}_shm_typed_p50_us"] = {
+                "value": value,
+                "limit": limit,
+                "met": value <= limit,
+            }
+    return targets
+
+
+def bench_bus(*, samples: int = 300, shared_memory: bool = True, repeat: int = 3) -> dict[str, Any]:
+    """Every case over the team's transport (and plain TCP), `repeat` times, interleaved."""
+    transports = {"shm": True, "tcp": False} if shared_memory else {"tcp": False}
+    report: dict[str, Any] = {
+        "samples": samples,
+        "warmup": WARMUP,
+        "pacing_ms": PACING_S * 1e3,
+        "repeat": repeat,
+        "shared_memory": shared_memory,
+        "load_avg_start": [round(x, 2) for x in os.getloadavg()],
+        "cpus": os.cpu_count(),
+        "cases": {},
+    }
     for case in CASES:
-        raw = _run_side("raw", case, samples, shared_memory=False)
-        typed = _run_side("typed", case, samples, shared_memory)
-        ratio = {}
-        for metric in ("p50_us", "p99_us"):
-            if metric in raw and metric in typed:
-                ratio[metric] = round(typed[metric] / raw[metric], 3)
-        report["cases"][case] = {"raw": raw, "typed": typed, "typed_over_raw": ratio}
-        print(
-            f"bench bus {case}: raw {raw.get('p50_us')} us, typed {typed.get('p50_us')} us",
-            file=sys.stderr,
-        )
+        runs: dict[str, list[dict[str, Any]]] = {name: [] for name in transports}
+        for _ in range(repeat):  # transports alternate, so both meet the same drift in load
+            for name, shm in transports.items():
+                runs[name].append(_run_pair(case, samples, shm))
+        report["cases"][case] = {name: _summarise(reps) for name, reps in runs.items()}
+        for name, result in report["cases"][case].items():
+            print(
+                f"bench bus {case} {name}: raw {result['raw'].get('p50_us')} us, "
+                f"typed {result['typed'].get('p50_us')} us (p50)",
+                file=sys.stderr,
+            )
+    report["load_avg_end"] = [round(x, 2) for x in os.getloadavg()]
+    report["targets"] = _targets(report["cases"])
     return report
 
 
@@ -199,17 +305,12 @@ def _main() -> None:
     parser = argparse.ArgumentParser(prog="python -m team.bench")
     sub = parser.add_subparsers(dest="cmd", required=True)
     rec = sub.add_parser("receive")
-    rec.add_argument("side", choices=("raw", "typed"))
     rec.add_argument("case", choices=CASES)
     rec.add_argument("endpoint")
     rec.add_argument("--n", type=int, required=True)
     rec.add_argument("--timeout", type=float, default=60.0)
     rec.add_argument("--no-shm", action="store_true")
     receive(parser.parse_args())
-
-
-if __name__ == "__main__":
-    _main()
 
 
 def bench_e2e(
@@ -273,3 +374,7 @@ def bench_e2e(
         result["p99_ms"] = round(lat[min(len(lat) - 1, int(0.99 * len(lat)))] * 1e3, 2)
         result["rate_hz"] = round(len(lat) / duration_s, 2)
     return result
+
+
+if __name__ == "__main__":
+    _main()

@@ -53,7 +53,13 @@ def zenoh_config(
 
 @dataclass(slots=True)
 class _Rate:
-    """Messages per second over a sliding second, cheap enough for every sample."""
+    """Messages per second over a sliding second, cheap enough for every sample.
+
+    No lock: a Zenoh callback ticks it for every sample, and on a busy machine
+    a lock and a Counter cost a small message ~15 us of cold-cache time. Under
+    the GIL `deque.append` is atomic and `count += 1` has no call or jump
+    where another thread could run in between; readers copy the deque.
+    """
 
     stamps: collections.deque[float] = field(default_factory=lambda: collections.deque(maxlen=4096))
     count: int = 0
@@ -63,7 +69,7 @@ class _Rate:
         self.count += 1
 
     def per_second(self, now: float, window_s: float = 2.0) -> float:
-        recent = sum(1 for t in self.stamps if now - t <= window_s)
+        recent = sum(1 for t in self.stamps.copy() if now - t <= window_s)
         return recent / window_s
 
 
@@ -77,15 +83,20 @@ class BusStats:
         self._last_log: dict[tuple[str, str], float] = {}
         self._suppressed: collections.Counter[tuple[str, str]] = collections.Counter()
 
-    def received(self, label: str) -> None:
+    def rate(self, direction: Literal["in", "out"], label: str) -> _Rate:
+        """The rate object one publisher or subscription ticks for every sample."""
         with self._lock:
-            self.rates[f"in:{label}"].tick(time.monotonic())
-            self.counters["received"] += 1
+            return self.rates[f"{direction}:{label}"]
+
+    def received(self, label: str) -> None:
+        self.rate("in", label).tick(time.monotonic())
 
     def published(self, label: str) -> None:
+        self.rate("out", label).tick(time.monotonic())
+
+    def count(self, counter: str) -> None:
         with self._lock:
-            self.rates[f"out:{label}"].tick(time.monotonic())
-            self.counters["published"] += 1
+            self.counters[counter] += 1
 
     def dropped(self, label: str, reason: str, detail: str) -> None:
         """Count a dropped sample; log it, rate-limited per key and reason."""
@@ -106,8 +117,15 @@ class BusStats:
     def snapshot(self) -> tuple[dict[str, float], dict[str, int]]:
         now = time.monotonic()
         with self._lock:
-            rates = {k: round(r.per_second(now), 2) for k, r in self.rates.items()}
-            return rates, dict(self.counters)
+            ticking = list(self.rates.items())
+            counters = dict(self.counters)
+        rates = {k: round(r.per_second(now), 2) for k, r in ticking}
+        # "received" and "published" are the sums of the per-topic rates' counts.
+        for direction, total in (("in:", "received"), ("out:", "published")):
+            n = sum(r.count for k, r in ticking if k.startswith(direction))
+            if n:
+                counters[total] = counters.get(total, 0) + n
+        return rates, counters
 
 
 class Inbox(Generic[M]):
@@ -124,33 +142,39 @@ class Inbox(Generic[M]):
         wake: threading.Event | None = None,
     ) -> None:
         self.mode = mode
-        self._items: collections.deque[M] = collections.deque(
-            maxlen=1 if mode == "latest" else depth
-        )
-        self._lock = threading.Lock()
+        self._fifo = mode == "fifo"
+        self._depth = 1 if mode == "latest" else depth
+        self._items: collections.deque[M] = collections.deque(maxlen=self._depth)
         self._wake = wake
         self.overflowed = 0
 
+    # No lock: deque's append, pop and popleft are atomic, and a callback taking
+    # a lock cost ~10 us per sample on a busy machine. The wake event is set
+    # after the append and only when clear: the loop clears it before it
+    # drains, so an item that skipped the set is still drained.
+
     def put(self, item: M) -> None:
-        with self._lock:
-            if self.mode == "fifo" and len(self._items) == self._items.maxlen:
-                self.overflowed += 1
-            self._items.append(item)
-        if self._wake is not None:
-            self._wake.set()
+        if self._fifo and len(self._items) == self._depth:
+            self.overflowed += 1
+        self._items.append(item)
+        wake = self._wake
+        if wake is not None and not wake.is_set():
+            wake.set()
 
     def take(self) -> M | None:
         """The newest message (latest mode) or the oldest queued (fifo), or None."""
-        with self._lock:
-            if not self._items:
-                return None
-            return self._items.pop() if self.mode == "latest" else self._items.popleft()
+        try:
+            return self._items.popleft() if self._fifo else self._items.pop()
+        except IndexError:
+            return None
 
     def drain(self) -> list[M]:
-        with self._lock:
-            items = list(self._items)
-            self._items.clear()
-            return items
+        items: list[M] = []
+        while True:
+            try:
+                items.append(self._items.popleft())
+            except IndexError:
+                return items
 
     def __len__(self) -> int:
         return len(self._items)
@@ -159,26 +183,38 @@ class Inbox(Generic[M]):
 class Publisher(Generic[M]):
     """A typed publisher on one topic; frames may go through shared memory."""
 
-    def __init__(self, bus: Bus, topic: keys.Topic, *, compress: bool, express: bool) -> None:
+    def __init__(
+        self,
+        bus: Bus,
+        topic: keys.Topic,
+        *,
+        compress: bool,
+        express: bool,
+        congestion: Literal["drop", "block"] = "drop",
+    ) -> None:
         self._bus = bus
         self.topic = topic
         self.key = keys.key(bus.team, topic)
         self._compress = compress
+        self._rate = bus.stats.rate("out", topic.suffix)
+        self._encode = codec.encoder_for(topic.type)
         self._publisher = bus.session.declare_publisher(
             self.key,
             encoding=zenoh.Encoding.APPLICATION_OCTET_STREAM.with_schema(
                 f"msgpack/{topic.type.SCHEMA}"  # type: ignore[attr-defined]
             ),
-            congestion_control=zenoh.CongestionControl.DROP,
+            congestion_control=zenoh.CongestionControl.DROP
+            if congestion == "drop"
+            else zenoh.CongestionControl.BLOCK,
             express=express,
         )
 
     def put(self, msg: M) -> None:
         if not isinstance(msg, self.topic.type):
             raise TypeError(f"{self.key} carries {self.topic.type.__name__}, not {type(msg)}")
-        payload = codec.encode(msg, compress=self._compress)
+        payload = self._encode(msg, self._compress)
         self._publisher.put(self._bus.zbytes(payload))
-        self._bus.stats.published(self.topic.suffix)
+        self._rate.tick(time.monotonic())
 
     def undeclare(self) -> None:
         self._publisher.undeclare()
@@ -204,8 +240,15 @@ class Bus:
         self._closed = False
         self.session = zenoh.open(zenoh_config(settings, listen=listen, connect=connect))
         self._shm: Any = None
+        self._shm_policy: Any = None
         if settings.shared_memory:
             self._shm = _make_shm_provider(settings.shm_pool_mb)
+            from zenoh import shm
+
+            # Allocate; else collect the chunks readers have released; else defragment
+            # and retry. Garbage collection alone could refuse a 2 MB frame in a pool
+            # fragmented by smaller ones, and frames then went over TCP unnoticed.
+            self._shm_policy = shm.GarbageCollect(shm.JustAlloc(), shm.Defragment())
 
     # --- payloads ---------------------------------------------------------
 
@@ -213,11 +256,10 @@ class Bus:
         """Payload as Zenoh bytes, in shared memory when it is large and SHM is on."""
         if self._shm is None or len(payload) < SHM_THRESHOLD_BYTES:
             return payload
-        from zenoh import shm
-
         try:
-            buf = self._shm.alloc(len(payload), shm.GarbageCollect())
+            buf = self._shm.alloc(len(payload), self._shm_policy)
         except Exception:  # pool exhausted: the network path still delivers
+            self.stats.count("shm_fallback")
             return payload
         buf[0 : len(payload)] = payload
         return buf
@@ -225,9 +267,17 @@ class Bus:
     # --- declarations ------------------------------------------------------
 
     def publisher(
-        self, topic: keys.Topic, *, compress: bool = False, express: bool = True
+        self,
+        topic: keys.Topic,
+        *,
+        compress: bool = False,
+        express: bool = True,
+        congestion: Literal["drop", "block"] = "drop",
     ) -> Publisher[Any]:
-        pub: Publisher[Any] = Publisher(self, topic, compress=compress, express=express)
+        """A typed publisher; `congestion="drop"` (latest-only topics) or "block" (every sample)."""
+        pub: Publisher[Any] = Publisher(
+            self, topic, compress=compress, express=express, congestion=congestion
+        )
         self._declared.append(pub)
         return pub
 
@@ -243,18 +293,21 @@ class Bus:
         inbox: Inbox[Any] = Inbox(mode, depth, self.wake)
         label = topic.suffix
         deliver = on_message or inbox.put
-        expected = topic.type
+        decode: Callable[[bytes], Any] = codec.decoder_for(topic.type)
+        stats = self.stats
+        tick = stats.rate("in", label).tick
+        monotonic = time.monotonic
 
         def callback(sample: zenoh.Sample) -> None:
             try:
-                msg: Any = codec.decode_as(expected, sample.payload.to_bytes())
+                msg: Any = decode(sample.payload.to_bytes())
             except codec.DecodeError as exc:
-                self.stats.dropped(label, "malformed", str(exc))
+                stats.dropped(label, "malformed", str(exc))
                 return
             except Exception as exc:  # never let a bad sample kill Zenoh's thread
-                self.stats.dropped(label, "error", f"{type(exc).__name__}: {exc}")
+                stats.dropped(label, "error", f"{type(exc).__name__}: {exc}")
                 return
-            self.stats.received(label)
+            tick(monotonic())
             try:
                 deliver(msg)
             except Exception as exc:
