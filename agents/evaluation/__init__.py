@@ -16,7 +16,6 @@ from agents.evaluation.episodes import (
     pipeline_factory,
     wide_view_config,
 )
-from agents.evaluation.frames import rgbd_frame
 from agents.evaluation.roi import FACTOR_SUBSETS, roi_agreement, subset_key
 
 __all__ = [
@@ -27,7 +26,6 @@ __all__ = [
     "associate",
     "associate_tracks",
     "pipeline_factory",
-    "rgbd_frame",
     "roi_agreement",
     "subset_key",
     "visible_objects",

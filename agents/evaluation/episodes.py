@@ -19,10 +19,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TypeVar
 
-from agents.evaluation.frames import rgbd_frame
 from agents.situation import FrameAssessment, ObjectDocument, SituationConfig, SituationModel
 from agents.wide_view.config import WideViewConfig
 from agents.wide_view.pipeline import WideViewOutput, WideViewPipeline, build_pipeline
+from agents.worker_sim.camera import rgbd_frame
 from agents.worker_sim.operator import ScriptedOperator
 from agents.worker_sim.scenario import ScenarioSpec, load_scenario, resolve
 from agents.worker_sim.site import WIDE, Site, SiteConfig

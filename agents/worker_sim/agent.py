@@ -18,14 +18,14 @@ from typing import Any
 
 import zenoh
 
-from agents.worker_sim.camera import CameraModel
+from agents.worker_sim.camera import CameraModel, rgbd_frame
 from agents.worker_sim.config import CameraSettings, WorkerSimConfig
 from agents.worker_sim.scenario import ScenarioSpec, load_scenario, resolve
 from agents.worker_sim.site import LOCAL, WIDE, CameraConfig, Site, SiteConfig
 from team import codec, keys
 from team.agent import Agent
 from team.bus import Inbox
-from team.messages import LocalBaseCommand, RgbdFrame, SimClock, WorkerCommand
+from team.messages import LocalBaseCommand, SimClock, WorkerCommand
 
 
 @dataclass(frozen=True, slots=True)
@@ -161,22 +161,9 @@ class WorkerSim(Agent[WorkerSimConfig]):
                 image = site.render(camera)
             with self.sections.section("publish_frame"):
                 self.frame_seq[camera] += 1
-                self.pub_frame[camera].put(
-                    RgbdFrame(
-                        camera=camera,
-                        stamp=image.stamp,
-                        seq=self.frame_seq[camera],
-                        K=image.K,
-                        world_T_camera=image.world_T_camera,
-                        rgb=image.rgb,
-                        depth=image.depth,
-                        depth_range=(
-                            self.site_config.cameras[camera].model.min_range,
-                            self.site_config.cameras[camera].model.max_range,
-                        ),
-                        sent_wall=time.time(),
-                    )
-                )
+                model = self.site_config.cameras[camera].model
+                frame = rgbd_frame(image, self.frame_seq[camera], model, sent_wall=time.time())
+                self.pub_frame[camera].put(frame)
                 if camera == WIDE and self.acks is not None:
                     deadline = time.monotonic() + self.config.lock_step_timeout_s
                     self.awaiting = (self.frame_seq[camera], deadline)

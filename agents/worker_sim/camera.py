@@ -20,6 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as p
 
+from team.messages import RgbdFrame
+
 # The renderer's own clip planes: wider than the sensor's range so that colour
 # still shows what is too close or too far for depth, as a real camera's does.
 RENDER_NEAR = 0.02
@@ -80,6 +82,28 @@ class CameraImage:
     seg: np.ndarray  # (H, W) int32
     K: np.ndarray  # (3, 3)
     world_T_camera: np.ndarray  # (4, 4), OpenCV optical frame
+
+
+def rgbd_frame(
+    image: CameraImage, seq: int, model: CameraModel, *, sent_wall: float = 0.0
+) -> RgbdFrame:
+    """A render as the RgbdFrame the simulator publishes on P/cam/<name>/rgbd.
+
+    Only what a real RGB-D camera gives travels: stamp, seq, K, pose, colour, depth
+    and its range. The segmentation is ground truth and never goes into a frame. The
+    simulator agent and the evaluations build their frames here, so both see the same.
+    """
+    return RgbdFrame(
+        camera=image.camera,
+        stamp=float(image.stamp),
+        seq=seq,
+        K=np.asarray(image.K, dtype=np.float64),
+        world_T_camera=np.asarray(image.world_T_camera, dtype=np.float64),
+        rgb=np.ascontiguousarray(image.rgb, dtype=np.uint8),
+        depth=np.ascontiguousarray(image.depth, dtype=np.float32),
+        depth_range=(float(model.min_range), float(model.max_range)),
+        sent_wall=sent_wall,
+    )
 
 
 @dataclass(frozen=True, slots=True)
