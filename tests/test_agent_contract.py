@@ -118,7 +118,9 @@ def test_agent_contract(name: str, child_env: dict[str, str], tmp_path: Path) ->
             status = query_status(session, team.team, name)
             assert status.state == "running"
             assert status.counters.get("step_errors", 0) == 0, status
-            if any(k.startswith("in:") for k in status.rates_hz) or status.counters.get("dropped"):
+            # an agent subscribed to any team topic got the bad payloads and must count them
+            flooded = {f"in:{topic.suffix}" for topic in keys.ALL_TOPICS}
+            if flooded & set(status.rates_hz) or status.counters.get("dropped"):
                 assert status.counters.get("dropped_malformed", 0) > 0, status.counters
         finally:
             session.close()
