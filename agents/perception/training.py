@@ -292,6 +292,16 @@ def _augment_crops(x: torch.Tensor, sizes: torch.Tensor, gen: torch.Generator) -
     return torch.cat([context * mask, x[:, 3:5], context], dim=1)
 
 
+def _descend(loss: torch.Tensor, opt: torch.optim.Optimizer, sched: Any, bar: Any) -> None:
+    """One optimiser step on a batch's loss, the schedule stepped, the bar told."""
+    opt.zero_grad()
+    loss.backward()
+    opt.step()
+    sched.step()
+    bar.update(1)
+    bar.set_postfix(loss=f"{loss.item():.3f}")
+
+
 def _class_index(names: list[str], outputs: list[str]) -> NDArray[np.int64]:
     lookup = {n: i for i, n in enumerate(outputs)}
     return np.array([lookup.get(n, -1) for n in names], dtype=np.int64)
@@ -389,12 +399,7 @@ def train_classifier(
             x = _augment_crops(X[idx], S[idx], gen)
             s = S[idx] + 0.03 * torch.randn(len(idx), 3, generator=gen)
             loss = nnf.cross_entropy(net(x, s), Y[idx], weight=weights, label_smoothing=0.05)
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            sched.step()
-            bar.update(1)
-            bar.set_postfix(loss=f"{loss.item():.3f}")
+            _descend(loss, opt, sched, bar)
     bar.close()
     t_train = time.time() - t_start - t_data
     net.eval()
@@ -782,12 +787,7 @@ def train_detector(
             x = X[idx].permute(0, 3, 1, 2).float() / 255.0
             x, bx = _augment_images(x, B[idx], gen)
             loss = detector_loss(net(x), bx)
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            sched.step()
-            bar.update(1)
-            bar.set_postfix(loss=f"{loss.item():.3f}")
+            _descend(loss, opt, sched, bar)
     bar.close()
     t_train = time.time() - t_start - t_data
     net.eval()
