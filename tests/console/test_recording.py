@@ -8,11 +8,8 @@ own reader and its CLI.
 
 from __future__ import annotations
 
-import os
-import signal
 import subprocess
 import sys
-import threading
 import time
 import urllib.request
 from collections.abc import Iterator
@@ -28,6 +25,7 @@ from team.config import load_team_config
 from team.messages import AgentStatus, WarningLevel
 from tests.conftest import free_port
 from tests.console import synthetic
+from tests.team.harness import TeamProcess
 
 CONFIG = Path(__file__).with_name("console_team.toml")
 TEAM = load_team_config(CONFIG)
@@ -64,67 +62,13 @@ EXPECTED_ENTITIES = {
 }
 
 
-class ConsoleProcess:
-    """`team run console` in its own session, its output collected by a thread."""
-
-    def __init__(self, endpoint: str, overrides: list[str], env: dict[str, str], cwd: Path):
-        cmd = [
-            sys.executable,
-            "-m",
-            "team.cli",
-            "run",
-            "console",
-            "--config",
-            str(CONFIG),
-            "--connect",
-            endpoint,
-        ]
-        for item in overrides:
-            cmd += ["--set", item]
-        self.lines: list[str] = []
-        self.proc = subprocess.Popen(
-            cmd,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-            text=True,
-            env=env,
-            cwd=cwd,
-            start_new_session=True,
-        )
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self.lines.append(line.rstrip("\n"))
-
-    def wait_for(self, text: str, timeout: float = 30.0) -> str:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            for line in list(self.lines):
-                if text in line:
-                    return line
-            if self.proc.poll() is not None and not self._reader.is_alive():
-                break
-            time.sleep(0.05)
-        raise AssertionError(f"never saw {text!r}; output:\n" + "\n".join(self.lines))
-
-    def stop(self, timeout: float = 15.0) -> int:
-        if self.proc.poll() is None:
-            os.killpg(self.proc.pid, signal.SIGINT)
-        try:
-            return self.proc.wait(timeout=timeout)
-        finally:
-            if self.proc.poll() is None:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-            self._reader.join(timeout=5)
-            if self.proc.stdout is not None:
-                self.proc.stdout.close()
-
-    def output(self) -> str:
-        return "\n".join(self.lines)
+def console_process(
+    endpoint: str, overrides: list[str], env: dict[str, str], cwd: Path
+) -> TeamProcess:
+    """`team run console` connected to `endpoint`, in its own session."""
+    sets = [arg for item in overrides for arg in ("--set", item)]
+    args = ["console", "--config", str(CONFIG), "--connect", endpoint, *sets]
+    return TeamProcess(args, env, cwd, endpoint, command="run")
 
 
 @pytest.fixture
@@ -200,10 +144,10 @@ def test_console_records_every_screen_of_the_team_to_an_rrd(
     run_dir = tmp_path / "runs" / "20250101-000000"
     # What `team up` with none of --viewer/--record/--serve hands the console.
     overrides = console_overrides(False, None, False, team=TEAM, run_dir=run_dir)
-    console = ConsoleProcess(endpoint, overrides, child_env, tmp_path)
+    console = console_process(endpoint, overrides, child_env, tmp_path)
     try:
         console.wait_for("agent console (console) running")
-        where = console.wait_for("recording the run to")
+        where = console.line(console.wait_for("recording the run to"))
         rrd = run_dir / "team.rrd"
         assert str(rrd) in where
 
@@ -256,9 +200,9 @@ def test_serve_gives_a_web_viewer_on_localhost_and_record_still_writes_the_file(
         f"agents.console.settings.web_port={web_port}",
         f"agents.console.settings.grpc_port={grpc_port}",
     ]
-    console = ConsoleProcess(endpoint, overrides, child_env, tmp_path)
+    console = console_process(endpoint, overrides, child_env, tmp_path)
     try:
-        line = console.wait_for("web viewer at ")
+        line = console.line(console.wait_for("web viewer at "))
         url = line.split("web viewer at ", 1)[1].split(" ", 1)[0]
         assert url.startswith(f"http://127.0.0.1:{web_port}/?url=rerun%2Bhttp")
         with urllib.request.urlopen(url, timeout=10) as page:
@@ -280,7 +224,7 @@ def test_viewer_without_a_display_says_so_and_records_instead(
     env = {k: v for k, v in child_env.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     run_dir = tmp_path / "run"
     overrides = console_overrides(True, None, False, team=TEAM, run_dir=run_dir)
-    console = ConsoleProcess(endpoint, overrides, env, tmp_path)
+    console = console_process(endpoint, overrides, env, tmp_path)
     try:
         console.wait_for("cannot spawn a viewer")
         console.wait_for(f"recording the run to {run_dir / 'team.rrd'}")
@@ -303,7 +247,7 @@ def test_a_viewer_that_cannot_open_its_window_falls_back_to_recording(
         *console_overrides(True, None, False, team=TEAM, run_dir=run_dir),
         f"agents.console.settings.viewer_port={free_port()}",
     ]
-    console = ConsoleProcess(endpoint, overrides, env, tmp_path)
+    console = console_process(endpoint, overrides, env, tmp_path)
     try:
         console.wait_for("cannot spawn a viewer", timeout=60)
         console.wait_for(f"recording the run to {run_dir / 'team.rrd'}")

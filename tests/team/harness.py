@@ -19,16 +19,22 @@ from team.config import ZenohConfig
 
 
 class TeamProcess:
-    """`team up` in its own session; lines collected in a thread; stopped with SIGINT."""
+    """`team up` (or another `team` command) in its own session; lines collected in a
+    thread; stopped with SIGINT."""
 
     def __init__(
-        self, args: Sequence[str], env: dict[str, str], cwd: Path, endpoint: str = ""
+        self,
+        args: Sequence[str],
+        env: dict[str, str],
+        cwd: Path,
+        endpoint: str = "",
+        command: str = "up",
     ) -> None:
         self.endpoint = endpoint  # where the launcher listens, for clients of the test
         self.lines: list[str] = []
         self._cond = threading.Condition()
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "team.cli", "up", *args],
+            [sys.executable, "-m", "team.cli", command, *args],
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,
@@ -46,6 +52,10 @@ class TeamProcess:
             with self._cond:
                 self.lines.append(line.rstrip("\n"))
                 self._cond.notify_all()
+
+    def line(self, index: int) -> str:
+        with self._cond:
+            return self.lines[index]
 
     def wait_for(self, text: str, timeout: float = 60.0, start: int = 0) -> int:
         """Index of the first line at or after `start` containing `text`."""
