@@ -292,6 +292,20 @@ def _augment_crops(x: torch.Tensor, sizes: torch.Tensor, gen: torch.Generator) -
     return torch.cat([context * mask, x[:, 3:5], context], dim=1)
 
 
+def _training_card(
+    epochs: int, batch_size: int, lr: float, t_data: float, t_train: float
+) -> dict[str, Any]:
+    return {
+        "epochs": epochs,
+        "batch_size": batch_size,
+        "lr": lr,
+        "optimizer": "AdamW + OneCycle",
+        "seconds_data": round(t_data, 1),
+        "seconds_train": round(t_train, 1),
+        "threads": TRAIN_THREADS,
+    }
+
+
 def _descend(loss: torch.Tensor, opt: torch.optim.Optimizer, sched: Any, bar: Any) -> None:
     """One optimiser step on a batch's loss, the schedule stepped, the bar told."""
     opt.zero_grad()
@@ -433,15 +447,7 @@ def train_classifier(
                 else "none (unlearned pieces are never trained on)"
             ),
         },
-        "training": {
-            "epochs": epochs,
-            "batch_size": batch_size,
-            "lr": lr,
-            "optimizer": "AdamW + OneCycle",
-            "seconds_data": round(t_data, 1),
-            "seconds_train": round(t_train, 1),
-            "threads": TRAIN_THREADS,
-        },
+        "training": _training_card(epochs, batch_size, lr, t_data, t_train),
     }
     # open-set threshold: a fraction `target_learned_rejected` of held-out learned object
     # pieces (never robot parts) fall below it
@@ -812,15 +818,7 @@ def train_detector(
             "images_val": int(len(va)),
             "with_robot": int(np.isfinite(data.boxes).all(axis=1).sum()),
         },
-        "training": {
-            "epochs": epochs,
-            "batch_size": batch_size,
-            "lr": lr,
-            "optimizer": "AdamW + OneCycle",
-            "seconds_data": round(t_data, 1),
-            "seconds_train": round(t_train, 1),
-            "threads": TRAIN_THREADS,
-        },
+        "training": _training_card(epochs, batch_size, lr, t_data, t_train),
     }
     det = RobotDetector(net, card)
     card["held_out"] = {
