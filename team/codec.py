@@ -19,7 +19,16 @@ import types
 import typing
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar, Protocol, TypeVar, get_args, get_origin, get_type_hints
+from typing import (
+    Any,
+    ClassVar,
+    Literal,
+    Protocol,
+    TypeVar,
+    get_args,
+    get_origin,
+    get_type_hints,
+)
 
 import msgpack
 import numpy as np
@@ -402,16 +411,34 @@ def _read_map(view: memoryview, pos: int, n: int, depth: int) -> tuple[dict[Any,
     if 2 * n > len(view) - pos:  # every entry takes at least two bytes
         raise DecodeError(f"not msgpack: map of {n} entries runs past the end")
     out: dict[Any, Any] = {}
+    size = len(view)
     for _ in range(n):
-        key, pos = _read(view, pos, depth + 1)
-        if isinstance(key, memoryview):
-            key = key.tobytes()
-        elif isinstance(key, list | dict):
-            raise DecodeError(f"not msgpack map key: {type(key).__name__}")
-        out[key], pos = _read(view, pos, depth + 1)
+        head = view[pos]
+        if 0xA0 <= head <= 0xBF:  # a short string: every key of the team's messages
+            end = pos + 1 + (head & 0x1F)
+            if end > size:
+                raise DecodeError("not msgpack: str runs past the end")
+            key: Any = str(view[pos + 1 : end], "utf-8")
+            pos = end
+        else:
+            key, pos = _read(view, pos, depth + 1)
+            if isinstance(key, memoryview):
+                key = key.tobytes()
+            elif isinstance(key, list | dict):
+                raise DecodeError(f"not msgpack map key: {type(key).__name__}")
+        head = view[pos]
+        if head <= 0x7F:  # small values inline too: one call less each
+            out[key] = head
+            pos += 1
+        elif head == 0xCB:
+            out[key] = _DOUBLE.unpack_from(view, pos + 1)[0]
+            pos += 9
+        else:
+            out[key], pos = _read(view, pos, depth + 1)
     return out, pos
 
 
+_DOUBLE = struct.Struct(">d")
 # Type byte -> (struct format, size) for fixed-size scalars.
 _FIXED: dict[int, tuple[str, int]] = {
     0xCA: (">f", 4),
@@ -805,10 +832,53 @@ def _compile_array(spec: ArraySpec) -> tuple[Callable[[Any, bool], Any], _Decode
             mm = np.nan_to_num(arr, nan=0.0, posinf=0.0, neginf=0.0) * 1000.0
             data = np.clip(np.rint(mm), 0, 65535).astype("<u2").tobytes()
             return {"codec": "mm16", "shape": list(arr.shape), "data": data}
+        if arr.nbytes < VIEW_MIN_BIN_BYTES:  # a camera matrix: cheaper as plain bytes
+            return {"dtype": dtype_str, "shape": list(arr.shape), "data": arr.tobytes()}
         view = memoryview(arr.data).cast("B")
-        return {"dtype": dtype.str, "shape": list(arr.shape), "data": _Blob(view)}
+        return {"dtype": dtype_str, "shape": list(arr.shape), "data": _Blob(view)}
+
+    dtype_str = dtype.str
+    ndim = len(spec.shape)
+    check_finite = not spec.allow_nonfinite and dtype.kind == "f"
+    # Small float arrays are checked by summing them in Python (a sum of finite
+    # values is finite unless it overflows, and then numpy decides): numpy's
+    # isfinite cost ~40 us per call on a busy machine, more than a 3x3 matrix.
+    sum_format: Literal["d", "f"] | None = None
+    if dtype.isnative and dtype.kind == "f" and dtype.itemsize in (4, 8):
+        sum_format = "d" if dtype.itemsize == 8 else "f"
 
     def dec(value: Any, where: str) -> np.ndarray:
+        # Fast path: a well-formed raw array. Anything else, or any doubt, takes
+        # the full path below, which names the fault.
+        if value.__class__ is dict and "codec" not in value:
+            shape = value.get("shape")
+            data = value.get("data")
+            if (
+                shape.__class__ is list
+                and len(shape) == ndim
+                and (data.__class__ is bytes or data.__class__ is memoryview)
+                and value.get("dtype") == dtype_str
+            ):
+                count = 1
+                for got, want in zip(shape, spec.shape, strict=True):
+                    if got.__class__ is not int or got < 0 or (want is not None and got != want):
+                        break
+                    count *= got
+                else:
+                    if count <= spec.max_elements and len(data) == count * dtype.itemsize:
+                        arr = np.ndarray(tuple(shape), dtype, data)
+                        if not check_finite:
+                            return arr
+                        if sum_format is not None and count <= 64:
+                            total = sum(memoryview(data).cast(sum_format))
+                            if total - total == 0.0:
+                                return arr
+                        if np.isfinite(arr).all():
+                            return arr
+                        raise DecodeError(f"{where}: contains NaN or inf")
+        return dec_full(value, where)
+
+    def dec_full(value: Any, where: str) -> np.ndarray:
         if not isinstance(value, dict):
             raise DecodeError(f"{where}: expected an array map, got {type(value).__name__}")
         shape = value.get("shape")
