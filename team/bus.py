@@ -197,6 +197,7 @@ class Publisher(Generic[M]):
         self.key = keys.key(bus.team, topic)
         self._compress = compress
         self._rate = bus.stats.rate("out", topic.suffix)
+        self._type = topic.type
         self._encode = codec.encoder_for(topic.type)
         self._publisher = bus.session.declare_publisher(
             self.key,
@@ -210,10 +211,12 @@ class Publisher(Generic[M]):
         )
 
     def put(self, msg: M) -> None:
-        if not isinstance(msg, self.topic.type):
-            raise TypeError(f"{self.key} carries {self.topic.type.__name__}, not {type(msg)}")
+        if msg.__class__ is not self._type and not isinstance(msg, self._type):
+            raise TypeError(f"{self.key} carries {self._type.__name__}, not {type(msg)}")
         payload = self._encode(msg, self._compress)
-        self._publisher.put(self._bus.zbytes(payload))
+        self._publisher.put(
+            payload if len(payload) < SHM_THRESHOLD_BYTES else self._bus.zbytes(payload)
+        )
         self._rate.tick(time.monotonic())
 
     def undeclare(self) -> None:

@@ -400,10 +400,18 @@ def _read_str(view: memoryview, pos: int, n: int) -> tuple[str, int]:
 def _read_array(view: memoryview, pos: int, n: int, depth: int) -> tuple[list[Any], int]:
     if n > len(view) - pos:  # every item takes at least one byte
         raise DecodeError(f"not msgpack: array of {n} items runs past the end")
-    items = []
+    items: list[Any] = []
     for _ in range(n):
-        item, pos = _read(view, pos, depth + 1)
-        items.append(item)
+        head = view[pos]
+        if head <= 0x7F:  # small ints and image sizes (shapes) inline: one call less each
+            items.append(head)
+            pos += 1
+        elif head == 0xCD:
+            items.append(_UINT16.unpack_from(view, pos + 1)[0])
+            pos += 3
+        else:
+            item, pos = _read(view, pos, depth + 1)
+            items.append(item)
     return items, pos
 
 
@@ -439,6 +447,7 @@ def _read_map(view: memoryview, pos: int, n: int, depth: int) -> tuple[dict[Any,
 
 
 _DOUBLE = struct.Struct(">d")
+_UINT16 = struct.Struct(">H")
 # Type byte -> (struct format, size) for fixed-size scalars.
 _FIXED: dict[int, tuple[str, int]] = {
     0xCA: (">f", 4),
