@@ -65,6 +65,8 @@ class LocalViewConfig:
     robot_body_radius: float = 0.36
     # Height (m) below which the robot hides what lies behind it: the arm reaches ~0.9 m.
     robot_height: float = 0.9
+    # Height (m) of the cart with its turret: all that hides what the gripper holds.
+    robot_cart_height: float = 0.4
 
     # --- viewpoint, DESIGN §7 ---------------------------------------------------------
     # Candidate rings (m from the ROI centroid) and bearings per ring.
@@ -72,6 +74,14 @@ class LocalViewConfig:
     bearings: int = 24
     # Fraction of each half field of view kept free at the image edges.
     fov_margin: float = 0.15
+    # Share of a member's sight lines (centre, top, corners) that may be blocked.
+    occlusion_tolerance: float = 0.15
+    # Candidates are judged on the scene as it will be when the base gets there (at
+    # cruise_speed_mps), at most predict_s ahead; 0 judges the scene as it is. Off: in
+    # `team eval viewpoint` a 2 s straight-line guess (a carried object swings as the robot
+    # turns) chose worse views and switched more.
+    predict_s: float = 0.0
+    cruise_speed_mps: float = 0.4
     # The ROI's ideal share of the horizontal field of view.
     framing_share: float = 0.5
     # Travel score exp(-distance / scale).
@@ -86,6 +96,10 @@ class LocalViewConfig:
     # following one that left for member_leave_s: an ROI that flickers moves nothing.
     member_join_s: float = 0.3
     member_leave_s: float = 0.5
+    # The viewpoint is chosen again this often (s; 0: every tick) and whenever the ROI's
+    # members change; in between the last choice follows the ROI. Every tick costs ~10 ms
+    # a tick here, and choosing less often saw less in `team eval viewpoint`.
+    viewpoint_period_s: float = 0.0
     # Candidates reported on P/local/viewpoint.
     top_k: int = 5
     # The floor the local robot may use: x_min, y_min, x_max, y_max (m).
@@ -139,6 +153,8 @@ class LocalViewConfig:
             "robot_radius",
             "robot_body_radius",
             "robot_height",
+            "robot_cart_height",
+            "cruise_speed_mps",
             "travel_scale_m",
             "safety_distance_m",
             "footprint_radius",
@@ -148,6 +164,8 @@ class LocalViewConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be > 0, got {value!r}")
+        if not (math.isfinite(self.viewpoint_period_s) and self.viewpoint_period_s >= 0):
+            raise ValueError(f"viewpoint_period_s must be >= 0, got {self.viewpoint_period_s!r}")
         if set(self.weights) != set(COMPONENTS):
             raise ValueError(f"weights must name exactly {', '.join(COMPONENTS)}")
         # Build every part once so that a bad value fails here, at start-up, with its reason.
@@ -179,6 +197,9 @@ class LocalViewConfig:
             radii=self.radii,
             bearings=self.bearings,
             fov_margin=self.fov_margin,
+            occlusion_tolerance=self.occlusion_tolerance,
+            predict_s=self.predict_s,
+            cruise_speed=self.cruise_speed_mps,
             safety_distance_m=self.safety_distance_m,
             base_radius=self.footprint_radius,
             site=self.site,

@@ -86,6 +86,9 @@ class LocalViewCore:
         self.seq = 0
         self.last_merge: MergeResult | None = None
         self.last_selection: Selection | None = None
+        self.last_members: list[SceneObject] = []  # the ROI the viewpoint looked for
+        self._selected_at = -math.inf  # odometry stamp of the last viewpoint choice
+        self._selected_ids: frozenset[int] = frozenset()
         self.last_motion: MotionCommand | None = None
         self.frames_seen = 0
 
@@ -232,9 +235,34 @@ class LocalViewCore:
 
         # The scene: the merged members (steadied: a flickering member does not move the
         # base), every other object either view knows, the robot.
+        # Velocities from the wide view's tracks; what the robot carries from the wide view's
+        # common fate.
+        velocity_of = {o.id: (o.velocity[0], o.velocity[1]) for o in wide_objects}
+        carried = {
+            m.id
+            for m in (proposal.members if proposal is not None else [])
+            if m.relation.common_fate
+        }
+        # Where the viewpoint must look, a member's whole box matters: the wide camera sees
+        # it whole, the local one may see only the part inside its image (a crate cut by the
+        # border measures smaller, so it would seem to fit). The published ROI keeps the
+        # local measurement (DESIGN §7); the viewpoint takes the wide view's.
+        wide_box = {
+            m.id: (m.position, m.size) for m in (proposal.members if proposal is not None else [])
+        }
         members = self.steady.update(
-            [SceneObject(m.id, m.position, m.size) for m in merge.members], odom.stamp
+            [
+                SceneObject(
+                    m.id,
+                    *wide_box.get(m.id, (m.position, m.size)),
+                    velocity_of.get(m.id, (0.0, 0.0)),
+                    carried=m.id in carried,
+                )
+                for m in merge.members
+            ],
+            odom.stamp,
         )
+        self.last_members = members
         member_ids = {m.id for m in members}
         others = [
             SceneObject(o.id, o.position, o.size) for o in wide_objects if o.id not in member_ids
@@ -254,6 +282,7 @@ class LocalViewCore:
                 (robot.velocity[0], robot.velocity[1]),
                 radius=c.robot_radius,
                 height=c.robot_height,
+                cart_height=c.robot_cart_height,
                 body_radius=c.robot_body_radius,
             )
             if robot is not None
@@ -268,7 +297,21 @@ class LocalViewCore:
 
         selection = None
         if lease is None and members:
-            selection = self.selector.select(scene, odom.pose, odom.stamp)
+            # The viewpoint is chosen every viewpoint_period_s (scoring is the costly part;
+            # the motion runs every tick) and at once when the ROI's membership changes.
+            ids = frozenset(member_ids)
+            due = (
+                self.last_selection is None
+                or ids != self._selected_ids
+                or odom.stamp - self._selected_at >= c.viewpoint_period_s
+                or odom.stamp < self._selected_at
+            )
+            if due:
+                selection = self.selector.select(scene, odom.pose, odom.stamp)
+                self._selected_at = odom.stamp
+                self._selected_ids = ids
+            elif self.last_selection is not None:
+                selection = self.selector.follow(self.last_selection, scene)
         self.last_selection = selection
 
         mode: ViewpointMode

@@ -42,6 +42,8 @@ from agents.local_view.visibility import (
     VisibilityParams,
     centred,
     jerk_rms,
+    main_occluder,
+    project,
     why_not_visible,
 )
 from team.messages import (
@@ -80,6 +82,64 @@ class EvalSettings:
 
 
 @dataclass(slots=True)
+class Breakdown:
+    """Why the local view missed frames: stderr only, the JSON stays as the issue asks.
+
+    `causes` counts, per cause, the missed frames in which some member was missed for it
+    (a frame may count under several): outside_fov (its centre projects off the image),
+    cut (by the image border), occluded_by_object / occluded_by_robot (its outline borders
+    a nearer body), hidden_by_object / hidden_by_robot (too few pixels, and a nearer body
+    covers where it should be), too_far / too_near (no depth return), too_small.
+    """
+
+    frames: int = 0
+    missed: int = 0
+    causes: collections.Counter[str] = field(default_factory=collections.Counter)
+    # Members missed, per class and cause (one per member and frame).
+    member_causes: collections.Counter[str] = field(default_factory=collections.Counter)
+    travelling: int = 0  # frames with the base still on its way
+    travelling_missed: int = 0
+    # Frames whose reference ROI has a member the local view was not looking for (its ROI
+    # had nothing within ASSOCIATION_M of it), and those of them it missed.
+    untracked: int = 0
+    untracked_missed: int = 0
+    # The untracked members by class and where they were lost: not in the wide view's
+    # proposal at all ("not_proposed"), or proposed but not yet steady for the viewpoint.
+    untracked_by: collections.Counter[str] = field(default_factory=collections.Counter)
+    # Members the local view looked for that the reference ROI does not have, per frame.
+    extra_frames: int = 0
+    # Missed frames whose chosen viewpoint, rendered with the base already there, would see
+    # every member; and frames judged at the target at all.
+    target_judged_missed: int = 0
+    target_sees_missed: int = 0
+    target_judged: int = 0
+    target_sees: int = 0
+    # At the chosen target: the viewpoint's own belief (all visible or not) against the
+    # judge's verdict there, e.g. "model_yes/judge_no".
+    model_vs_judge: collections.Counter[str] = field(default_factory=collections.Counter)
+    # Missed frames the better corner camera saw.
+    corner_saw_missed: int = 0
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "frames": self.frames,
+            "missed": self.missed,
+            "causes": dict(self.causes.most_common()),
+            "member_causes": dict(self.member_causes.most_common()),
+            "travelling": self.travelling,
+            "travelling_missed": self.travelling_missed,
+            "untracked": self.untracked,
+            "untracked_missed": self.untracked_missed,
+            "untracked_by": dict(self.untracked_by.most_common()),
+            "extra_frames": self.extra_frames,
+            "target_sees_all": f"{self.target_sees}/{self.target_judged}",
+            "target_sees_all_when_missed": f"{self.target_sees_missed}/{self.target_judged_missed}",
+            "model_vs_judge_at_target": dict(self.model_vs_judge),
+            "corner_saw_missed": self.corner_saw_missed,
+        }
+
+
+@dataclass(slots=True)
 class Tally:
     frames: int = 0
     local_visible: int = 0
@@ -93,6 +153,11 @@ class Tally:
     min_clearance: float = math.inf
     # Why the local camera missed a member, per reason (for the stderr summary).
     local_misses: collections.Counter[str] = field(default_factory=collections.Counter)
+    # Episodes whose local robot starts overlapping an object (a scenario issue), and by how
+    # much; their clearance counts from when the base is first clear.
+    start_overlaps: list[str] = field(default_factory=list)
+    # The breakdown of the frames the local camera missed (see `Breakdown`).
+    breakdown: Breakdown = field(default_factory=Breakdown)
 
     def add_jerk(self, velocities: np.ndarray, dt: float) -> None:
         if len(velocities) >= 3:
@@ -113,6 +178,84 @@ class Tally:
             "fixed_corners": {"visible_all_frac": self.corners_visible / n},
             "follow_behind": {"visible_all_frac": self.follow_visible / n},
         }
+
+
+#: A local ROI member within this of a reference member (on the floor) is looking for it.
+ASSOCIATION_M = 0.3
+#: The base counts as travelling above this speed (m/s) or this far from its target (m).
+TRAVELLING_SPEED = 0.05
+TRAVELLING_DISTANCE_M = 0.15
+
+
+def miss_cause(
+    seg: np.ndarray,
+    depth: np.ndarray,
+    body: int,
+    centre_world: Sequence[float],
+    K: np.ndarray,
+    world_T_camera: np.ndarray,
+    depth_range: tuple[float, float],
+    robot_body: int,
+    visibility: VisibilityParams,
+    spare: Sequence[int] = (),
+) -> str | None:
+    """None when `body` is visible and unoccluded, else the cause (see `Breakdown`)."""
+    why = why_not_visible(seg, depth, body, visibility, not_occluders=spare)
+    if why is None:
+        return None
+    h, w = seg.shape
+    u, v, z = project(np.asarray(centre_world, dtype=np.float64), K, world_T_camera)
+    in_image = z > 0 and 0 <= u < w and 0 <= v < h
+    if why == "cut":
+        return "cut"
+    if why == "occluded":
+        who = main_occluder(seg, depth, body, visibility, not_occluders=spare)
+        return "occluded_by_robot" if who == robot_body else "occluded_by_object"
+    if not in_image:
+        return "outside_fov"
+    if z > depth_range[1]:
+        return "too_far"
+    if z < depth_range[0]:
+        return "too_near"
+    if why == "no_depth":
+        return "too_far" if z > 0.5 * sum(depth_range) else "too_near"
+    at = int(seg[int(round(v)), int(round(u))])
+    d_at = float(depth[int(round(v)), int(round(u))])
+    if at not in (-1, body) and (d_at == 0.0 or d_at < z):
+        return "hidden_by_robot" if at == robot_body else "hidden_by_object"
+    return "too_small"
+
+
+@dataclass(slots=True)
+class ClearanceMeter:
+    """The least clearance of one episode's local robot.
+
+    A base the scenario starts inside the safety distance of an object (or overlapping it)
+    is judged from the moment it first stands clear by the safety distance: getting there
+    is the scenario's doing, and `start` says how deep it began.
+    """
+
+    safety_distance: float
+    start: float | None = None
+    cleared: bool = False
+    since_clear: float = math.inf  # the least since the base first stood clear
+    overall: float = math.inf  # the least of all, for a base that never got clear
+
+    @property
+    def start_inside(self) -> bool:
+        return self.start is not None and self.start < self.safety_distance
+
+    @property
+    def minimum(self) -> float:
+        return self.since_clear if self.cleared else self.overall
+
+    def add(self, clearance: float) -> None:
+        if self.start is None:
+            self.start = clearance
+        self.overall = min(self.overall, clearance)
+        self.cleared = self.cleared or clearance >= self.safety_distance
+        if self.cleared:
+            self.since_clear = min(self.since_clear, clearance)
 
 
 # --- baselines -------------------------------------------------------------------------
@@ -211,7 +354,8 @@ def reference_proposal(truth: SimTruth, seq: int) -> tuple[RoiProposal, WideObje
             )
         )
         if o.id in roi:
-            entry = RelationEntry(o.id, o.cls, False, 0.0, 0.0, 1.0, 1.0, 1.0)
+            carried = o.id in truth.grasped  # common fate, as a perfect wide view has it
+            entry = RelationEntry(o.id, o.cls, carried, 0.0, 0.0, 1.0, 1.0, 1.0)
             members.append(RoiMember(o.id, o.cls, o.position, o.size, entry))
     proposal = RoiProposal(seq, truth.stamp, 0.5, members, [], robot)
     return proposal, WideObjects(truth.stamp, seq, tracked, robot)
@@ -339,6 +483,7 @@ def run_episode(
         seq = 0
         local_frames = 0
         start_switches = core.selector.switches
+        clearance_meter = ClearanceMeter(config.safety_distance_m)
         while not site.judge.done and site.time < limit:
             site.apply_worker_command(operator.command(site.worker_state()))
             site.step()
@@ -375,7 +520,7 @@ def run_episode(
                 out_tick = core.tick(now)
                 if out_tick.command is not None:
                     site.apply_local_command(out_tick.command)
-            tally.min_clearance = min(tally.min_clearance, local_clearance(site, rb.LOCAL_RADIUS))
+            clearance_meter.add(local_clearance(site, rb.LOCAL_RADIUS))
             if local_image is None or truth is None:
                 continue
             local_frames += 1
@@ -402,6 +547,60 @@ def run_episode(
             tally.local_visible += int(not misses)
             tally.local_misses.update(misses)
             positions = np.array([o.position for o in truth.objects if o.id in truth.reference_roi])
+            bd = tally.breakdown
+            bd.frames += 1
+            bd.missed += int(bool(misses))
+            centre_of = {uid_of[o.id]: o.position for o in truth.objects if o.id in uid_of}
+            cls_of = {uid_of[o.id]: o.cls for o in truth.objects if o.id in uid_of}
+            if misses:
+                causes = set()
+                for body in roi:
+                    cause = miss_cause(
+                        local_image.seg,
+                        local_image.depth,
+                        body,
+                        centre_of[body],
+                        local_image.K,
+                        local_image.world_T_camera,
+                        depth_range,
+                        site.robot_uid,
+                        visibility,
+                        spare=(site.robot_uid,) if body in held else (),
+                    )
+                    if cause is not None:
+                        causes.add(cause)
+                        bd.member_causes[f"{cls_of[body]}:{cause}"] += 1
+                bd.causes.update(causes)
+            selection = core.last_selection
+            speed = math.hypot(*site.local_odometry().velocity[:2])
+            travelling = speed > TRAVELLING_SPEED or (
+                selection is not None
+                and math.dist(selection.target[:2], site.local.pose[:2]) > TRAVELLING_DISTANCE_M
+            )
+            bd.travelling += int(travelling)
+            bd.travelling_missed += int(travelling and bool(misses))
+            looked_for = [m.position[:2] for m in core.last_members]
+            proposed = [m.position[:2] for m in core.proposal.members] if core.proposal else []
+            untracked = False
+            for o in truth.objects:
+                if o.id not in truth.reference_roi:
+                    continue
+                if all(math.dist(o.position[:2], q) > ASSOCIATION_M for q in looked_for):
+                    untracked = True
+                    lost = (
+                        "not_proposed"
+                        if all(math.dist(o.position[:2], q) > ASSOCIATION_M for q in proposed)
+                        else "not_steady"
+                    )
+                    bd.untracked_by[f"{o.cls}:{lost}"] += 1
+            bd.extra_frames += int(
+                any(
+                    all(math.dist(q, pos[:2]) > ASSOCIATION_M for pos in positions)
+                    for q in looked_for
+                )
+            )
+            bd.untracked += int(untracked)
+            bd.untracked_missed += int(untracked and bool(misses))
             if centred(
                 positions.mean(axis=0),
                 local_image.K,
@@ -428,8 +627,26 @@ def run_episode(
                 site.config.lighting,
                 None,
             )
-            tally.corners_visible += int(seen_corner)
             tally.follow_visible += int(not misses_in(img.seg, img.depth))
+            tally.corners_visible += int(seen_corner)
+            bd.corner_saw_missed += int(seen_corner and bool(misses))
+            if selection is not None:
+                # The chosen viewpoint as if the base already stood there.
+                at_target = baseline.render(
+                    "target",
+                    now,
+                    rb.local_camera_pose(selection.target),
+                    site.config.lighting,
+                    None,
+                )
+                sees = not misses_in(at_target.seg, at_target.depth)
+                bd.target_judged += 1
+                bd.target_sees += int(sees)
+                believed = "yes" if selection.breakdown.get("all_visible") else "no"
+                bd.model_vs_judge[f"model_{believed}/judge_{'yes' if sees else 'no'}"] += 1
+                if misses:
+                    bd.target_judged_missed += 1
+                    bd.target_sees_missed += int(sees)
             p.resetBasePositionAndOrientation(
                 site.local_uid,
                 [float(lx), float(ly), 0.0],
@@ -437,6 +654,9 @@ def run_episode(
                 physicsClientId=site.client,
             )
         tally.seconds += site.time
+        tally.min_clearance = min(tally.min_clearance, clearance_meter.minimum)
+        if clearance_meter.start is not None and clearance_meter.start_inside:
+            tally.start_overlaps.append(f"{scenario}/{episode}: {clearance_meter.start:.3f} m")
         tally.switches += core.selector.switches - start_switches
         tally.add_jerk(np.array(velocities), control_dt)
 
@@ -493,10 +713,16 @@ def evaluate(settings: EvalSettings) -> dict[str, Any]:
         for k in range(settings.episodes):
             episode = settings.first_episode + k
             t0 = time.monotonic()
+            frames, visible = tally.frames, tally.local_visible
+            corners, follow = tally.corners_visible, tally.follow_visible
             run_episode(scenario, episode, settings, source, models, tally)
+            n = max(tally.frames - frames, 1)
             _log(
                 f"eval viewpoint: {scenario} episode {episode} ({source} ROI): "
-                f"{tally.frames} frames so far, {time.monotonic() - t0:.1f} s"
+                f"{tally.frames} frames so far, {time.monotonic() - t0:.1f} s; this episode "
+                f"visible_all local {(tally.local_visible - visible) / n:.2f}, corners "
+                f"{(tally.corners_visible - corners) / n:.2f}, follow "
+                f"{(tally.follow_visible - follow) / n:.2f}"
             )
     result = tally.result()
     _log(
@@ -504,4 +730,54 @@ def evaluate(settings: EvalSettings) -> dict[str, Any]:
         f"roi_source={source}, {time.monotonic() - started:.0f} s wall; local camera misses "
         f"by reason: {dict(tally.local_misses)}"
     )
+    if tally.start_overlaps:
+        _log(
+            "eval viewpoint: the local robot starts within the safety distance of an object "
+            f"in {', '.join(tally.start_overlaps)} (the scenario's start pose); "
+            "min_clearance_m counts those episodes from when the base first stands clear"
+        )
+    _log(f"eval viewpoint: breakdown of the local view's frames: {tally.breakdown.summary()}")
     return result
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """`python -m agents.local_view.evaluation`: the same evaluation with the knobs exposed,
+    for studying the viewpoint (the ROI's source, episodes, length, judging rate)."""
+    import json
+
+    from agents.worker_sim.scenario import SCENARIOS
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
+    parser.add_argument("--scenario", action="append", choices=sorted(SCENARIOS))
+    parser.add_argument("--roi", choices=("wide", "reference"))
+    parser.add_argument("--episodes", type=int, default=1)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seconds", type=float, help="cut each episode at this sim time")
+    parser.add_argument("--every", type=int, default=2, help="judge every n-th local frame")
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="a local view setting"
+    )
+    args = parser.parse_args(argv)
+    import ast
+    import dataclasses
+
+    overrides = {}
+    for item in args.set:
+        key, _, value = item.partition("=")
+        overrides[key] = ast.literal_eval(value)
+    config = dataclasses.replace(EvalSettings(scenarios=()).config, **overrides)
+    settings = EvalSettings(
+        scenarios=tuple(args.scenario or SCENARIOS),
+        episodes=args.episodes,
+        first_episode=EVAL_FIRST_EPISODE + args.seed,
+        max_seconds=args.seconds,
+        roi_source=args.roi,
+        measure_every=args.every,
+        config=config,
+    )
+    print(json.dumps(evaluate(settings)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -2,14 +2,19 @@
 
 Candidates sit on rings around the ROI centroid (radii within the camera's useful range, many
 bearings), each facing the centroid. Candidates inside the safety distance of an object or the
-working robot, or outside the site, are discarded. The rest are scored:
+working robot, or outside the site, are discarded. The rest are scored on the scene as it will
+be when the base gets there (members and the robot moved on at their velocities for the
+travel time, capped), with the camera facing the ROI's centroid then:
 
-- visibility: every member inside the field of view (with a margin), within the depth range,
-  and its lines of sight (to its centre and both sides) not blocked by another object or the
-  working robot. Obstacles are vertical cylinders over their footprints (2.5-D: a line of sight
+- visibility: every member's box (centre, top, eight corners) projected inside the image with
+  a margin, its centre within the depth range, and nearly all its lines of sight not blocked
+  by another object or the working robot — the test `team eval viewpoint` judges by (hardly
+  any outline on the image border or bordering a nearer body), made from what the local view
+  knows. Obstacles are vertical cylinders over their footprints (2.5-D: a line of sight
   passes over a low box); an obstacle whose footprint contains the member's centre does not
   block it (a carried object inside the robot's footprint is not hidden by the robot's own
   disc), but one that merely touches it does (a robot pushing a crate hides its near side);
+  what the robot carries is hidden by its cart only, not by the arm that holds it up;
 - framing: the ROI's angular extent as a share of the horizontal field of view;
 - centring: how far the ROI centroid projects from the image centre;
 - side: the viewing direction perpendicular to the line from the robot to the ROI (a side
@@ -27,7 +32,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Final
 
 import numpy as np
@@ -47,6 +52,8 @@ class SceneObject:
     id: int
     position: Vec3  # centre, world, m
     size: Vec3  # extent along x, y, z, m
+    velocity: Vec2 = (0.0, 0.0)  # floor, world, m/s
+    carried: bool = False  # held by the working robot (common fate)
 
     @property
     def footprint_radius(self) -> float:
@@ -61,6 +68,8 @@ class WorkingRobot:
     # Circle kept clear of (m): the cart and the reach of its arm, whatever its heading.
     radius: float = 0.35
     height: float = 0.9  # top of the cylinder that hides things behind it, m
+    # Top of the cart (m): all that hides what the gripper holds up in front of it.
+    cart_height: float = 0.4
     # Circle that hides things behind it (m); None: `radius`. The arm hides little, so the
     # body alone is a better occluder than the whole reach.
     body_radius: float | None = None
@@ -113,6 +122,12 @@ class ViewpointParams:
     radii: tuple[float, ...] = (1.5, 2.0, 2.5)
     bearings: int = 24  # candidates per ring
     fov_margin: float = 0.15  # fraction of each half field of view kept free at the edges
+    # Share of a member's sight lines that may be blocked and it still counts as seen.
+    occlusion_tolerance: float = 0.15
+    # Candidates are judged on the scene as it will be when the base arrives there (at
+    # cruise_speed, m/s), at most predict_s ahead (s; 0: the scene as it is now).
+    predict_s: float = 0.0
+    cruise_speed: float = 0.4
     safety_distance_m: float = 0.3  # between footprints; closer candidates are discarded
     base_radius: float = 0.18  # the local robot's footprint circle, m
     # The floor the local robot may use (x_min, y_min, x_max, y_max), m; the whole base must
@@ -286,6 +301,25 @@ def sight_blocked(
     return result
 
 
+#: Sample points of a member's box, in half sizes from its centre: the centre, the top's
+#: centre, the eight corners.
+BOX_SAMPLES: Final = np.array(
+    [[0.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
+    + [[sx, sy, sz] for sx in (-1.0, 1.0) for sy in (-1.0, 1.0) for sz in (-1.0, 1.0)]
+)
+
+
+def camera_axes(yaw: FloatArray, pitch: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """World directions (K, 3) of the optical axis, image right and image down (OpenCV) of a
+    camera at each yaw, tilted `pitch` down."""
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    forward = np.stack([cy * cp, sy * cp, np.full_like(yaw, -sp)], axis=1)
+    right = np.stack([sy, -cy, np.zeros_like(yaw)], axis=1)
+    down = np.cross(forward, right)
+    return forward, right, down
+
+
 def score_poses(
     poses: FloatArray,
     scene: Scene,
@@ -299,58 +333,77 @@ def score_poses(
     members = list(scene.members)
     if not members:
         raise ValueError("no ROI members to look at")
-    yaw = poses[:, 2]
+    travel_d = np.linalg.norm(poses[:, :2] - np.asarray(base_xy, dtype=np.float64), axis=1)
+    # The scene as it will be when the base gets there (members and the robot move on at
+    # their velocities, for at most predict_s): a view is worth what it shows on arrival.
+    arrival = np.minimum(travel_d / params.cruise_speed, params.predict_s)  # (K,)
+    now = np.array([m.position for m in members], dtype=np.float64)  # (M, 3)
+    velocity = np.array([(*m.velocity, 0.0) for m in members], dtype=np.float64)
+    centre = now[None] + arrival[:, None, None] * velocity[None]  # (K, M, 3)
+    yaw = poses[:, 2].copy()
+    if params.predict_s > 0.0:
+        # The camera faces the ROI's centroid wherever the base is (motion.py): on arrival,
+        # the centroid then.
+        ahead = centre.mean(axis=1)[:, :2] - poses[:, :2]
+        yaw = np.where(
+            np.linalg.norm(ahead, axis=1) > 0.05, np.arctan2(ahead[:, 1], ahead[:, 0]), yaw
+        )
     heading = np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
     cam = np.concatenate(
         [poses[:, :2] + camera.forward * heading, np.full((k, 1), camera.height)], axis=1
     )
-    centre = np.array([m.position for m in members], dtype=np.float64)  # (M, 3)
     half_w = np.array([0.5 * max(m.size[0], m.size[1]) for m in members])
-    half_h = np.array([0.5 * m.size[2] for m in members])
-
-    # Sight lines: centre and both sides of each member, across the view direction.
-    view = centre[None, :, :2] - cam[:, None, :2]  # (K, M, 2)
+    view = centre[..., :2] - cam[:, None, :2]  # (K, M, 2)
     dist = np.maximum(np.linalg.norm(view, axis=2), 1e-9)
-    across = np.stack([-view[..., 1], view[..., 0]], axis=2) / dist[..., None]
-    offsets = np.array([0.0, -1.0, 1.0])  # (S,)
-    points = np.repeat(centre[None, :, None, :], 3, axis=2).repeat(k, axis=0)  # (K, M, S, 3)
-    points[..., :2] += (
-        offsets[None, None, :, None] * half_w[None, :, None, None] * across[:, :, None, :]
-    )
 
-    # Field of view (with the margin) and depth range.
-    rel = points[..., :2] - cam[:, None, None, :2]
-    bearing = _wrap(np.arctan2(rel[..., 1], rel[..., 0]) - yaw[:, None, None])
-    ground = np.linalg.norm(rel, axis=3)
-    half_h_fov = 0.5 * camera.hfov * (1.0 - params.fov_margin)
-    half_v_fov = 0.5 * camera.vfov * (1.0 - params.fov_margin)
-    in_h = np.abs(bearing) <= half_h_fov  # (K, M, S)
-    top = centre[None, :, 2] + half_h[None, :]
-    bottom = centre[None, :, 2] - half_h[None, :]
-    elev_top = np.arctan2(top - camera.height, dist) + camera.pitch
-    elev_bottom = np.arctan2(bottom - camera.height, dist) + camera.pitch
-    in_v = (np.abs(elev_top) <= half_v_fov) & (np.abs(elev_bottom) <= half_v_fov)  # (K, M)
-    depth = ground * np.cos(bearing)  # along the optical axis, floor-projected
+    # Sample points of each member's box (its size along the world axes): the centre, the
+    # top's centre and the eight corners. The judge (evaluation.py) wants hardly any of a
+    # member's outline on the image border and hardly any bordering a nearer body: here
+    # every point must project inside the image with the margin, and the sight lines to
+    # nearly all of them must pass clear of the other objects and the robot.
+    half = 0.5 * np.array([m.size for m in members], dtype=np.float64)  # (M, 3)
+    points = centre[:, :, None, :] + BOX_SAMPLES[None, None] * half[None, :, None, :]
+    axis_f, axis_r, axis_d = camera_axes(yaw, camera.pitch)  # (K, 3) each
+    rel = points - cam[:, None, None, :]
+    z_cam = np.einsum("kmsi,ki->kms", rel, axis_f)
+    x_cam = np.einsum("kmsi,ki->kms", rel, axis_r)
+    y_cam = np.einsum("kmsi,ki->kms", rel, axis_d)
+    tan_h = math.tan(0.5 * camera.hfov) * (1.0 - params.fov_margin)
+    tan_v = math.tan(0.5 * camera.vfov) * (1.0 - params.fov_margin)
+    point_in_view = (
+        (z_cam > 1e-3) & (np.abs(x_cam) <= tan_h * z_cam) & (np.abs(y_cam) <= tan_v * z_cam)
+    )  # (K, M, S)
+    in_view = point_in_view.all(axis=2)  # (K, M)
     lo, hi = camera.depth_range
-    in_range = (depth >= lo) & (depth <= hi)
+    in_range = (z_cam[..., 0] >= lo) & (z_cam[..., 0] <= hi)  # (K, M), at the centre
 
     o_xy, o_r, z_lo, z_hi, owner = _obstacles(scene, sight=True)
+    # Members and the robot where they will be on arrival, per candidate: (K, 1, 1, J, 2).
+    o_at = np.broadcast_to(o_xy, (k, len(o_xy), 2)).copy()
+    o_at[:, : len(members)] = centre[:, :, :2]
+    if scene.robot is not None:
+        robot_v = np.asarray(scene.robot.velocity, dtype=np.float64)
+        o_at[:, -1] = o_xy[-1] + arrival[:, None] * robot_v
+    o_at = o_at[:, None, None]
+    # What the robot carries is held by its gripper, above its cart: only the cart hides it.
+    robot_top = np.broadcast_to(z_hi, (len(members), len(z_hi))).copy()  # (M, J)
+    if scene.robot is not None:
+        carried = np.array([m.carried for m in members])
+        robot_top[carried, -1] = min(scene.robot.cart_height, scene.robot.height)
     blocked = sight_blocked(
         np.broadcast_to(cam[:, None, None, :], points.shape),
         points,
-        o_xy,
+        o_at,
         o_r,
         z_lo,
-        z_hi,
-        anchor=np.broadcast_to(centre[None, :, None, :], points.shape),
+        robot_top[None, :, None, :],
+        anchor=np.broadcast_to(centre[:, :, None, :], points.shape),
     )  # (K, M, S, J)
     member_index = np.arange(len(members))[None, :, None, None]
     blocked &= owner[None, None, None, :] != member_index  # a member does not hide itself
-    clear = ~blocked.any(axis=3)
-    seen = in_h & in_v[..., None] & in_range & clear  # (K, M, S)
-    member_frac = seen.mean(axis=2)  # (K, M)
-    # Every sight line clear: the measure it answers to tolerates almost no occlusion.
-    member_visible = seen.all(axis=2)
+    clear_share = (~blocked.any(axis=3)).mean(axis=2)  # (K, M)
+    member_frac = in_range * point_in_view.mean(axis=2) * clear_share  # (K, M)
+    member_visible = in_view & in_range & (clear_share >= 1.0 - params.occlusion_tolerance)
     all_visible = member_visible.all(axis=1)
     visibility = 0.5 * member_frac.mean(axis=1) + 0.5 * all_visible
 
@@ -365,25 +418,24 @@ def score_poses(
     )
 
     # Centring: where the centroid projects, as a fraction of the half image.
-    roi_c = centre.mean(axis=0)
-    rc = roi_c[None, :2] - cam[:, :2]
+    roi_c = centre.mean(axis=1)  # (K, 3)
+    rc = roi_c[:, :2] - cam[:, :2]
     rc_dist = np.maximum(np.linalg.norm(rc, axis=1), 1e-9)
     h_off = _wrap(np.arctan2(rc[:, 1], rc[:, 0]) - yaw) / (0.5 * camera.hfov)
-    v_off = (np.arctan2(roi_c[2] - camera.height, rc_dist) + camera.pitch) / (0.5 * camera.vfov)
+    v_off = (np.arctan2(roi_c[:, 2] - camera.height, rc_dist) + camera.pitch) / (0.5 * camera.vfov)
     centring = np.clip(1.0 - np.maximum(np.abs(h_off), np.abs(v_off)), 0.0, 1.0)
 
     # Side view of the robot–target interaction.
     side = np.full(k, 0.5)
     if scene.robot is not None:
-        line = roi_c[:2] - np.asarray(scene.robot.position, dtype=np.float64)
+        roi_now = now.mean(axis=0)
+        line = roi_now[:2] - np.asarray(scene.robot.position, dtype=np.float64)
         if np.linalg.norm(line) < 0.15:  # ROI on the robot (carried): its motion is the line
             line = np.asarray(scene.robot.velocity, dtype=np.float64)
         norm = float(np.linalg.norm(line))
         if norm > 1e-3:
             u = line / norm
             side = np.abs(u[0] * rc[:, 1] - u[1] * rc[:, 0]) / rc_dist
-
-    travel_d = np.linalg.norm(poses[:, :2] - np.asarray(base_xy, dtype=np.float64), axis=1)
     travel = np.exp(-travel_d / params.travel_scale_m)
 
     # Safety and the site: the whole base footprint inside, clear of everything.
@@ -522,6 +574,9 @@ class ViewpointSelector:
             margin = p.hysteresis
             if current is not None and scores.all_visible[current]:
                 margin *= 2.0
+            # Within the dwell only a target turned unsafe is left: visibility flickers as the
+            # robot moves (a member behind its arm for a moment), and leaving at once sent the
+            # base back and forth between two far views in `team eval viewpoint`.
             dwelling = stamp - self.since < p.min_dwell_s
             if (
                 current is None
@@ -552,6 +607,19 @@ class ViewpointSelector:
             key=key,
             switched=switched,
         )
+
+    def follow(self, selection: Selection, scene: Scene) -> Selection:
+        """The last choice brought up to date without scoring again (between choices): a
+        target relative to the ROI moves with its centroid, a fixed one turns to face it."""
+        if not scene.members:
+            return selection
+        centroid = roi_centroid(scene.members)
+        if selection.key[0] >= 0:
+            target = _pose2(pose_at(centroid[:2], selection.key, self.params))
+        else:
+            x, y, _ = selection.target
+            target = (x, y, math.atan2(centroid[1] - y, centroid[0] - x))
+        return replace(selection, target=target, switched=False)
 
 
 def _pose2(row: FloatArray) -> Pose2:

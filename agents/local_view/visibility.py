@@ -9,6 +9,7 @@ This reads the simulator's segmentation: it must never run inside a monitor.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -90,6 +91,57 @@ def why_not_visible(
     if occluded / total > p.max_occluded:
         return "occluded"
     return None
+
+
+def main_occluder(
+    seg: NDArray[np.integer],
+    depth: NDArray[np.floating],
+    body: int,
+    params: VisibilityParams | None = None,
+    *,
+    not_occluders: Iterable[int] = (),
+) -> int | None:
+    """The body nearer to the camera that borders most of `body`'s outline (None: none does).
+
+    For the evaluation's breakdown of why a member was missed: who hid it.
+    """
+    p = params or VisibilityParams()
+    ignored = set(not_occluders)
+    mask = seg == body
+    h, w = seg.shape
+    counts: dict[int, int] = {}
+    ys0, xs0 = np.nonzero(mask)
+    for dy, dx in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+        ny, nx = ys0 + dy, xs0 + dx
+        inside = (ny >= 0) & (ny < h) & (nx >= 0) & (nx < w)
+        ys, xs, ny, nx = ys0[inside], xs0[inside], ny[inside], nx[inside]
+        neighbour = seg[ny, nx]
+        nd = depth[ny, nx]
+        md = depth[ys, xs]
+        nearer = (neighbour >= 0) & (neighbour != body) & (nd > 0) & (md > 0)
+        nearer &= nd < md - p.depth_tolerance_m
+        values, n = np.unique(neighbour[nearer], return_counts=True)
+        for value, count in zip(values.tolist(), n.tolist(), strict=True):
+            if value not in ignored:
+                counts[value] = counts.get(value, 0) + count
+    if not counts:
+        return None
+    return max(counts, key=lambda k: counts[k])
+
+
+def project(
+    point_world: FloatArray, K: FloatArray, world_T_camera: FloatArray
+) -> tuple[float, float, float]:
+    """(u, v, depth along the optical axis) of a world point; depth <= 0 behind the camera."""
+    R, t = world_T_camera[:3, :3], world_T_camera[:3, 3]
+    pc = R.T @ (np.asarray(point_world, dtype=np.float64) - t)
+    if pc[2] <= 1e-9:
+        return (math.nan, math.nan, float(pc[2]))
+    return (
+        float(K[0, 0] * pc[0] / pc[2] + K[0, 2]),
+        float(K[1, 1] * pc[1] / pc[2] + K[1, 2]),
+        float(pc[2]),
+    )
 
 
 def all_visible(

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
+import pytest
 
 from agents.local_view.config import LocalViewConfig
 from agents.local_view.core import LocalViewCore
@@ -214,3 +216,54 @@ def test_the_same_proposal_again_does_not_refresh_it() -> None:
     assert core.tick(1.6).roi.mode == "own_roi"
     core.on_proposal(proposal(6), 1.7)
     assert core.tick(1.8).roi.mode == "merged"
+
+
+def test_the_viewpoint_is_chosen_a_few_times_a_second() -> None:
+    # Ticks 0.05 s apart with a 0.2 s choice period: the selector scores at the first tick
+    # and next at 0.2 s; in between the last choice only follows the ROI.
+    from agents.local_view.viewpoint import Selection
+
+    core = LocalViewCore(dataclasses.replace(CONFIG, viewpoint_period_s=0.2), None)
+    chosen: list[float] = []
+    select = core.selector.select
+
+    def counting(
+        scene: Scene, pose: tuple[float, float, float], stamp: float = 0.0
+    ) -> Selection | None:
+        chosen.append(stamp)
+        return select(scene, pose, stamp)
+
+    core.selector.select = counting  # type: ignore[method-assign]
+    base = KinematicBase((1.5, -1.5, 0.0))
+    targets = []
+    for i in range(6):  # 0.0 .. 0.25 s
+        now = 1000.0 + i * DT
+        core.on_proposal(proposal(i + 1), now)
+        core.on_odometry(base.odometry())
+        out = core.tick(now)
+        assert out.viewpoint is not None
+        targets.append(out.viewpoint.target)
+        base.stamp += DT
+    assert chosen == [0.0, pytest.approx(0.2)]
+    assert all(t == targets[0] for t in targets)  # the ROI stands still: so does the target
+
+
+def test_the_viewpoint_looks_for_a_member_whole_as_the_wide_view_measures_it() -> None:
+    # The local camera sees only the valve's near half (cut by its image border): 8 cm
+    # nearer and half as wide. The published ROI keeps that closer measurement (source
+    # "both"); the viewpoint looks for the whole valve the wide camera measured.
+    from agents.local_view.merge import LocalObject
+
+    core = LocalViewCore(CONFIG, None)
+    base = KinematicBase((-1.0, -2.0, 0.0))
+    core.on_proposal(proposal(3), 10.0)
+    core.own_objects = [LocalObject(21, "valve", (0.32, 0.0, 0.08), (0.08, 0.16, 0.16), 0.8)]
+    core.own_wall = 10.0
+    core.on_odometry(base.odometry())
+    out = core.tick(10.05)
+    assert [(m.id, m.source, m.position) for m in out.roi.members] == [
+        (4, "both", (0.32, 0.0, 0.08))
+    ]
+    assert [(m.id, m.position, m.size) for m in core.last_members] == [
+        (4, VALVE.position, VALVE.size)
+    ]

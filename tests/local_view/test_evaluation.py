@@ -74,3 +74,83 @@ def test_a_short_run_gives_the_json_the_cli_prints() -> None:
         assert 0.0 <= value <= 1.0
     assert math.isfinite(result["local"]["jerk_rms"]) and result["local"]["jerk_rms"] >= 0.0
     assert math.isfinite(result["local"]["min_clearance_m"])
+
+
+def test_a_start_inside_the_safety_distance_counts_from_when_the_base_is_clear() -> None:
+    from agents.local_view.evaluation import ClearanceMeter
+
+    # The scenario starts the base 5 cm into an object; it backs out (0.0, 0.2), stands
+    # clear (0.35), and later comes to 0.31 m: the least clearance is 0.31, and the start
+    # is reported.
+    meter = ClearanceMeter(0.3)
+    for clearance in (-0.05, 0.0, 0.2, 0.35, 0.4, 0.31, 0.5):
+        meter.add(clearance)
+    assert meter.start_inside and meter.start == -0.05
+    assert meter.minimum == pytest.approx(0.31)
+    # Once clear, going back inside counts in full.
+    meter.add(0.1)
+    assert meter.minimum == pytest.approx(0.1)
+    # A base that starts clear is judged from the start; one that never gets clear, over
+    # everything.
+    fine = ClearanceMeter(0.3)
+    for clearance in (0.5, 0.32):
+        fine.add(clearance)
+    assert not fine.start_inside and fine.minimum == pytest.approx(0.32)
+    stuck = ClearanceMeter(0.3)
+    for clearance in (-0.05, 0.1, 0.05):
+        stuck.add(clearance)
+    assert stuck.minimum == pytest.approx(-0.05)
+
+
+def _camera_frame() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A 40 x 30 camera at the origin looking along world +x (OpenCV optical frame)."""
+    K = np.array([[20.0, 0.0, 19.5], [0.0, 20.0, 14.5], [0.0, 0.0, 1.0]])
+    world_T_camera = np.eye(4)
+    world_T_camera[:3, :3] = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+    seg = np.full((30, 40), -1, dtype=np.int32)
+    depth = np.full((30, 40), 3.0, dtype=np.float32)
+    return K, world_T_camera, seg, depth
+
+
+def test_miss_causes_name_why_a_member_was_not_seen() -> None:
+    from agents.local_view.evaluation import miss_cause
+    from agents.local_view.visibility import VisibilityParams
+
+    K, T, seg, depth = _camera_frame()
+    params = VisibilityParams()
+    robot = 5
+    ahead = (2.0, 0.0, 0.0)  # projects on the image centre (19.5, 14.5) at 2 m
+
+    def cause(s: np.ndarray, d: np.ndarray, centre: tuple[float, float, float] = ahead) -> str:
+        result = miss_cause(s, d, 7, centre, K, T, (0.5, 3.5), robot, params)
+        return "visible" if result is None else result
+
+    free_seg, free_depth = seg.copy(), depth.copy()
+    free_seg[10:20, 15:25] = 7
+    free_depth[10:20, 15:25] = 2.0
+    assert cause(free_seg, free_depth) == "visible"
+    # Behind the camera: not in the field of view.
+    assert cause(seg, depth, (-2.0, 0.0, 0.0)) == "outside_fov"
+    # In view, but the robot, nearer, covers where it should be.
+    hidden_seg, hidden_depth = seg.copy(), depth.copy()
+    hidden_seg[8:22, 12:28] = robot
+    hidden_depth[8:22, 12:28] = 1.0
+    assert cause(hidden_seg, hidden_depth) == "hidden_by_robot"
+    # Another object, nearer, over a quarter of its outline: occluded by an object; the
+    # same body as the robot: occluded by the robot.
+    part_seg, part_depth = free_seg.copy(), free_depth.copy()
+    part_seg[8:22, 24:30] = 3
+    part_depth[8:22, 24:30] = 1.0
+    assert cause(part_seg, part_depth) == "occluded_by_object"
+    part_seg[part_seg == 3] = robot
+    assert cause(part_seg, part_depth) == "occluded_by_robot"
+    # On the image border.
+    cut_seg, cut_depth = seg.copy(), depth.copy()
+    cut_seg[10:20, 0:6] = 7
+    cut_depth[10:20, 0:6] = 2.0
+    assert cause(cut_seg, cut_depth, (2.0, 1.9, 0.0)) == "cut"
+    # Beyond the depth range (nothing returns) and a speck in the open.
+    assert cause(seg, depth, (5.0, 0.0, 0.0)) == "too_far"
+    speck_seg = seg.copy()
+    speck_seg[14:16, 19:21] = 7
+    assert cause(speck_seg, depth) == "too_small"

@@ -218,3 +218,64 @@ def test_steady_members_ignore_a_flicker() -> None:
     # now b alone and new, counts as it is).
     assert [m.id for m in steady.update([b], 1.5)] == [1]
     assert [m.id for m in steady.update([b], 2.1)] == [2]
+
+
+def test_the_whole_box_must_be_in_view_not_just_its_centre() -> None:
+    # A 1.2 m tall post, centre at 0.6 m, straight ahead of the camera (0.6 m up, 15° down,
+    # 46.8° across vertically; the 15 % margin on the half angle's tangent leaves 20.2° of
+    # it, so the image's usable top is 5.2° above the horizon). From 2 m the post's top
+    # (0.6 m above the lens) is 16.7° up: cut, though its centre is in view. From 8 m it is
+    # 4.3° up: inside (beyond 3.5 m depth, so the depth range is opened for this test).
+    post = SceneObject(1, (0.0, 0.0, 0.6), (0.1, 0.1, 1.2))
+    camera = dataclasses.replace(CAMERA, depth_range=(0.1, 10.0))
+    params = dataclasses.replace(PARAMS, site=(-10.0, -10.0, 10.0, 10.0), predict_s=0.0)
+    near = np.array([[-2.0, 0.0, 0.0]])
+    far = np.array([[-8.0, 0.0, 0.0]])
+    scene = Scene(members=[post])
+    assert not score_poses(near, scene, (-2.0, 0.0), camera, params).all_visible[0]
+    assert score_poses(far, scene, (-8.0, 0.0), camera, params).all_visible[0]
+
+
+def test_the_robot_hides_what_it_carries_only_below_its_cart() -> None:
+    # Camera 2 m west of the robot's centre, a box held 0.5 m up just east of the robot's
+    # body (0.45 m from its centre, outside its 0.36 m body disc). Not carried, the robot
+    # (0.9 m tall) hides it; carried, only the 0.4 m cart could, and the sight lines to the
+    # box pass over it.
+    robot = WorkingRobot((0.0, 0.0), radius=0.5, height=0.9, body_radius=0.36, cart_height=0.4)
+    held = SceneObject(1, (0.45, 0.0, 0.55), (0.06, 0.06, 0.06))
+    carried = dataclasses.replace(held, carried=True)
+    camera = dataclasses.replace(CAMERA, height=0.9, pitch=0.0, forward=0.0)
+    params = dataclasses.replace(PARAMS, site=(-10.0, -10.0, 10.0, 10.0), predict_s=0.0)
+    pose = np.array([[-2.0, 0.0, 0.0]])
+    hidden = score_poses(pose, Scene(members=[held], robot=robot), (-2.0, 0.0), camera, params)
+    seen = score_poses(pose, Scene(members=[carried], robot=robot), (-2.0, 0.0), camera, params)
+    assert not hidden.all_visible[0]
+    assert seen.all_visible[0]
+
+
+def test_between_choices_the_target_follows_the_roi() -> None:
+    selector = ViewpointSelector(PARAMS, CAMERA)
+    first = selector.select(SCENE, (2.0, 0.0, 0.0), 0.0)
+    assert first is not None and first.key == (2, 0)
+    # The target moves 0.3 m along -x: the ring target (2 m east of it) goes along.
+    moved = Scene(members=[SceneObject(1, (1.7, 0.0, 0.05), (0.1, 0.1, 0.1))])
+    followed = selector.follow(first, moved)
+    assert followed.target[:2] == pytest.approx((3.7, 0.0))
+    assert abs(math.cos(followed.target[2]) + 1.0) < 1e-9  # still facing it
+    assert followed.key == first.key and not followed.switched
+
+
+def test_prediction_judges_the_view_on_arrival() -> None:
+    # A member at the origin moving +x at 0.5 m/s; a candidate at (1, -2), 2 m from the
+    # base, so 5 s away at 0.4 m/s, capped at 2 s: the member will be at (1, 0). A tall box
+    # at (1, -1) stands between the candidate and that place, but 0.45 m off the line of
+    # sight to the member now. Judged now the view is clear; judged on arrival it is not.
+    member = SceneObject(1, (0.0, 0.0, 0.05), (0.1, 0.1, 0.1), velocity=(0.5, 0.0))
+    scene = Scene(members=[member], others=[SceneObject(2, (1.0, -1.0, 0.3), (0.3, 0.3, 0.6))])
+    pose = np.array([[1.0, -2.0, math.atan2(2.0, -1.0)]])
+    base = (1.0, -4.0)
+    site = (-10.0, -10.0, 10.0, 10.0)
+    now = dataclasses.replace(PARAMS, site=site, predict_s=0.0)
+    ahead = dataclasses.replace(PARAMS, site=site, predict_s=2.0, cruise_speed=0.4)
+    assert score_poses(pose, scene, base, CAMERA, now).all_visible[0]
+    assert not score_poses(pose, scene, base, CAMERA, ahead).all_visible[0]
