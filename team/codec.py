@@ -51,9 +51,10 @@ __all__ = [
 MAX_PAYLOAD_BYTES = 64 * 1024 * 1024
 # Payloads of array-holding types at least this large are read by `_unpack_views`,
 # which hands msgpack bins out as views on the payload instead of copying them.
-# Below it msgpack's C reader is faster (measured: a 538 kB 320x240 frame decodes
-# in ~? us either way, a 2.1 MB 640x480 frame in ~? us instead of ~? us).
-VIEW_DECODE_MIN_BYTES = 64 * 1024
+# Below it msgpack's C reader, copies included, is faster. Measured here (warm):
+# 135 kB frame 5 us with msgpack, 18 us with views; 538 kB (320x240) 127 us
+# against 18 us; 2.1 MB (640x480) 173 us against 18 us.
+VIEW_DECODE_MIN_BYTES = 256 * 1024
 # Bins at least this long come out of `_unpack_views` as memoryviews.
 VIEW_MIN_BIN_BYTES = 1024
 # Deeper nesting than any schema has is refused rather than recursed into.

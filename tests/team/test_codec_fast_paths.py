@@ -1,6 +1,6 @@
 """The codec's fast paths give what the plain paths give, and refuse what they refuse.
 
-Frames of 64 kB and more are read by `_unpack_views` (bins as views, no copy);
+Frames of 256 kB and more are read by `_unpack_views` (bins as views, no copy);
 encoders and decoders are generated per type; arrays have a fast decode path;
 the bus's inboxes and rates run without locks.
 """
@@ -25,16 +25,16 @@ from team.bus import BusStats, Inbox
 
 
 def big_frame(**changes: Any) -> m.RgbdFrame:
-    # 160x120: 57.6 kB of RGB and 76.8 kB of depth, above VIEW_DECODE_MIN_BYTES.
+    # 320x240: 230 kB of RGB and 307 kB of depth, each above VIEW_DECODE_MIN_BYTES.
     rng = np.random.default_rng(3)
     base = m.RgbdFrame(
         camera="wide",
         stamp=2.5,
         seq=11,
-        K=np.array([[100.0, 0, 80], [0, 100.0, 60], [0, 0, 1]]),
+        K=np.array([[100.0, 0, 160], [0, 100.0, 120], [0, 0, 1]]),
         world_T_camera=np.eye(4),
-        rgb=rng.integers(0, 255, (120, 160, 3), dtype=np.uint8),
-        depth=rng.random((120, 160), dtype=np.float32),
+        rgb=rng.integers(0, 255, (240, 320, 3), dtype=np.uint8),
+        depth=rng.random((240, 320), dtype=np.float32),
         sent_wall=1.0e9,
     )
     return dataclasses.replace(base, **changes)
@@ -132,9 +132,9 @@ def test_frame_encoding_is_plain_msgpack() -> None:
     [
         (lambda b: b["K"].update(data=np.full((3, 3), np.inf).tobytes()), "K: contains NaN"),
         (lambda b: b["K"].update(shape=[3, 4]), r"K: shape \(3, 4\)"),
-        (lambda b: b["depth"].update(shape=[120, 159]), "depth.data: .* bytes, shape needs"),
-        (lambda b: b["depth"].update(shape=[120, -160]), "depth.shape: expected a list"),
-        (lambda b: b["depth"].update(shape=[120.0, 160]), "depth.shape: expected a list"),
+        (lambda b: b["depth"].update(shape=[240, 319]), "depth.data: .* bytes, shape needs"),
+        (lambda b: b["depth"].update(shape=[240, -320]), "depth.shape: expected a list"),
+        (lambda b: b["depth"].update(shape=[240.0, 320]), "depth.shape: expected a list"),
         (lambda b: b["rgb"].update(dtype="<u2"), "rgb.dtype"),
         (lambda b: b["rgb"].update(codec="bogus"), "rgb.codec"),
         (lambda b: b["rgb"].update(data="text"), "rgb.data: expected bytes"),
@@ -157,7 +157,7 @@ def test_big_frame_faults_are_refused(mutate: Any, reason: str) -> None:
 
 def test_big_frame_sizes_must_agree() -> None:
     body = body_of(big_frame())
-    body["rgb"] = {"dtype": "|u1", "shape": [60, 80, 3], "data": bytes(60 * 80 * 3)}
+    body["rgb"] = {"dtype": "|u1", "shape": [120, 160, 3], "data": bytes(120 * 160 * 3)}
     with pytest.raises(codec.DecodeError, match="sizes differ"):
         codec.decode(pack(body))
 
