@@ -103,6 +103,7 @@ class _Registered:
     decode_fields: Callable[[Mapping[Any, Any], str], Any]
     has_blobs: bool
     encoder: Callable[[Any, bool], bytes]
+    decoder: Callable[[bytes | bytearray | memoryview], Any]
 
 
 registry: dict[str, _Registered] = {}
@@ -121,11 +122,10 @@ def message(schema: str, version: int) -> Callable[[type[M]], type[M]]:
             raise TypeError(f"schema {schema!r} declared twice")
         cls.SCHEMA = schema  # type: ignore[attr-defined]
         cls.VERSION = version  # type: ignore[attr-defined]
-        enc, dec, encode_plain = _compile_struct(cls, (schema, version))
+        enc, dec, encode_plain, decode_message = _compile_struct(cls, (schema, version))
         blobs = _holds_arrays(cls)
-        registry[schema] = _Registered(
-            cls, enc, dec, blobs, _make_encoder(schema, version, enc, encode_plain, blobs)
-        )
+        encoder = _make_encoder(schema, version, enc, encode_plain, blobs)
+        registry[schema] = _Registered(cls, enc, dec, blobs, encoder, decode_message)
         return cls
 
     return wrap
@@ -282,34 +282,8 @@ def decoder_for(cls: type[M]) -> Callable[[bytes | bytearray | memoryview], M]:
     reg = registry.get(schema) if isinstance(schema, str) else None
     if reg is None or reg.cls is not cls:
         raise TypeError(f"{cls.__name__} is not a registered message type")
-    views = reg.has_blobs
-    version = reg.cls.VERSION  # type: ignore[attr-defined]
-    where: str = reg.cls.SCHEMA  # type: ignore[attr-defined]
-    decode_fields = reg.decode_fields
-    unpackb = msgpack.unpackb
-
-    def decode_one(payload: bytes | bytearray | memoryview) -> M:
-        # _unpack and _decode_body, inlined: this runs for every sample a subscription gets.
-        size = len(payload)
-        if size > MAX_PAYLOAD_BYTES:
-            raise DecodeError(f"payload of {size} bytes exceeds {MAX_PAYLOAD_BYTES}")
-        if views and size >= VIEW_DECODE_MIN_BYTES:
-            body = _unpack_views(payload)
-        else:
-            try:
-                body = unpackb(payload, raw=False, strict_map_key=False)
-            except Exception as exc:  # msgpack raises several unrelated types
-                raise DecodeError(f"not msgpack: {type(exc).__name__}: {exc}") from None
-        if body.__class__ is not dict:
-            raise DecodeError(f"top level is {type(body).__name__}, expected a map")
-        if body.get("_schema") != schema:
-            raise DecodeError(f"expected schema {schema!r}, got {body.get('_schema')!r}")
-        if body.get("_v") != version:
-            raise DecodeError(f"{schema}: version {body.get('_v')!r}, this build reads {version}")
-        result: M = decode_fields(body, where)
-        return result
-
-    return decode_one
+    decoder: Callable[[bytes | bytearray | memoryview], M] = reg.decoder
+    return decoder
 
 
 def _unpack(payload: bytes | bytearray | memoryview, *, views: bool = False) -> dict[Any, Any]:
@@ -514,6 +488,7 @@ def _compile_struct(
     Callable[[Any, bool], dict[str, Any]],
     Callable[[Mapping[Any, Any], str], Any],
     Callable[[Any, bool], bytes],
+    Callable[[bytes | bytearray | memoryview], Any],
 ]:
     """Straight-line encoder and decoder for one dataclass, generated once per type.
 
@@ -522,7 +497,8 @@ def _compile_struct(
     the common scalar checks (exact type, finite float) and calls the field's
     full decoder only when the fast check fails, so errors read the same.
     Returns (fields -> map, map -> instance, instance -> msgpack bytes with
-    `top`'s schema and version; only for types without arrays).
+    `top`'s schema and version, only for types without arrays; msgpack bytes ->
+    instance, checking `top`'s schema and version: `decode_as` in one call).
     """
     hints = get_type_hints(cls, include_extras=True)
     fields = [f for f in dataclasses.fields(cls) if f.init]
@@ -533,6 +509,12 @@ def _compile_struct(
         "Mapping": Mapping,
         "MISSING": dataclasses.MISSING,
         "packb": msgpack.packb,
+        "unpackb": msgpack.unpackb,
+        "unpack_views": _unpack_views,
+        "MAX_PAYLOAD_BYTES": MAX_PAYLOAD_BYTES,
+        "SCHEMA": top[0] if top is not None else None,
+        "VERSION": top[1] if top is not None else None,
+        "VIEW_DECODE_MIN_BYTES": VIEW_DECODE_MIN_BYTES if _holds_arrays(cls) else math.inf,
     }
     enc_items: list[str] = []
     dec_lines: list[str] = []
@@ -575,10 +557,39 @@ def _compile_struct(
             "    if body.__class__ is not dict and not isinstance(body, Mapping):",
             "        raise DecodeError(f'{where}: expected a map, got {type(body).__name__}')",
             *dec_lines,
+            "",
+            # _unpack, the schema and version checks and decode_fields in one
+            # function: it runs for every sample a subscription receives.
+            "def decode_message(payload):",
+            "    size = len(payload)",
+            "    if size > MAX_PAYLOAD_BYTES:",
+            "        raise DecodeError(f'payload of {size} bytes exceeds {MAX_PAYLOAD_BYTES}')",
+            "    if size >= VIEW_DECODE_MIN_BYTES:",
+            "        body = unpack_views(payload)",
+            "    else:",
+            "        try:",
+            "            body = unpackb(payload, raw=False, strict_map_key=False)",
+            "        except Exception as exc:  # msgpack raises several unrelated types",
+            "            raise DecodeError(f'not msgpack: {type(exc).__name__}: {exc}') from None",
+            "    if body.__class__ is not dict:",
+            "        raise DecodeError(f'top level is {type(body).__name__}, expected a map')",
+            "    if body.get('_schema') != SCHEMA:",
+            "        got = body.get('_schema')",
+            "        raise DecodeError(f'expected schema {SCHEMA!r}, got {got!r}')",
+            "    if body.get('_v') != VERSION:",
+            "        got = body.get('_v')",
+            "        raise DecodeError(f'{SCHEMA}: version {got!r}, this build reads {VERSION}')",
+            "    where = SCHEMA",
+            *dec_lines,
         ]
     )
     exec(compile(source, f"<codec {cls.__name__}>", "exec"), namespace)  # noqa: S102
-    return namespace["encode_fields"], namespace["decode_fields"], namespace["encode_message"]
+    return (
+        namespace["encode_fields"],
+        namespace["decode_fields"],
+        namespace["encode_message"],
+        namespace["decode_message"],
+    )
 
 
 def _construct_lines(
@@ -696,7 +707,7 @@ def _compile(tp: Any, name: str) -> tuple[Callable[..., Any], _Decoder]:  # noqa
 
         return enc_dict, dec_dict
     if dataclasses.is_dataclass(tp) and isinstance(tp, type):
-        enc_fields, dec_fields, _ = _compile_struct(tp)
+        enc_fields, dec_fields, _, _ = _compile_struct(tp)
 
         def enc_struct(value: Any, compress: bool = False) -> dict[str, Any]:
             return enc_fields(value, compress)
