@@ -802,6 +802,8 @@ def _compile_sequence(origin: Any, args: tuple[Any, ...], name: str) -> tuple[An
     if origin is tuple and not (len(args) == 2 and args[1] is Ellipsis):
         # fixed-length tuple, e.g. tuple[float, float, float] for a position
         parts = [_compile(a, name) for a in args]
+        if all(enc is _identity and dec is _decode_float for enc, dec in parts):
+            return _compile_float_tuple(len(parts))
 
         def enc_fixed(value: Any, compress: bool = False) -> list[Any]:
             return [
@@ -835,6 +837,29 @@ def _compile_sequence(origin: Any, args: tuple[Any, ...], name: str) -> tuple[An
         return container(item_dec(v, f"{where}[{i}]") for i, v in enumerate(value))
 
     return _compress_aware(enc_seq), dec_seq
+
+
+def _compile_float_tuple(n: int) -> tuple[Any, _Decoder]:
+    """A fixed tuple of finite floats (a position, a range): checked without a call per item."""
+
+    def enc_floats(value: Any) -> list[Any]:
+        items = list(value)
+        if len(items) != n:
+            raise ValueError(f"expected {n} items, got {len(items)}")
+        return items
+
+    def dec_floats(value: Any, where: str) -> tuple[Any, ...]:
+        if (value.__class__ is list or value.__class__ is tuple) and len(value) == n:
+            for v in value:
+                if v.__class__ is not float or v - v != 0.0:  # not a finite float
+                    break
+            else:
+                return tuple(value)
+        if not isinstance(value, list | tuple) or len(value) != n:
+            raise DecodeError(f"{where}: expected a list of {n} items")
+        return tuple(_decode_float(v, f"{where}[{i}]") for i, v in enumerate(value))
+
+    return enc_floats, dec_floats
 
 
 # --- arrays -------------------------------------------------------------------

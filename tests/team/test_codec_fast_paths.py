@@ -143,6 +143,8 @@ def test_frame_encoding_is_plain_msgpack() -> None:
         (lambda b: b.update(stamp=float("nan")), "stamp: nan is not finite"),
         (lambda b: b.update(seq=True), "seq: expected an integer"),
         (lambda b: b.update(depth_range=[0.5]), "depth_range: expected a list of 2"),
+        (lambda b: b.update(depth_range=[0.5, float("inf")]), r"depth_range\[1\]: inf is not"),
+        (lambda b: b.update(depth_range=[0.5, "far"]), r"depth_range\[1\]: expected a number"),
         (lambda b: b.update(_v=2), "version 2"),
     ],
 )
