@@ -156,6 +156,7 @@ class Tally:
     # Episodes whose local robot starts overlapping an object (a scenario issue), and by how
     # much; their clearance counts from when the base is first clear.
     start_overlaps: list[str] = field(default_factory=list)
+    closest: str = ""  # where min_clearance was measured
     # The breakdown of the frames the local camera missed (see `Breakdown`).
     breakdown: Breakdown = field(default_factory=Breakdown)
 
@@ -320,15 +321,21 @@ def robot_polygon(pose: Sequence[float], grasp_point: Sequence[float]) -> np.nda
 def local_clearance(site: Any, local_radius: float) -> float:
     """Free distance between the local robot's footprint and every object's and the working
     robot's footprints, from the simulator's state (ground truth)."""
+    return nearest_obstacle(site, local_radius)[0]
+
+
+def nearest_obstacle(site: Any, local_radius: float) -> tuple[float, str]:
+    """`local_clearance` and what it is measured to ("robot" or the object's class)."""
     from agents.worker_sim.geometry import footprint
 
     centre = np.array([float(site.local.pose[0]), float(site.local.pose[1])])
-    polygons = [robot_polygon(site.worker.pose, site.grasp_point())]
+    polygons = [("robot", robot_polygon(site.worker.pose, site.grasp_point()))]
     for obj in site.objects:
         T = site.object_pose(obj)
         yaw = math.atan2(T[1, 0], T[0, 0])
-        polygons.append(footprint(T[:3, 3], yaw, obj.size[0], obj.size[1]))
-    return min(point_polygon_distance(centre, poly) for poly in polygons) - local_radius
+        polygons.append((obj.cls, footprint(T[:3, 3], yaw, obj.size[0], obj.size[1])))
+    gap, name = min((point_polygon_distance(centre, poly), name) for name, poly in polygons)
+    return gap - local_radius, name
 
 
 # --- the reference ROI as a stand-in proposal ----------------------------------------------
@@ -484,6 +491,7 @@ def run_episode(
         local_frames = 0
         start_switches = core.selector.switches
         clearance_meter = ClearanceMeter(config.safety_distance_m)
+        closest = ""
         while not site.judge.done and site.time < limit:
             site.apply_worker_command(operator.command(site.worker_state()))
             site.step()
@@ -520,7 +528,10 @@ def run_episode(
                 out_tick = core.tick(now)
                 if out_tick.command is not None:
                     site.apply_local_command(out_tick.command)
-            clearance_meter.add(local_clearance(site, rb.LOCAL_RADIUS))
+            clearance, nearest = nearest_obstacle(site, rb.LOCAL_RADIUS)
+            clearance_meter.add(clearance)
+            if clearance_meter.cleared and clearance <= clearance_meter.since_clear:
+                closest = f"{scenario}/{episode} at {now:.1f} s, {clearance:.3f} m to {nearest}"
             if local_image is None or truth is None:
                 continue
             local_frames += 1
@@ -654,7 +665,9 @@ def run_episode(
                 physicsClientId=site.client,
             )
         tally.seconds += site.time
-        tally.min_clearance = min(tally.min_clearance, clearance_meter.minimum)
+        if clearance_meter.minimum < tally.min_clearance:
+            tally.min_clearance = clearance_meter.minimum
+            tally.closest = closest
         if clearance_meter.start is not None and clearance_meter.start_inside:
             tally.start_overlaps.append(f"{scenario}/{episode}: {clearance_meter.start:.3f} m")
         tally.switches += core.selector.switches - start_switches
@@ -736,6 +749,7 @@ def evaluate(settings: EvalSettings) -> dict[str, Any]:
             f"in {', '.join(tally.start_overlaps)} (the scenario's start pose); "
             "min_clearance_m counts those episodes from when the base first stands clear"
         )
+    _log(f"eval viewpoint: least clearance: {tally.closest or 'none'}")
     _log(f"eval viewpoint: breakdown of the local view's frames: {tally.breakdown.summary()}")
     return result
 
