@@ -4,10 +4,11 @@ Raw and typed samples travel through the same pair of sessions, interleaved
 one by one with the same pacing and the same payload size, so both meet the
 same machine load; the first `WARMUP` of each are not counted. One-way latency
 runs from the sender's wall clock carried in the payload (taken before the
-typed message is even encoded) to the receiver's wall clock once the sample
-is usable: for raw, its bytes in hand; for typed, decoded and validated. Each
-case runs with the team's transport (shared memory on: frames go through the
-bus's pool, raw payloads through Zenoh's own) and over plain TCP loopback, in
+typed message is even built) to the receiver's wall clock once the sample is
+usable: for raw, its bytes in hand; for typed, decoded and validated. Each
+case runs with the team's transport (shared memory on: typed frames go through
+the bus's pool, raw payloads over 3 kB through Zenoh's own) and over plain TCP
+loopback (the reference of issue #2's frame targets), in
 fresh processes per repetition; the report gives the median over repetitions
 of each percentile. Throughput is a burst of samples sent back to back.
 

@@ -56,9 +56,10 @@ class _Rate:
     """Messages per second over a sliding second, cheap enough for every sample.
 
     No lock: a Zenoh callback ticks it for every sample, and on a busy machine
-    a lock and a Counter cost a small message ~15 us of cold-cache time. Under
-    the GIL `deque.append` is atomic and `count += 1` has no call or jump
-    where another thread could run in between; readers copy the deque.
+    a lock and a Counter cost a small message ~15 us of cold-cache time. In
+    CPython, with the GIL, `deque.append` is atomic and `count += 1` (an int
+    slot) runs no Python code another thread could switch in; readers copy
+    the deque before iterating it.
     """
 
     stamps: collections.deque[float] = field(default_factory=lambda: collections.deque(maxlen=4096))
