@@ -65,8 +65,6 @@ class LocalViewConfig:
     robot_body_radius: float = 0.36
     # Height (m) below which the robot hides what lies behind it: the arm reaches ~0.9 m.
     robot_height: float = 0.9
-    # Height (m) of the cart with its turret: all that hides what the gripper holds.
-    robot_cart_height: float = 0.4
 
     # --- viewpoint, DESIGN §7 ---------------------------------------------------------
     # Candidate rings (m from the ROI centroid) and bearings per ring.
@@ -74,7 +72,8 @@ class LocalViewConfig:
     bearings: int = 24
     # Fraction of each half field of view kept free at the image edges.
     fov_margin: float = 0.15
-    # Share of a member's sight lines (centre, top, corners) that may be blocked.
+    # Share of a member's sight lines (to its box's centre, top and corners) that may be
+    # blocked and it still counts as seen.
     occlusion_tolerance: float = 0.15
     # Candidates are judged on the scene as it will be when the base gets there (at
     # cruise_speed_mps), at most predict_s ahead; 0 judges the scene as it is. Off: in
@@ -153,7 +152,6 @@ class LocalViewConfig:
             "robot_radius",
             "robot_body_radius",
             "robot_height",
-            "robot_cart_height",
             "cruise_speed_mps",
             "travel_scale_m",
             "safety_distance_m",

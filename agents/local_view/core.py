@@ -235,14 +235,8 @@ class LocalViewCore:
 
         # The scene: the merged members (steadied: a flickering member does not move the
         # base), every other object either view knows, the robot.
-        # Velocities from the wide view's tracks; what the robot carries from the wide view's
-        # common fate.
+        # Velocities from the wide view's tracks (for the viewpoint's prediction).
         velocity_of = {o.id: (o.velocity[0], o.velocity[1]) for o in wide_objects}
-        carried = {
-            m.id
-            for m in (proposal.members if proposal is not None else [])
-            if m.relation.common_fate
-        }
         # Where the viewpoint must look, a member's whole box matters: the wide camera sees
         # it whole, the local one may see only the part inside its image (a crate cut by the
         # border measures smaller, so it would seem to fit). The published ROI keeps the
@@ -256,7 +250,6 @@ class LocalViewCore:
                     m.id,
                     *wide_box.get(m.id, (m.position, m.size)),
                     velocity_of.get(m.id, (0.0, 0.0)),
-                    carried=m.id in carried,
                 )
                 for m in merge.members
             ],
@@ -282,7 +275,6 @@ class LocalViewCore:
                 (robot.velocity[0], robot.velocity[1]),
                 radius=c.robot_radius,
                 height=c.robot_height,
-                cart_height=c.robot_cart_height,
                 body_radius=c.robot_body_radius,
             )
             if robot is not None

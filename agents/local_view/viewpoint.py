@@ -14,7 +14,6 @@ travel time, capped), with the camera facing the ROI's centroid then:
   passes over a low box); an obstacle whose footprint contains the member's centre does not
   block it (a carried object inside the robot's footprint is not hidden by the robot's own
   disc), but one that merely touches it does (a robot pushing a crate hides its near side);
-  what the robot carries is hidden by its cart only, not by the arm that holds it up;
 - framing: the ROI's angular extent as a share of the horizontal field of view;
 - centring: how far the ROI centroid projects from the image centre;
 - side: the viewing direction perpendicular to the line from the robot to the ROI (a side
@@ -53,7 +52,6 @@ class SceneObject:
     position: Vec3  # centre, world, m
     size: Vec3  # extent along x, y, z, m
     velocity: Vec2 = (0.0, 0.0)  # floor, world, m/s
-    carried: bool = False  # held by the working robot (common fate)
 
     @property
     def footprint_radius(self) -> float:
@@ -68,8 +66,6 @@ class WorkingRobot:
     # Circle kept clear of (m): the cart and the reach of its arm, whatever its heading.
     radius: float = 0.35
     height: float = 0.9  # top of the cylinder that hides things behind it, m
-    # Top of the cart (m): all that hides what the gripper holds up in front of it.
-    cart_height: float = 0.4
     # Circle that hides things behind it (m); None: `radius`. The arm hides little, so the
     # body alone is a better occluder than the whole reach.
     body_radius: float | None = None
@@ -385,18 +381,13 @@ def score_poses(
         robot_v = np.asarray(scene.robot.velocity, dtype=np.float64)
         o_at[:, -1] = o_xy[-1] + arrival[:, None] * robot_v
     o_at = o_at[:, None, None]
-    # What the robot carries is held by its gripper, above its cart: only the cart hides it.
-    robot_top = np.broadcast_to(z_hi, (len(members), len(z_hi))).copy()  # (M, J)
-    if scene.robot is not None:
-        carried = np.array([m.carried for m in members])
-        robot_top[carried, -1] = min(scene.robot.cart_height, scene.robot.height)
     blocked = sight_blocked(
         np.broadcast_to(cam[:, None, None, :], points.shape),
         points,
         o_at,
         o_r,
         z_lo,
-        robot_top[None, :, None, :],
+        z_hi,
         anchor=np.broadcast_to(centre[:, :, None, :], points.shape),
     )  # (K, M, S, J)
     member_index = np.arange(len(members))[None, :, None, None]

@@ -236,23 +236,6 @@ def test_the_whole_box_must_be_in_view_not_just_its_centre() -> None:
     assert score_poses(far, scene, (-8.0, 0.0), camera, params).all_visible[0]
 
 
-def test_the_robot_hides_what_it_carries_only_below_its_cart() -> None:
-    # Camera 2 m west of the robot's centre, a box held 0.5 m up just east of the robot's
-    # body (0.45 m from its centre, outside its 0.36 m body disc). Not carried, the robot
-    # (0.9 m tall) hides it; carried, only the 0.4 m cart could, and the sight lines to the
-    # box pass over it.
-    robot = WorkingRobot((0.0, 0.0), radius=0.5, height=0.9, body_radius=0.36, cart_height=0.4)
-    held = SceneObject(1, (0.45, 0.0, 0.55), (0.06, 0.06, 0.06))
-    carried = dataclasses.replace(held, carried=True)
-    camera = dataclasses.replace(CAMERA, height=0.9, pitch=0.0, forward=0.0)
-    params = dataclasses.replace(PARAMS, site=(-10.0, -10.0, 10.0, 10.0), predict_s=0.0)
-    pose = np.array([[-2.0, 0.0, 0.0]])
-    hidden = score_poses(pose, Scene(members=[held], robot=robot), (-2.0, 0.0), camera, params)
-    seen = score_poses(pose, Scene(members=[carried], robot=robot), (-2.0, 0.0), camera, params)
-    assert not hidden.all_visible[0]
-    assert seen.all_visible[0]
-
-
 def test_between_choices_the_target_follows_the_roi() -> None:
     selector = ViewpointSelector(PARAMS, CAMERA)
     first = selector.select(SCENE, (2.0, 0.0, 0.0), 0.0)
