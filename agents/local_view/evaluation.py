@@ -49,7 +49,6 @@ from agents.local_view.visibility import (
 from team.messages import (
     NameProbability,
     RelationEntry,
-    RgbdFrame,
     RobotTrack,
     RoiMember,
     RoiProposal,
@@ -371,19 +370,6 @@ def reference_proposal(truth: SimTruth, seq: int) -> tuple[RoiProposal, WideObje
 # --- one episode -------------------------------------------------------------------------
 
 
-def _frame(image: Any, seq: int, depth_range: tuple[float, float]) -> RgbdFrame:
-    return RgbdFrame(
-        camera=image.camera,
-        stamp=float(image.stamp),
-        seq=seq,
-        K=np.asarray(image.K, dtype=np.float64),
-        world_T_camera=np.asarray(image.world_T_camera, dtype=np.float64),
-        rgb=image.rgb,
-        depth=image.depth.astype(np.float32),
-        depth_range=depth_range,
-    )
-
-
 def _log(text: str) -> None:
     print(text, file=sys.stderr, flush=True)
 
@@ -456,7 +442,7 @@ def run_episode(
 
     from agents.perception.pipeline import FrameRejected
     from agents.worker_sim import robots as rb
-    from agents.worker_sim.camera import SITE_HALF_X, SITE_HALF_Y, Renderer
+    from agents.worker_sim.camera import SITE_HALF_X, SITE_HALF_Y, Renderer, rgbd_frame
     from agents.worker_sim.geometry import quat_from_yaw
     from agents.worker_sim.operator import ScriptedOperator
     from agents.worker_sim.scenario import load_scenario, resolve
@@ -506,7 +492,8 @@ def run_episode(
                 if cam == WIDE:
                     if pipeline is not None:
                         try:
-                            out = pipeline.process(_frame(image, seq, depth_range), now)
+                            frame = rgbd_frame(image, seq, site.renderers[cam].model)
+                            out = pipeline.process(frame, now)
                         except FrameRejected:
                             continue
                         core.on_wide_objects(out.objects, now)
@@ -520,7 +507,7 @@ def run_episode(
                 elif cam == LOCAL:
                     local_image = image
                     with contextlib.suppress(FrameRejected):
-                        core.on_frame(_frame(image, seq, depth_range), now)
+                        core.on_frame(rgbd_frame(image, seq, local_renderer.model), now)
             odom = site.local_odometry()
             core.on_odometry(odom)
             velocities.append(odom.velocity)
