@@ -14,7 +14,7 @@ from agents.local_view.kinematics import OmniGeometry
 from agents.local_view.merge import MergeParams
 from agents.local_view.motion import MotionParams
 from agents.local_view.viewpoint import COMPONENTS, CameraModel, ViewpointParams
-from agents.relations import RelationParams
+from agents.relations import RelationParams, relation_params_of
 
 
 def _default_weights() -> dict[str, float]:
@@ -175,15 +175,7 @@ class LocalViewConfig:
         self.camera()
 
     def relation_params(self) -> RelationParams:
-        return RelationParams(
-            delta=self.delta,
-            v_min=self.v_min,
-            eps_cf=self.eps_cf,
-            d_max=self.d_max,
-            lambda_g=self.lambda_g,
-            lam=self.lam,
-            tool_names=self.tool_names,
-        )
+        return relation_params_of(self)
 
     def merge_params(self) -> MergeParams:
         return MergeParams(

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Final, Literal, get_args
+from typing import Final, Literal, Protocol, get_args
 
 Factor = Literal["common_fate", "proximity", "continuity", "similarity"]
 
@@ -55,6 +55,38 @@ class RelationParams:
                 f"RelationParams.tool_names must be a tuple of non-empty names, "
                 f"got {self.tool_names!r}"
             )
+
+
+class RelationSettings(Protocol):
+    """An agent's settings that carry the relation constants under RelationParams' names."""
+
+    @property
+    def delta(self) -> float: ...
+    @property
+    def v_min(self) -> float: ...
+    @property
+    def eps_cf(self) -> float: ...
+    @property
+    def d_max(self) -> float: ...
+    @property
+    def lambda_g(self) -> float: ...
+    @property
+    def lam(self) -> float: ...
+    @property
+    def tool_names(self) -> tuple[str, ...]: ...
+
+
+def relation_params_of(settings: RelationSettings) -> RelationParams:
+    """The RelationParams an agent's settings give (both monitors' configs carry them)."""
+    return RelationParams(
+        delta=settings.delta,
+        v_min=settings.v_min,
+        eps_cf=settings.eps_cf,
+        d_max=settings.d_max,
+        lambda_g=settings.lambda_g,
+        lam=settings.lam,
+        tool_names=tuple(settings.tool_names),
+    )
 
 
 def check_factors(kept: Iterable[str]) -> frozenset[Factor]:

@@ -25,6 +25,7 @@ from agents.relations import (
     check_factors,
     expected_semantic_relation,
     load_wordnet,
+    relation_params_of,
     relations_for_objects,
     select_roi,
 )
@@ -296,16 +297,7 @@ def resolve_model_dir(model_dir: str) -> Path:
 
 
 def relation_params(config: WideViewConfig) -> RelationParams:
-    c = config
-    return RelationParams(
-        delta=c.delta,
-        v_min=c.v_min,
-        eps_cf=c.eps_cf,
-        d_max=c.d_max,
-        lambda_g=c.lambda_g,
-        lam=c.lam,
-        tool_names=c.tool_names,
-    )
+    return relation_params_of(config)
 
 
 def build_pipeline(
