@@ -361,30 +361,29 @@ def group_pieces(
                 held_by.setdefault(j, []).append(i)
             elif j > i and classes[i].best == classes[j].best:
                 parent[find(i)] = find(j)
-    gaps = _FloorGaps(pieces)
-    best = [c.best for c in classes]
-    # a finger or the forearm across a held object cuts it in two, and the stub beyond
-    # the finger is often too short to name: held pieces of one name, or one unnamed,
-    # close in the image or on the floor are one object
+    # a finger or the forearm across a held object cuts it in two: pieces of one name
+    # that both touch the robot and lie within `bridge_px` of each other are one object
     held = sorted({i for group in held_by.values() for i in group})
     for k, a in enumerate(held):
         for b in held[k + 1 :]:
-            if best[a] == best[b]:
+            if classes[a].best == classes[b].best:
                 ba, bb = pieces.segments[a].box, pieces.segments[b].box
                 gap_x = max(ba[0] - bb[2], bb[0] - ba[2], 0)
                 gap_y = max(ba[1] - bb[3], bb[1] - ba[3], 0)
-                if max(gap_x, gap_y) <= bridge_px or gaps.within(a, b, join_gap_m):
+                if max(gap_x, gap_y) <= bridge_px:
                     parent[find(a)] = find(b)
-    # pieces of one name close on the floor: a debris pile's stones
-    by_name: dict[str, list[int]] = {}
-    for i, c in enumerate(classes):
-        if c.is_object:
-            by_name.setdefault(c.best, []).append(i)
-    for idx in by_name.values():
-        for k, a in enumerate(idx):
-            for b in idx[k + 1 :]:
-                if find(a) != find(b) and gaps.within(a, b, join_gap_m):
-                    parent[find(a)] = find(b)
+    # pieces of one name close on the floor: a debris pile's stones, a pipe end past a finger
+    if join_gap_m > 0:
+        gaps = _FloorGaps(pieces)
+        by_name: dict[str, list[int]] = {}
+        for i, c in enumerate(classes):
+            if c.is_object:
+                by_name.setdefault(c.best, []).append(i)
+        for idx in by_name.values():
+            for k, a in enumerate(idx):
+                for b in idx[k + 1 :]:
+                    if find(a) != find(b) and gaps.within(a, b, join_gap_m):
+                        parent[find(a)] = find(b)
     members: dict[int, list[int]] = {}
     for i in range(n):
         if classes[i].is_object:
@@ -432,23 +431,29 @@ class _FloorGaps:
 
     def __init__(self, pieces: Pieces) -> None:
         self.pieces = pieces
-        labels = pieces.segmentation.labels
-        # the nearest points of two pieces lie on their outlines
-        edge = np.zeros(labels.shape, dtype=bool)
-        edge[:-1] |= labels[:-1] != labels[1:]
-        edge[1:] |= labels[1:] != labels[:-1]
-        edge[:, :-1] |= labels[:, :-1] != labels[:, 1:]
-        edge[:, 1:] |= labels[:, 1:] != labels[:, :-1]
-        self._edge = edge.ravel()
-        self._outline: dict[int, FloatArray] = {}
+        self._edge: NDArray[np.bool_] | None = None  # made on the first outline asked for
+        self._outline: dict[int, tuple[FloatArray, FloatArray, FloatArray]] = {}
 
-    def outline(self, i: int) -> FloatArray:
-        """(N, 2) world xy of piece i's outline projected onto the floor."""
+    def _edges(self) -> NDArray[np.bool_]:
+        """Flat mask of pixels with a 4-neighbour of another label: the pieces' outlines,
+        where the nearest points of two pieces lie."""
+        if self._edge is None:
+            labels = self.pieces.segmentation.labels
+            edge = np.zeros(labels.shape, dtype=bool)
+            edge[:-1] |= labels[:-1] != labels[1:]
+            edge[1:] |= labels[1:] != labels[:-1]
+            edge[:, :-1] |= labels[:, :-1] != labels[:, 1:]
+            edge[:, 1:] |= labels[:, 1:] != labels[:, :-1]
+            self._edge = edge.ravel()
+        return self._edge
+
+    def outline(self, i: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """World xy (N, 2) of piece i's outline projected onto the floor, and its bounds."""
         out = self._outline.get(i)
         if out is None:
             pcs = self.pieces
             pix = pcs.segments[i].pixels
-            on_edge = self._edge[pix]
+            on_edge = self._edges()[pix]
             if on_edge.any():
                 pix = pix[on_edge]
             if len(pix) > _GAP_SAMPLE:
@@ -456,18 +461,16 @@ class _FloorGaps:
             pts = pcs.points.reshape(-1, 3)[pix]
             foot = pts - pcs.plane.height(pts)[:, None] * pcs.plane.normal
             T = pcs.world_T_camera
-            out = (foot @ T[:3, :3].T + T[:3, 3])[:, :2]
+            xy = (foot @ T[:3, :3].T + T[:3, 3])[:, :2]
+            out = (xy, xy.min(axis=0), xy.max(axis=0))
             self._outline[i] = out
         return out
 
     def within(self, a: int, b: int, gap_m: float) -> bool:
-        if gap_m <= 0:
-            return False
-        pa, pb = self.outline(a), self.outline(b)
+        pa, lo_a, hi_a = self.outline(a)
+        pb, lo_b, hi_b = self.outline(b)
         # boxes farther apart than the gap cannot hold points nearer than it
-        if (
-            np.maximum(pa.min(axis=0) - pb.max(axis=0), pb.min(axis=0) - pa.max(axis=0)) > gap_m
-        ).any():
+        if (np.maximum(lo_a - hi_b, lo_b - hi_a) > gap_m).any():
             return False
         d = pa[:, None, :] - pb[None, :, :]
         return float(np.einsum("ijk,ijk->ij", d, d).min()) <= gap_m * gap_m
