@@ -26,6 +26,7 @@ def _lazy(path: str) -> Task:
 TRAINERS: dict[str, Task] = {
     "classifier": _lazy("agents.perception.tasks:train_classifier_task"),
     "detector": _lazy("agents.perception.tasks:train_detector_task"),
+    "open-set": _lazy("agents.perception.tasks:refit_open_set_task"),
     "situation": _lazy("agents.evaluation.situation:train_situation"),
 }
 EVALUATIONS: dict[str, Task] = {

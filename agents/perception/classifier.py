@@ -11,13 +11,15 @@ pipeline groups touching pieces of one name into one object.
 Output: the learned classes plus internal ones: `robot_part` (pieces of the
 working robot, handed to the robot), `monitor_robot` (the local monitoring
 robot) and `background` (floor lifted by depth noise); none is ever reported as
-an object. A piece whose best learned-class softmax falls below the calibrated
-threshold is `unknown`.
+an object. A piece is `unknown` when the explicit unknown output wins, when its best
+learned-class softmax falls below the calibrated threshold, or when its logits lie
+where no learned piece's do (`LogitDensity`): a softmax can be sure of a shape it
+never saw (a teddy is "debris" at 0.95), its logits are still unlike any debris'.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +51,7 @@ TOP_K = 3
 LOCAL_NAME = "classifier_local"  # the local view's variant, trained on its renders as well
 HEIGHT_SCALE = 0.25  # m per unit of the height channel
 CROP_MARGIN = 0.15  # of the segment box's longer side, on each side
+UNSEEN_LOG_DET = 1e6  # LogitDensity's log-determinant for a class it has no pieces of
 
 
 class ObjectClassifierNet(nn.Module):
@@ -146,12 +149,94 @@ def make_crops(
 
 
 @dataclass(frozen=True, slots=True)
+class LogitDensity:
+    """Class-conditional Gaussians over the network's logits, fitted on learned pieces.
+
+    A piece's score is the best class's -2 log density (up to a constant): the
+    Mahalanobis distance to that class's mean plus the log-determinant of its
+    covariance. Above the calibrated threshold the piece is unfamiliar, so unknown.
+    """
+
+    means: NDArray[np.float64]  # (C, D): one mean per learned class
+    precisions: NDArray[np.float64]  # (C, D, D): inverse covariances
+    log_dets: NDArray[np.float64]  # (C,): log-determinants of the covariances
+    threshold: float
+    _factors: NDArray[np.float64] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        # precision = L L^T, so the Mahalanobis term is |diff @ L|^2: one batched matmul
+        object.__setattr__(self, "_factors", np.linalg.cholesky(self.precisions))
+
+    def score(self, logits: NDArray[np.floating]) -> NDArray[np.float64]:
+        diff = logits[None, :, :].astype(np.float64) - self.means[:, None, :]  # (C, N, D)
+        w = diff @ self._factors
+        return np.asarray(((w * w).sum(axis=2) + self.log_dets[:, None]).min(axis=0))
+
+    @classmethod
+    def fit(
+        cls,
+        logits: NDArray[np.floating],
+        labels: NDArray[np.int64],
+        n_classes: int,
+        shrinkage: float = 0.3,
+    ) -> LogitDensity:
+        """Gaussians of `logits` (N, D) per label 0..n_classes-1; each covariance is
+        shrunk towards the pooled one (a rare class has few pieces to estimate D x D)."""
+        x = np.asarray(logits, dtype=np.float64)
+        dim = x.shape[1]
+        counts = np.bincount(labels, minlength=n_classes)[:n_classes]
+        overall = x.mean(axis=0)
+        means = np.stack(
+            [x[labels == c].mean(axis=0) if counts[c] else overall for c in range(n_classes)]
+        )
+        resid = x - means[labels]
+        pooled = resid.T @ resid / len(x)
+        ridge = 1e-3 * np.eye(dim)
+        covs = []
+        for c in range(n_classes):
+            r = resid[labels == c]
+            own = r.T @ r / len(r) if len(r) > 1 else pooled
+            covs.append((1 - shrinkage) * own + shrinkage * pooled + ridge)
+        cov = np.stack(covs)
+        log_dets = np.linalg.slogdet(cov)[1]
+        # a class with no pieces (a tiny smoke-test render) must never make a piece familiar
+        log_dets[counts == 0] = UNSEEN_LOG_DET
+        return cls(means, np.linalg.inv(cov), log_dets, float("inf"))
+
+    def to_card(self) -> dict[str, Any]:
+        return {
+            "means": self.means.tolist(),
+            "precisions": self.precisions.tolist(),
+            "log_dets": self.log_dets.tolist(),
+        }
+
+    @classmethod
+    def from_card(cls, entry: dict[str, Any], n_classes: int, threshold: float) -> LogitDensity:
+        means = np.asarray(entry["means"], dtype=np.float64)
+        precisions = np.asarray(entry["precisions"], dtype=np.float64)
+        log_dets = np.asarray(entry["log_dets"], dtype=np.float64)
+        dim = means.shape[1] if means.ndim == 2 else -1
+        if (
+            means.shape != (n_classes, dim)
+            or precisions.shape != (n_classes, dim, dim)
+            or log_dets.shape != (n_classes,)
+            or not np.isfinite(threshold)
+        ):
+            raise ValueError(
+                f"logit density of shapes {means.shape}, {precisions.shape}, {log_dets.shape} "
+                f"and threshold {threshold} does not fit {n_classes} classes"
+            )
+        return cls(means, precisions, log_dets, threshold)
+
+
+@dataclass(frozen=True, slots=True)
 class Classification:
     names: list[tuple[str, float]]  # top-3 learned names, or [("unknown", 1.0)]
     internal: str | None  # an internal class (robot part, monitor robot, background) or None
     known_score: float  # best learned-class softmax (the open-set score)
     probabilities: NDArray[np.float32]  # over the learned classes, sums to 1
     best: str = ""  # most probable learned class, or UNKNOWN if the explicit unknown wins
+    familiar: bool = True  # its logits lie where learned pieces' do (LogitDensity)
 
     @property
     def is_robot(self) -> bool:
@@ -172,6 +257,7 @@ class ObjectClassifier:
     ) -> None:
         self.net = net.eval()
         self.card = card
+        self.camera = camera
         self.classes: list[str] = list(card["classes"])
         self.internal: list[str] = list(card.get("internal_classes", [ROBOT_PART]))
         # an explicit `unknown` output, trained on exposed outliers (see training)
@@ -183,6 +269,7 @@ class ObjectClassifier:
         by_camera = card.get("reject_threshold_by_camera", {})
         self.threshold = float(by_camera.get(camera, card.get("reject_threshold", 0.0)))
         self.temperature = float(card.get("temperature", 1.0))
+        self.density = _density_of(card, camera)
 
     @classmethod
     def load(cls, model_dir: Path = DEFAULT_MODEL_DIR, camera: str = "wide") -> ObjectClassifier:
@@ -198,10 +285,11 @@ class ObjectClassifier:
             width = int(card["architecture"]["width"])
             assert card["architecture"]["crop"] == CROP
             assert all(isinstance(c, str) for c in classes) and classes
+            _density_of(card, camera)
         except (KeyError, TypeError, ValueError, AssertionError) as exc:
             raise WeightsError(
-                f"{Path(model_dir) / (name + '.json')}: card lacks classes or architecture "
-                f"({exc!r}); {remedy(cls.NAME)}"
+                f"{Path(model_dir) / (name + '.json')}: card's classes, architecture or "
+                f"open set unusable ({exc!r}); {remedy(cls.NAME)}"
             ) from exc
         internal = list(card.get("internal_classes", [ROBOT_PART]))
         extra = 1 if card.get("explicit_unknown", False) else 0
@@ -226,6 +314,11 @@ class ObjectClassifier:
         n_cls = len(self.classes)
         full = _softmax(logits)
         known = _softmax(logits[:, :n_cls] / self.temperature)
+        familiar = (
+            self.density.score(logits) <= self.density.threshold
+            if self.density is not None and len(logits)
+            else np.ones(len(logits), dtype=bool)
+        )
         out = []
         for i in range(len(logits)):
             best = int(np.argmax(full[i]))
@@ -237,14 +330,24 @@ class ObjectClassifier:
             top = self.classes[int(np.argmax(known[i]))]
             if self.explicit_unknown and logits[i, -1] > logits[i, :n_cls].max():
                 top = UNKNOWN
-            if explicit or score < self.threshold:
+            if explicit or score < self.threshold or not familiar[i]:
                 names = [(UNKNOWN, 1.0)]
             else:
                 order = np.argsort(-known[i])[:TOP_K]
                 names = [(self.classes[j], float(known[i, j])) for j in order]
             probs = known[i].astype(np.float32)
-            out.append(Classification(names, internal, score, probs, top))
+            out.append(Classification(names, internal, score, probs, top, bool(familiar[i])))
         return out
+
+
+def _density_of(card: dict[str, Any], camera: str) -> LogitDensity | None:
+    """The card's logit density with this camera's threshold; None on cards without one."""
+    entry = card.get("open_set", {}).get("logit_density")
+    if entry is None:
+        return None
+    thresholds = entry["threshold_by_camera"]
+    threshold = float(thresholds.get(camera, thresholds["wide"]))
+    return LogitDensity.from_card(entry, len(card["classes"]), threshold)
 
 
 def _softmax(x: NDArray[np.float32]) -> NDArray[np.float32]:

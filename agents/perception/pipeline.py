@@ -328,7 +328,8 @@ def group_pieces(
     "Best" is the most probable learned class (or the explicit unknown output),
     before the open-set threshold: a piece just under it still joins its object.
     A group's probabilities and open-set score are the pixel-weighted means of its
-    pieces'; the threshold then decides the group's names.
+    pieces'; the threshold then decides the group's names, and so does the biggest
+    piece's familiarity (the classifier's LogitDensity).
     Robot parts are never joined to objects: what the gripper holds stays apart.
     The floor gap joins what the image shows apart but is one thing: the stones of a
     debris pile with floor between them (measured: 4-8 cm), a pipe end beyond the
@@ -398,12 +399,15 @@ def group_pieces(
         else:
             probs = np.average([classes[i].probabilities for i in idx], axis=0, weights=weights)
             score = float(np.average([classes[i].known_score for i in idx], weights=weights))
-            if lead.best == UNKNOWN or score < reject_threshold:
+            # an unfamiliar lead piece makes the object unknown; a small odd piece does not
+            if lead.best == UNKNOWN or score < reject_threshold or not lead.familiar:
                 names = [(UNKNOWN, 1.0)]
             else:
                 order = np.argsort(-probs)[:TOP_K]
                 names = [(class_names[int(k)], float(probs[k])) for k in order]
-            cls = Classification(names, None, score, probs.astype(np.float32), lead.best)
+            cls = Classification(
+                names, None, score, probs.astype(np.float32), lead.best, lead.familiar
+            )
         groups.append(
             PieceGroup(
                 members=idx,

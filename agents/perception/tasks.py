@@ -3,7 +3,8 @@
 Each takes the parsed arguments (`--out`, `--seed`, `--quick`) and returns one
 JSON-able dict; progress goes to stderr. `team train classifier` makes both
 classifiers: `classifier` (wide view, wide renders) and `classifier_local`
-(local view, wide and local renders).
+(local view, wide and local renders); `team train open-set` refits only their open-set
+logit densities on the shipped weights.
 """
 
 from __future__ import annotations
@@ -44,6 +45,17 @@ def train_classifier_task(args: argparse.Namespace) -> dict[str, Any]:
         **size,  # type: ignore[arg-type]
     )
     return {"classifier": wide.get("held_out_eval"), LOCAL_NAME: local.get("held_out_eval")}
+
+
+def refit_open_set_task(args: argparse.Namespace) -> dict[str, Any]:
+    """`team train open-set`: both classifiers' logit densities, on their own training
+    renders, without training the networks again (`team train classifier` fits them too)."""
+    from agents.perception.classifier import LOCAL_NAME
+    from agents.perception.training import refit_logit_density
+
+    out = _out(args)
+    cards = {name: refit_logit_density(out, name) for name in ("classifier", LOCAL_NAME)}
+    return {name: card.get("held_out_eval") for name, card in cards.items()}
 
 
 def train_detector_task(args: argparse.Namespace) -> dict[str, Any]:

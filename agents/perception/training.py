@@ -42,6 +42,7 @@ from agents.perception.classifier import (
     ROBOT_PART,
     UNKNOWN,
     Classification,
+    LogitDensity,
     ObjectClassifier,
     ObjectClassifierNet,
     crop_window,
@@ -70,7 +71,7 @@ from agents.perception.pipeline import (
     group_pieces,
     validate_frame,
 )
-from agents.perception.weights import WeightsError, save_model
+from agents.perception.weights import WeightsError, load_card, save_model
 
 # Held-out renders use a seed training never uses; `eval_scenes` > 0 in train_* scores
 # the new model on such a render and records it in the model card.
@@ -381,12 +382,7 @@ def train_classifier(
         outputs.append(UNKNOWN)
     y_all = _class_index([UNKNOWN if n in outlier_names else n for n in data.names], outputs)
     n_scenes_seen = int(data.scene.max()) + 1 if len(data) else 0
-    # split by scene: crops of one scene never sit on both sides
-    rng = np.random.default_rng(seed)
-    val_scenes = set(
-        rng.permutation(n_scenes_seen)[: max(1, int(round(val_fraction * n_scenes_seen)))].tolist()
-    )
-    in_val = np.array([s in val_scenes for s in data.scene], dtype=bool)
+    in_val = _validation_crops(data, val_fraction, seed)
     learned = y_all >= 0
     tr = np.flatnonzero(learned & ~in_val)
     va = np.flatnonzero(learned & in_val)
@@ -461,18 +457,17 @@ def train_classifier(
     card["reject_threshold"] = by_camera.get("wide", 0.0)
     card["reject_threshold_by_camera"] = by_camera
     card["open_set"] = {
-        "score": (
-            "explicit unknown output (trained on the exposed outliers), else the max "
-            "softmax over the learned classes below the camera's threshold"
-            if outlier_classes
-            else "max softmax over the learned classes below the camera's threshold"
-        ),
+        "score": OPEN_SET_SCORE,
         "outlier_classes": sorted(outlier_classes),
         "calibration": (
             f"{target_learned_rejected:.1%} quantile per camera on held-out learned pieces "
             "of the training seed"
         ),
     }
+    obj_tr = tr[y_all[tr] < len(classes)]
+    card["open_set"]["logit_density"] = fit_logit_density(
+        ObjectClassifier(net, card), data, obj_tr, val_obj, y_all
+    )
     clf = ObjectClassifier(net, card)
     card["held_out"] = {
         "split": "scenes of the training seed held out from training",
@@ -487,6 +482,143 @@ def train_classifier(
         card["held_out_eval"] = {"split": f"fresh render, seed {eval_seed}", **fresh}
         save_model(out_dir, name, net, card)
     return card
+
+
+def _validation_crops(data: CropSet, val_fraction: float, seed: int) -> NDArray[np.bool_]:
+    """Which crops validate: whole scenes, so crops of one scene never sit on both sides."""
+    n_scenes = int(data.scene.max()) + 1 if len(data) else 0
+    rng = np.random.default_rng(seed)
+    val_scenes = set(
+        rng.permutation(n_scenes)[: max(1, int(round(val_fraction * n_scenes)))].tolist()
+    )
+    return np.array([s in val_scenes for s in data.scene], dtype=bool)
+
+
+DENSITY_SHRINKAGE = 0.3  # of each class's covariance towards the pooled one
+DENSITY_QUANTILE = 0.97  # of held-out learned pieces within the threshold
+
+
+def fit_logit_density(
+    clf: ObjectClassifier,
+    data: CropSet,
+    fit: NDArray[np.int64],
+    calibrate: NDArray[np.int64],
+    labels: NDArray[np.int64],
+) -> dict[str, Any]:
+    """The card entry of the classifier's LogitDensity: Gaussians fitted on the logits of
+    the learned-object crops `fit`, the threshold per camera at DENSITY_QUANTILE of the
+    scores of the held-out learned-object crops `calibrate`."""
+
+    def logits(idx: NDArray[np.int64]) -> NDArray[np.float32]:
+        parts = [
+            clf.logits(
+                np.ascontiguousarray(data.crops[idx[i : i + 512]], dtype=np.float32),
+                np.ascontiguousarray(data.sizes[idx[i : i + 512]], dtype=np.float32),
+            )
+            for i in range(0, len(idx), 512)
+        ]
+        return np.concatenate(parts) if parts else np.zeros((0, len(clf.outputs)), np.float32)
+
+    density = LogitDensity.fit(
+        logits(fit), labels[fit], len(clf.classes), shrinkage=DENSITY_SHRINKAGE
+    )
+    scores = density.score(logits(calibrate))
+    cameras = np.array([data.camera(int(i)) for i in calibrate])
+    thresholds = {
+        str(cam): float(np.quantile(scores[cameras == cam], DENSITY_QUANTILE))
+        for cam in sorted(set(cameras.tolist()))
+    }
+    return {
+        **density.to_card(),
+        "threshold_by_camera": thresholds,
+        "fitted_on": f"{len(fit)} learned-object crops of the training split",
+        "calibration": (
+            f"{DENSITY_QUANTILE:.0%} quantile per camera on {len(calibrate)} held-out "
+            "learned-object crops of the training seed"
+        ),
+        "shrinkage": DENSITY_SHRINKAGE,
+    }
+
+
+def refit_logit_density(
+    model_dir: Path,
+    name: str = "classifier",
+    *,
+    val_fraction: float = 0.15,
+    eval_scenes: int = 150,
+    eval_seed: int = EVAL_SEED,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Fit the LogitDensity of a trained classifier without training it again.
+
+    Renders the card's training scenes once more (same seeds, jitter and split, checked
+    against the card's crop counts), fits as `train_classifier` does, and writes the card
+    back with its held-out scores; the weights stay as they are.
+    """
+    torch.set_num_threads(TRAIN_THREADS)
+    card = load_card(model_dir, name)
+    info = card["data"]
+    seed = int(info["seed"])
+    wide = int(info.get("wide_scenes") or info["n_scenes"])
+    local = int(info.get("local_scenes") or 0)
+    data = segment_crops(
+        training_scenes(wide, local, seed),
+        jitter=int(info["jitter_crops_per_piece"]),
+        rng=np.random.default_rng(seed),
+        progress=progress,
+        total=wide + local,
+    )
+    clf = ObjectClassifier.load(model_dir, "local" if name == LOCAL_NAME else "wide")
+    outlier_names = {UNLEARNED + c for c in card["open_set"].get("outlier_classes", [])}
+    y_all = _class_index([UNKNOWN if n in outlier_names else n for n in data.names], clf.outputs)
+    in_val = _validation_crops(data, val_fraction, seed)
+    learned = y_all >= 0
+    tr = np.flatnonzero(learned & ~in_val)
+    va = np.flatnonzero(learned & in_val)
+    # The split is by scene, so the validation scenes are the training run's; the crops
+    # may differ a little where the segmentation changed since (the card says by how much).
+    scenes = int(data.scene.max()) + 1 if len(data) else 0
+    if scenes != int(info["n_scenes"]):
+        raise RuntimeError(
+            f"{name}: the renders give {scenes} scenes, the card's training {info['n_scenes']}"
+        )
+    n_cls = len(clf.classes)
+    card["open_set"]["logit_density"] = fit_logit_density(
+        clf, data, tr[y_all[tr] < n_cls], va[y_all[va] < n_cls], y_all
+    )
+    card["open_set"]["score"] = OPEN_SET_SCORE
+    card["open_set"]["logit_density"]["refitted"] = (
+        f"by `team train open-set` on the shipped weights, on today's crops of the training "
+        f"scenes ({len(tr)} training / {len(va)} validation crops; the network was trained "
+        f"on {info['crops_train']} / {info['crops_val']})"
+    )
+    clf = ObjectClassifier(clf.net, card, clf.camera)
+    card["held_out"] = {
+        "split": "scenes of the training seed held out from training",
+        **_classifier_scores(
+            clf,
+            data.crops[va].astype(np.float32),
+            data.sizes[va],
+            [data.names[i] for i in va],
+        ),
+    }
+    save_model(model_dir, name, clf.net, card)
+    if eval_scenes:
+        cameras = ("local",) if name == LOCAL_NAME else ("wide",)
+        fresh = eval_classifier(
+            model_dir, n_scenes=eval_scenes, seed=eval_seed, cameras=cameras, progress=progress
+        )
+        card["held_out_eval"] = {"split": f"fresh render, seed {eval_seed}", **fresh}
+        save_model(model_dir, name, clf.net, card)
+    return card
+
+
+OPEN_SET_SCORE = (
+    "unknown when the explicit unknown output wins (trained on the exposed outliers), when "
+    "the max softmax over the learned classes is below the camera's threshold, or when the "
+    "logits lie outside the learned classes' Gaussians (logit_density: the best class's "
+    "-2 log density above the camera's threshold)"
+)
 
 
 def _known_scores(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from agents.perception.classifier import ROBOT_PART, Classification
@@ -93,3 +95,21 @@ def test_pieces_of_one_name_close_on_the_floor_are_one_object_far_apart_two() ->
     groups = group_pieces(pieces, classes, NAMES, join_gap_m=0.10)
     assert sorted(len(g.members) for g in groups) == [1, 2]
     assert len(group_pieces(pieces, classes, NAMES, join_gap_m=0.0)) == 3
+
+
+def test_an_unfamiliar_biggest_piece_makes_its_object_unknown_a_small_one_does_not() -> None:
+    big = SyntheticBox((1.6, 0.0, 0.04), (0.3, 0.3, 0.08), 0.0, (150, 100, 50))
+    small = SyntheticBox((1.6, 0.2, 0.04), (0.1, 0.1, 0.08), 0.0, (40, 90, 200))
+    frame = _Frame([big, small])
+    pieces, _ = cut_pieces(validate_frame(frame), FloorModel(), PerceptionParams(depth_median=0))
+    classes = _classes(frame, pieces, {0: "crate", 1: "crate"})
+    assert len(pieces.segments) == 2, "two colours, two pieces"
+    biggest = int(np.argmax([len(s.pixels) for s in pieces.segments]))
+
+    def unfamiliar(i: int) -> list[Classification]:
+        return [replace(c, familiar=False) if k == i else c for k, c in enumerate(classes)]
+
+    (group,) = group_pieces(pieces, unfamiliar(biggest), NAMES)
+    assert group.classification.names[0][0] == "unknown" and len(group.members) == 2
+    (group,) = group_pieces(pieces, unfamiliar(1 - biggest), NAMES)
+    assert group.classification.names[0][0] == "crate"

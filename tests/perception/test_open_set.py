@@ -1,0 +1,101 @@
+"""The classifier's logit density: a confident softmax far from every learned class is unknown."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents.perception.classifier import (
+    CROP,
+    UNKNOWN,
+    LogitDensity,
+    ObjectClassifier,
+    ObjectClassifierNet,
+)
+from agents.perception.weights import WeightsError, save_model
+
+CLASSES = ["crate", "debris"]
+OUTPUTS = 3  # the two classes and robot_part
+
+
+def _two_clusters(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Logits of crates around (4, 0, 0) and of debris around (0, 4, 0)."""
+    crate = rng.normal((4.0, 0.0, 0.0), 0.3, size=(200, OUTPUTS))
+    debris = rng.normal((0.0, 4.0, 0.0), 0.3, size=(200, OUTPUTS))
+    return np.concatenate([crate, debris]), np.repeat([0, 1], 200)
+
+
+def test_density_scores_a_learned_piece_low_and_a_stranger_high() -> None:
+    x, y = _two_clusters(np.random.default_rng(0))
+    density = LogitDensity.fit(x, y, len(CLASSES))
+    near = density.score(np.array([[4.0, 0.1, 0.0], [0.1, 3.9, 0.0]]))
+    # as sure of debris as any debris (softmax ~1), but far beyond what debris looked like
+    stranger = density.score(np.array([[0.0, 9.0, 0.0]]))
+    typical = np.quantile(density.score(x), 0.99)
+    assert near.max() < typical < stranger[0]
+    np.testing.assert_array_equal(density.means.shape, (2, OUTPUTS))
+
+
+def test_density_card_round_trip_and_shapes_checked() -> None:
+    x, y = _two_clusters(np.random.default_rng(1))
+    density = LogitDensity.fit(x, y, len(CLASSES))
+    again = LogitDensity.from_card(density.to_card(), len(CLASSES), threshold=5.0)
+    probe = x[:7]
+    np.testing.assert_allclose(again.score(probe), density.score(probe))
+    with pytest.raises(ValueError, match="does not fit 3 classes"):
+        LogitDensity.from_card(density.to_card(), 3, threshold=5.0)
+    with pytest.raises(ValueError, match="threshold"):
+        LogitDensity.from_card(density.to_card(), len(CLASSES), threshold=float("nan"))
+
+
+def _card(density: LogitDensity | None, threshold: float) -> dict:
+    card: dict = {
+        "classes": CLASSES,
+        "internal_classes": ["robot_part"],
+        "architecture": {"crop": CROP, "width": 8},
+        "reject_threshold": 0.5,
+        "open_set": {},
+    }
+    if density is not None:
+        card["open_set"]["logit_density"] = {
+            **density.to_card(),
+            "threshold_by_camera": {"wide": threshold},
+        }
+    return card
+
+
+def test_a_confident_stranger_is_unknown_but_keeps_its_best_name_for_grouping() -> None:
+    x, y = _two_clusters(np.random.default_rng(2))
+    density = LogitDensity.fit(x, y, len(CLASSES))
+    threshold = float(np.quantile(density.score(x), 0.99))
+    logits = np.array([[0.1, 4.1, 0.0], [0.0, 9.0, 0.0]], dtype=np.float32)
+    with_density = ObjectClassifier(ObjectClassifierNet(OUTPUTS, 8), _card(density, threshold))
+    debris, stranger = with_density.decide(logits)
+    assert debris.names[0][0] == "debris" and debris.familiar
+    assert stranger.names == [(UNKNOWN, 1.0)] and not stranger.familiar
+    assert stranger.best == "debris" and stranger.known_score > 0.99
+    # without a density the softmax alone decides: the stranger is debris
+    softmax_only = ObjectClassifier(ObjectClassifierNet(OUTPUTS, 8), _card(None, threshold))
+    assert softmax_only.decide(logits)[1].names[0][0] == "debris"
+
+
+def test_a_broken_density_in_the_card_refuses_to_load(tmp_path: Path) -> None:
+    x, y = _two_clusters(np.random.default_rng(3))
+    card = _card(LogitDensity.fit(x, y, len(CLASSES)), 10.0)
+    card["open_set"]["logit_density"]["means"] = [[1.0, 2.0]]  # one class, two outputs
+    save_model(tmp_path, "classifier", ObjectClassifierNet(OUTPUTS, width=8), card)
+    with pytest.raises(WeightsError, match=r"classifier\.json: .*open set unusable .*does not fit"):
+        ObjectClassifier.load(tmp_path)
+
+
+def test_a_class_without_pieces_never_makes_a_piece_familiar() -> None:
+    x, y = _two_clusters(np.random.default_rng(4))
+    crates = y == 0
+    density = LogitDensity.fit(x[crates], y[crates], len(CLASSES))
+    # the unseen class sits at the overall mean with the pooled spread, but never wins
+    at_its_mean = density.means[1:2]
+    assert density.score(at_its_mean)[0] < 1e5
+    debris_like = np.array([[0.0, 4.0, 0.0]])
+    assert density.score(debris_like)[0] > np.quantile(density.score(x[crates]), 0.99)
