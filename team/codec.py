@@ -60,6 +60,13 @@ VIEW_MIN_BIN_BYTES = 1024
 # Deeper nesting than any schema has is refused rather than recursed into.
 MAX_DEPTH = 32
 
+# Packers kept for reuse. `msgpack.packb` builds a Packer, and mallocs its
+# 256 kB buffer, for every call: on a busy machine that was ~6 us of a small
+# message's ~19 us encode. A Packer is not thread-safe, so a call pops one
+# (list pop and append are atomic under the GIL) and puts it back when done;
+# one that raised is left to the collector (msgpack resets it anyway).
+_PACKERS: list[msgpack.Packer] = []
+
 
 class DecodeError(ValueError):
     """A payload that is not a valid message: the text names the field and the fault."""
@@ -184,7 +191,7 @@ def _pack_with_blobs(body: dict[str, Any], fresh_body: Callable[[], dict[str, An
     """
     views: list[memoryview] = []
     _swap_blobs(body, views)
-    packed = msgpack.packb(body, use_bin_type=True)
+    packed = _packb(body)
     parts: list[Any] = []
     done = 0
     for index, view in enumerate(views):
@@ -200,6 +207,17 @@ def _pack_with_blobs(body: dict[str, Any], fresh_body: Callable[[], dict[str, An
         done = at + len(marker)
     parts.append(packed[done:])
     return b"".join(parts)
+
+
+def _packb(value: Any) -> bytes:
+    """`msgpack.packb(value, use_bin_type=True)` with a pooled Packer."""
+    try:
+        packer = _PACKERS.pop()
+    except IndexError:
+        packer = msgpack.Packer(use_bin_type=True)
+    packed: bytes = packer.pack(value)
+    _PACKERS.append(packer)
+    return packed
 
 
 def _swap_blobs(value: Any, views: list[memoryview]) -> Any:
@@ -508,7 +526,9 @@ def _compile_struct(
         "DecodeError": DecodeError,
         "Mapping": Mapping,
         "MISSING": dataclasses.MISSING,
-        "packb": msgpack.packb,
+        "Packer": msgpack.Packer,
+        "take_packer": _PACKERS.pop,
+        "give_packer": _PACKERS.append,
         "unpackb": msgpack.unpackb,
         "unpack_views": _unpack_views,
         "MAX_PAYLOAD_BYTES": MAX_PAYLOAD_BYTES,
@@ -550,8 +570,15 @@ def _compile_struct(
             "def encode_fields(obj, compress):",
             f"    return {{{', '.join(enc_items)}}}",
             "",
+            # _packb inlined: one call less for every sample a publisher sends.
             "def encode_message(obj, compress=False):",
-            f"    return packb({{{', '.join(message_items)}}}, use_bin_type=True)",
+            "    try:",
+            "        packer = take_packer()",
+            "    except IndexError:",
+            "        packer = Packer(use_bin_type=True)",
+            f"    packed = packer.pack({{{', '.join(message_items)}}})",
+            "    give_packer(packer)",
+            "    return packed",
             "",
             "def decode_fields(body, where):",
             "    if body.__class__ is not dict and not isinstance(body, Mapping):",
