@@ -129,6 +129,60 @@ class BusStats:
         return rates, counters
 
 
+class Wake:
+    """`threading.Event`'s set / clear / is_set / wait, on one bare lock.
+
+    The bus sets it for every sample an inbox takes; an event-driven agent's
+    loop waits on it. `threading.Event` wakes its waiter through a Condition:
+    the woken thread blocks again on the Condition's lock, still held by the
+    setter, and measured here a set reached a waiting thread in ~32 us at the
+    median, against ~14-20 us for a released lock. `_flag` is the state; the
+    lock only puts waiters to sleep: held while no wake-up is pending, released
+    by `set`. A waiter that wakes passes the release on, so every waiter
+    returns, as with an Event; `clear` takes a pending release back.
+    """
+
+    __slots__ = ("_flag", "_lock")
+
+    def __init__(self) -> None:
+        self._flag = False
+        self._lock = threading.Lock()
+        self._lock.acquire()
+
+    def is_set(self) -> bool:
+        return self._flag
+
+    def set(self) -> None:
+        self._flag = True
+        self._release()
+
+    def clear(self) -> None:
+        self._flag = False
+        self._lock.acquire(blocking=False)
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """True once set (at once if it is); False when `timeout` seconds pass first."""
+        if self._flag:
+            return True
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while not self._flag:
+            if deadline is None:
+                self._lock.acquire()
+            else:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0 or not self._lock.acquire(timeout=remaining):
+                    return self._flag
+        self._release()  # the next waiter, if any, wakes too
+        return True
+
+    def _release(self) -> None:
+        # Not contextlib.suppress: this runs for every sample an inbox takes.
+        try:  # noqa: SIM105
+            self._lock.release()
+        except RuntimeError:  # already released: a wake-up is pending
+            pass
+
+
 class Inbox(Generic[M]):
     """Where callbacks leave decoded messages for the agent's loop.
 
@@ -140,7 +194,7 @@ class Inbox(Generic[M]):
         self,
         mode: Literal["latest", "fifo"] = "latest",
         depth: int = 64,
-        wake: threading.Event | None = None,
+        wake: threading.Event | Wake | None = None,
     ) -> None:
         self.mode = mode
         self._fifo = mode == "fifo"
@@ -234,12 +288,12 @@ class Bus:
         *,
         listen: tuple[str, ...] = (),
         connect: tuple[str, ...] = (),
-        wake: threading.Event | None = None,
+        wake: threading.Event | Wake | None = None,
     ) -> None:
         self.team = team
         self.settings = settings
         self.stats = BusStats()
-        self.wake = wake or threading.Event()
+        self.wake: threading.Event | Wake = wake or Wake()
         self._declared: list[Any] = []
         self._closed = False
         self.session = zenoh.open(zenoh_config(settings, listen=listen, connect=connect))
