@@ -13,6 +13,7 @@ resolution the same for any camera; boxes are reported in the frame's pixels.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from dataclasses import dataclass, field, replace
@@ -49,6 +50,8 @@ from agents.perception.tracker import (
 )
 from agents.perception.weights import DEFAULT_MODEL_DIR
 from team.messages import NameProbability, RobotTrack, TrackedObject
+
+log = logging.getLogger(__name__)
 
 
 class FrameRejected(ValueError):  # noqa: N818 - the name the team uses
@@ -621,10 +624,28 @@ class WidePerception:
         """Perceive and track: the objects and the robot as the wide view publishes them."""
         per = self.perceive(frame)
         t0 = time.perf_counter()
+        if self.tracker.clock_went_back(per.stamp):
+            self.restart_tracking(per.stamp)
         tracked = self.track(per)
         robot = self._track_robot(per)
         per.timings_ms["track"] = (time.perf_counter() - t0) * 1e3
         return tracked, robot, per
+
+    def restart_tracking(self, stamp: float) -> None:
+        """The camera's clock went back: tracks and the robot's filter start afresh. Kept,
+        they would stand still in time until the clock caught up with their last frame
+        (no ageing, no velocities): after every episode of a looping simulator."""
+        log.info(
+            "camera clock went back from %.2f s to %.2f s (a new episode or a restarted "
+            "camera): tracking starts afresh, new ids",
+            self.tracker.stamp,
+            stamp,
+        )
+        self.tracker.restart()
+        self._info.clear()
+        self.robot_filter = None
+        self._robot_last = None
+        self._robot_seen = -math.inf
 
     def track(self, per: Perception) -> list[TrackedObject]:
         p = self.params

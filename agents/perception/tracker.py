@@ -38,6 +38,9 @@ class TrackerParams:
     accel_std: float = 0.5  # m/s^2: how hard objects change speed; more is noisier velocity
     meas_std: float = 0.015  # m: position noise of one detection
     init_vel_std: float = 0.5  # m/s: prior on a new track's speed
+    # s: a frame this much older than the last means the camera's clock started again (a
+    # new simulator episode, a restarted driver); less is a late frame, ignored for prediction
+    clock_jump_s: float = 1.0
 
 
 @dataclass(slots=True)
@@ -172,6 +175,15 @@ class Tracker:
                 ids[d] = tr.id
         self.tracks = kept
         return ids
+
+    def clock_went_back(self, stamp: float) -> bool:
+        """Whether `stamp` lies more than `clock_jump_s` before the last frame's."""
+        return self.stamp is not None and stamp < self.stamp - self.params.clock_jump_s
+
+    def restart(self) -> None:
+        """Forget every track and the clock (ids go on counting: never reused)."""
+        self.tracks = []
+        self.stamp = None
 
     def get(self, track_id: int) -> Track | None:
         for tr in self.tracks:

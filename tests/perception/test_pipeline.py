@@ -126,3 +126,24 @@ def test_objects_are_measured_and_tracked_with_velocity(size: tuple[int, int]) -
     # boxes are in the frame's pixels whatever the working stride
     assert max(mover.box[2], still.box[2]) > size[0] / 3
     assert per.stride == (1 if size[0] == 320 else 2)
+
+
+def test_a_clock_that_starts_again_starts_tracking_afresh() -> None:
+    # a looping simulator: episode 2 starts at stamp 0 with the box moved; kept, the old
+    # track would stand still in time (no ageing, no velocity) until the clock caught up
+    perception = WidePerception(EveryPieceIsAnObject(), NoRobot())
+    for k in range(6):
+        before, _, _ = perception.step(_frame(BOXES[:1], stamp=20.0 + 0.1 * k))
+    (old,) = before
+    after: list = []
+    for k in range(8):
+        t = 0.1 * k
+        moved = replace(BOXES[0], centre=(1.6 - 0.3 * t, 0.3, 0.1))  # 0.3 m/s towards -x
+        after, _, _ = perception.step(_frame([moved], stamp=t))
+    (new,) = after
+    assert new.id > old.id, "ids are never reused"
+    assert abs(new.velocity[0] + 0.3) < 0.08, "the clock runs again: velocities come back"
+    assert all(t.id != old.id for t in perception.tracker.tracks)
+    # a late frame (less than the jump) is no restart
+    perception.step(_frame([replace(BOXES[0], centre=(1.4, 0.3, 0.1))], stamp=0.3))
+    assert any(t.id == new.id for t in perception.tracker.tracks)

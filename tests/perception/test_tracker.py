@@ -93,3 +93,15 @@ def test_extra_cost_breaks_a_tie_between_equidistant_tracks() -> None:
     assert tracker.update(0.1, meas, extra) == ids
     extra = np.array([[0.5, 0.0], [0.0, 0.5]])
     assert tracker.update(0.2, meas, extra) == ids[::-1]
+
+
+def test_a_clock_jump_back_is_told_apart_from_a_late_frame() -> None:
+    tracker = Tracker(TrackerParams(confirm_hits=1))
+    tracker.update(5.0, np.zeros((1, 3)))
+    assert not tracker.clock_went_back(4.5), "half a second late: a late frame"
+    assert tracker.clock_went_back(0.0)
+    first = tracker.tracks[0].id
+    tracker.restart()
+    assert tracker.tracks == [] and not tracker.clock_went_back(0.0)
+    (again,) = tracker.update(0.0, np.zeros((1, 3)))
+    assert again > first
