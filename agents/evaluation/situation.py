@@ -10,10 +10,11 @@ document: what the robot does relative to that object.
 - Collision episodes: the object the robot hits (first contact in the ground truth) is
   "collision" while the robot is on a collision course with it: the document's robot moved
   throughout (no `robot_standing`) and every approach in it has a short time to contact (no
-  `approach_slow_*`). Before that, the robot stands or sets off, as in every other
+  `approach_slow_*`), or it sets off with the time to contact already short
+  (`setting_off_at`). Before that, the robot stands or sets off slowly, as in every other
   situation; labelled collision, those words made a standing robot red in transport. The
-  objects it passes are avoidance. After the first contact nothing is labelled: a pushed
-  crate moves with the robot and reads as carried, the words of transportation.
+  objects it passes are avoidance. After the first contact the hit object stays collision
+  (the robot pushes it: CR counts those frames too) and the others are left out.
 - Tracks that stand for no object are left out (no identity, no label).
 - Balance, then a seeded shuffle: collision documents are few and short-worded (a few
   seconds per episode against tens of seconds of transport), so each situation's documents
@@ -67,7 +68,7 @@ from agents.situation import (
     train_situation_model,
     warned_fraction,
 )
-from agents.situation.sentence import APPROACH_SLOW, ROBOT_STANDING
+from agents.situation.sentence import APPROACH_SLOW, ROBOT_MOVING, ROBOT_STANDING, TTC_SHORT
 from agents.wide_view.config import WideViewConfig
 from agents.wide_view.pipeline import resolve_model_dir
 from agents.worker_sim.scenario import load_scenario
@@ -83,6 +84,10 @@ EVAL_EPISODES_PER_SCENARIO = 10
 QUICK_TIME_LIMIT_S = 12.0
 LDA_ALPHA = 0.5  # DESIGN §6
 LDA_ETA = 0.1
+# η per topic from the labelled documents' word frequencies (see train_situation_model):
+# held, the topics stay the situations' word distributions instead of drifting in EM
+LDA_ETA_FROM_LABELS = 1e6
+LDA_PASSES = 3
 MIN_LEAD_S = 1.0  # DESIGN §9: red at least 1 s before contact
 DEFAULT_OUT = "models/situation"
 
@@ -180,6 +185,15 @@ def on_collision_course(tokens: Sequence[str]) -> bool:
     return not any(t == ROBOT_STANDING or t.startswith(APPROACH_SLOW) for t in tokens)
 
 
+def setting_off_at(tokens: Sequence[str]) -> bool:
+    """The document shows the robot setting off straight at the object: it stood earlier in
+    the window, moves in the newest sentence, and the time to contact is already short. A
+    set-off with only slow approaches is how every situation starts: not labelled collision
+    (it made a standing robot red in transport)."""
+    motions = [t for t in tokens if t in (ROBOT_MOVING, ROBOT_STANDING)]
+    return ROBOT_STANDING in motions and motions[-1] == ROBOT_MOVING and TTC_SHORT in tokens
+
+
 def labelled_documents(
     episode: EpisodeDocuments, *, max_distance_m: float = NEAR_ROBOT_M
 ) -> list[tuple[tuple[str, ...], Situation]]:
@@ -198,16 +212,19 @@ def labelled_documents(
         contact = episode.first_contact[hit]
     out: list[tuple[tuple[str, ...], Situation]] = []
     for frame in episode.frames:
-        if frame.stamp > contact:
-            break
+        after_contact = frame.stamp > contact
         for obj in frame.objects:
             tokens = obj.document.tokens
             if obj.truth_id is None or obj.distance > max_distance_m or not tokens:
                 continue
             own = label
             if label is Situation.COLLISION and obj.truth_id != hit:
+                if after_contact:
+                    continue
                 own = Situation.AVOIDANCE
-            elif label is Situation.COLLISION and not on_collision_course(tokens):
+            elif label is Situation.COLLISION and not (
+                after_contact or on_collision_course(tokens) or setting_off_at(tokens)
+            ):
                 continue
             out.append((tokens, own))
     return out
@@ -402,7 +419,13 @@ def train_situation(args: argparse.Namespace) -> dict[str, Any]:
     # not (held-out CR within 0.01 over shuffle seeds; unshuffled, avoidance lost 0.13).
     random.Random(seed).shuffle(docs)
     model = train_situation_model(
-        docs, seed=seed, config=situation_config, alpha=LDA_ALPHA, eta=LDA_ETA
+        docs,
+        seed=seed,
+        config=situation_config,
+        alpha=LDA_ALPHA,
+        eta=LDA_ETA,
+        eta_from_labels=LDA_ETA_FROM_LABELS,
+        passes=LDA_PASSES,
     )
     held_out = summarise([assess_documents(model, run) for run in held_out_runs])
     held_out_docs = [doc for run in held_out_runs for doc in labelled_documents(run)]

@@ -36,6 +36,7 @@ from agents.situation.scores import situation_scores
 FloatArray = npt.NDArray[np.float64]
 
 NUM_TOPICS: Final = 3
+ETA_FLOOR: Final = 0.001  # η of a word a situation never used, under eta_from_labels
 
 CARD_FILE: Final = "situation_model.json"
 ARRAYS_FILE: Final = "situation_lda.npz"
@@ -337,6 +338,7 @@ def train_situation_model(
     chunksize: int = 2000,
     learn_priors: bool = False,
     init_from_labels: bool = True,
+    eta_from_labels: float = 0.0,
 ) -> SituationModel:
     """Fit gensim's LdaModel with K = 3 on labelled documents and tie topics to situations.
 
@@ -354,6 +356,11 @@ def train_situation_model(
     situation's documents instead of gensim's random start. EM then refines topics that begin
     as the situations, rather than finding some other three-way split of the words (say "near"
     vs "far") that the labels cannot tie. The tie is still checked afterwards.
+
+    `eta_from_labels` > 0: η per topic, ETA_FLOOR + eta_from_labels · p(word | situation),
+    p from the word counts of that situation's documents (a labelled-LDA prior; `eta` is then
+    only recorded). Large, it holds each topic at its situation's words: measured on cached
+    episodes, EM otherwise let slow approaches and set-offs drift between topics.
     """
     # gensim is imported here so that the wide view, which only loads a model, never pays for it.
     from gensim.models import LdaModel
@@ -376,12 +383,21 @@ def train_situation_model(
         raise ValueError("the labelled documents contain no tokens")
     index = {token: i for i, token in enumerate(vocabulary)}
     corpus = [sorted(Counter(index[t] for t in tokens).items()) for tokens, _ in labelled_docs]
+    counts = np.zeros((NUM_TOPICS, len(vocabulary)), dtype=np.float64)
+    for tokens, label in labelled_docs:
+        row = SITUATIONS.index(label)
+        for token in tokens:
+            counts[row, index[token]] += 1.0
+    word_given_situation = counts / counts.sum(axis=1, keepdims=True)
+    prior: float | np.ndarray = float(eta)
+    if eta_from_labels > 0:
+        prior = ETA_FLOOR + eta_from_labels * word_given_situation
 
     lda = LdaModel(
         num_topics=NUM_TOPICS,
         id2word=dict(enumerate(vocabulary)),
         alpha=np.full(NUM_TOPICS, alpha, dtype=np.float64),
-        eta=float(eta),
+        eta=prior,
         chunksize=chunksize,
         iterations=iterations,
         random_state=seed,
@@ -391,14 +407,9 @@ def train_situation_model(
     lda.optimize_alpha = learn_priors
     lda.optimize_eta = learn_priors
     if init_from_labels:
-        sstats = np.zeros((NUM_TOPICS, len(vocabulary)), dtype=np.float64)
-        for tokens, label in labelled_docs:
-            row = SITUATIONS.index(label)
-            for token in tokens:
-                sstats[row, index[token]] += 1.0
         # Each topic starts as its situation's word distribution, scaled to a common total
         # so a situation with more documents does not start as the bigger topic.
-        sstats = sstats / sstats.sum(axis=1, keepdims=True) * (sstats.sum() / NUM_TOPICS)
+        sstats = word_given_situation * (counts.sum() / NUM_TOPICS)
         lda.state.sstats[...] = sstats + lda.random_state.gamma(100.0, 1.0 / 100.0, sstats.shape)
         lda.sync_state()
     lda.update(corpus, passes=passes)
@@ -433,6 +444,11 @@ def train_situation_model(
             "eta_init": eta,
             "alpha": model.alpha.tolist(),
             "eta": np.asarray(lda.eta, dtype=np.float64).tolist() if learn_priors else float(eta),
+            "eta_from_labels": (
+                f"per topic {ETA_FLOOR} + {eta_from_labels:g} p(word | situation)"
+                if eta_from_labels > 0
+                else None
+            ),
             "passes": passes,
             "iterations": iterations,
             "chunksize": chunksize,

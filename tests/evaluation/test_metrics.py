@@ -17,6 +17,7 @@ from agents.evaluation.situation import (
     hit_object,
     labelled_documents,
     on_collision_course,
+    setting_off_at,
     summarise,
 )
 from agents.situation import Level, ObjectDocument, Situation, build_sentence
@@ -137,19 +138,35 @@ def _episode(
     )
 
 
-def test_collision_labels_only_the_object_hit_until_contact() -> None:
+def test_collision_labels_the_object_hit_and_after_contact_only_it() -> None:
     # Frame 0 (1.0 s) is before the contact at 3.9 s: the target is hit, the other passed;
-    # nothing far, nothing for a track of nothing. Frame 60 (5.0 s) is after the contact.
+    # nothing far, nothing for a track of nothing. Frame 60 (5.0 s) is after the contact:
+    # the robot pushes what it hit (collision), the others are left out.
     labels = [label for _, label in labelled_documents(_episode(C, {1: 3.9}))]
-    assert labels == [C, A]
+    assert labels == [C, A, C]
 
 
 def test_a_standing_robot_is_on_no_collision_course() -> None:
-    # robot_speed 0.01 < v_min: "robot_standing"; the target's documents are left out.
-    assert [label for _, label in labelled_documents(_episode(C, {1: 3.9}, 0.01))] == [A]
+    # robot_speed 0.01 < v_min: "robot_standing"; before contact the target's documents are
+    # left out, after it the object hit is collision whatever the robot does.
+    assert [label for _, label in labelled_documents(_episode(C, {1: 3.9}, 0.01))] == [A, C]
     assert on_collision_course(("robot_moving", "approach_on_path_mid", "ttc_short"))
     assert not on_collision_course(("robot_moving", "approach_slow_on_path_mid"))
     assert not on_collision_course(("robot_standing", "approach_on_path_mid"))
+
+
+def test_setting_off_counts_only_with_a_short_time_to_contact_and_moving_now() -> None:
+    assert setting_off_at(
+        ("robot_standing", "steady_mid", "robot_moving", "approach_on_path_mid", "ttc_short")
+    )
+    # slow, as every situation sets off
+    assert not setting_off_at(
+        ("robot_standing", "steady_mid", "robot_moving", "approach_slow_on_path_mid")
+    )
+    # stopped again in the newest sentence
+    assert not setting_off_at(("robot_moving", "ttc_short", "robot_standing", "steady_mid"))
+    # moving throughout is no set-off (on_collision_course judges it)
+    assert not setting_off_at(("robot_moving", "approach_on_path_mid", "ttc_short"))
 
 
 def test_balance_repeats_the_smaller_situations_to_the_largest_token_count() -> None:

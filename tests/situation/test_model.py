@@ -321,3 +321,33 @@ def test_arrays_of_the_wrong_shape(saved: Path) -> None:
 def test_arrays_never_unpickle(saved: Path) -> None:
     rewrite_arrays(saved, topic_word=np.array([{"evil": 1}], dtype=object), alpha=np.ones(3))
     expect_error(saved, saved / ARRAYS_FILE, "unusable")
+
+
+def test_eta_from_labels_holds_each_topic_at_its_situations_words() -> None:
+    docs = separable_docs(np.random.default_rng(5))
+    # documents whose words two situations share: EM would move them between topics
+    docs += [(["moving", "on", "has"] * 3, T), (["moving", "off", "on"] * 3, A)] * 10
+    held = train_situation_model(docs, seed=0, eta_from_labels=1e6, passes=3)
+    free = train_situation_model(docs, seed=0, passes=3)
+    for model in (held, free):
+        assert set(model.topics) == {T, A, C}
+    index = {w: i for i, w in enumerate(held.vocabulary)}
+
+    def frequencies(situation: Situation) -> np.ndarray:
+        counts = np.zeros(len(index))
+        for tokens, label in docs:
+            if label is situation:
+                for t in tokens:
+                    counts[index[t]] += 1
+        return counts / counts.sum()
+
+    def topic_of(model: SituationModel, situation: Situation) -> np.ndarray:
+        row = model.topic_word[model.topics[situation]]
+        return row / row.sum()
+
+    for situation in (T, A, C):
+        want = frequencies(situation)
+        assert np.abs(topic_of(held, situation) - want).max() < 1e-3
+    drift = max(np.abs(topic_of(free, s) - frequencies(s)).max() for s in (T, A, C))
+    assert drift > 1e-2, "without the prior the topics move off the labels' words"
+    assert "p(word | situation)" in held.card["params"]["eta_from_labels"]
