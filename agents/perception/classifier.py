@@ -221,10 +221,11 @@ class LogitDensity:
             or precisions.shape != (n_classes, dim, dim)
             or log_dets.shape != (n_classes,)
             or not np.isfinite(threshold)
+            or not all(np.isfinite(a).all() for a in (means, precisions, log_dets))
         ):
             raise ValueError(
                 f"logit density of shapes {means.shape}, {precisions.shape}, {log_dets.shape} "
-                f"and threshold {threshold} does not fit {n_classes} classes"
+                f"and threshold {threshold} does not fit {n_classes} classes (or is not finite)"
             )
         return cls(means, precisions, log_dets, threshold)
 

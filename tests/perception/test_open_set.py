@@ -48,6 +48,10 @@ def test_density_card_round_trip_and_shapes_checked() -> None:
         LogitDensity.from_card(density.to_card(), 3, threshold=5.0)
     with pytest.raises(ValueError, match="threshold"):
         LogitDensity.from_card(density.to_card(), len(CLASSES), threshold=float("nan"))
+    corrupt = density.to_card()
+    corrupt["means"][0][0] = float("nan")
+    with pytest.raises(ValueError, match="not finite"):
+        LogitDensity.from_card(corrupt, len(CLASSES), threshold=5.0)
 
 
 def _card(density: LogitDensity | None, threshold: float) -> dict:
