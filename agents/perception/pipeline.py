@@ -366,11 +366,15 @@ def group_pieces(
             elif j > i and classes[i].best == classes[j].best:
                 parent[find(i)] = find(j)
     # a finger or the forearm across a held object cuts it in two: pieces of one name
-    # that both touch the robot and lie within `bridge_px` of each other are one object
+    # that both touch the robot and lie within `bridge_px` of each other are one object.
+    # Lifted off the floor, they are one whatever their names: the gripper holds one
+    # thing, and a pipe seen across its middle gives halves the classifier is unsure of.
     held = sorted({i for group in held_by.values() for i in group})
+    segments = pieces.segments
     for k, a in enumerate(held):
         for b in held[k + 1 :]:
-            if classes[a].best == classes[b].best:
+            lifted = not (segments[a].on_floor or segments[b].on_floor)
+            if lifted or classes[a].best == classes[b].best:
                 ba, bb = pieces.segments[a].box, pieces.segments[b].box
                 gap_x = max(ba[0] - bb[2], bb[0] - ba[2], 0)
                 gap_y = max(ba[1] - bb[3], bb[1] - ba[3], 0)

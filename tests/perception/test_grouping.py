@@ -113,3 +113,29 @@ def test_an_unfamiliar_biggest_piece_makes_its_object_unknown_a_small_one_does_n
     assert group.classification.names[0][0] == "unknown" and len(group.members) == 2
     (group,) = group_pieces(pieces, unfamiliar(1 - biggest), NAMES)
     assert group.classification.names[0][0] == "crate"
+
+
+def _held_pipe(height: float) -> tuple[_Frame, object, list[Classification]]:
+    """A pipe cut in two by a finger across it, its halves given different names."""
+    body = SyntheticBox((1.6, 0.0, 0.2), (0.5, 0.4, 0.4), 0.0, (240, 180, 20))
+    pipe = SyntheticBox((1.6, 0.45, height), (0.08, 0.5, 0.08), 0.0, (40, 90, 200))
+    finger = SyntheticBox((1.6, 0.45, height), (0.14, 0.04, 0.16), 0.0, (140, 140, 145))
+    arm = SyntheticBox((1.6, 0.2, height + 0.08), (0.05, 0.5, 0.04), 0.0, (140, 140, 145))
+    frame = _Frame([body, pipe, finger, arm])
+    pieces, _ = cut_pieces(validate_frame(frame), FloorModel(), PerceptionParams(depth_median=0))
+    kinds = {0: ROBOT_PART, 1: "pipe", 2: ROBOT_PART, 3: ROBOT_PART}
+    classes = _classes(frame, pieces, kinds)
+    halves = [i for i, c in enumerate(classes) if c.is_object]
+    assert len(halves) == 2, "the finger cuts the pipe in two"
+    probs = np.array([0.0, 1.0], dtype=np.float32)
+    classes[halves[1]] = Classification([("crate", 0.6)], None, 0.6, probs, "crate")
+    return frame, pieces, classes
+
+
+def test_lifted_pieces_held_by_the_gripper_are_one_object_whatever_their_names() -> None:
+    _, pieces, classes = _held_pipe(height=0.5)
+    (held,) = group_pieces(pieces, classes, NAMES)
+    assert len(held.members) == 2 and held.touches_robot and not held.on_floor
+    # on the floor, pieces of different names touching the robot are still two things
+    _, pieces, classes = _held_pipe(height=0.04)
+    assert len(group_pieces(pieces, classes, NAMES)) == 2
