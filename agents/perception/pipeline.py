@@ -401,20 +401,23 @@ def group_pieces(
         segs = [pieces.segments[i] for i in idx]
         weights = np.array([len(s.pixels) for s in segs], dtype=np.float64)
         lead = classes[idx[int(np.argmax(weights))]]  # the biggest piece names the object
-        if len(idx) == 1:
+        # Lifted by the gripper, an object's crops hold fingers and the forearm: logits
+        # unlike any seen of it on the floor. There the density does not decide (it named
+        # the carried pipe unknown in twice as many frames); the softmax still does.
+        lifted = any(touches_robot[i] for i in idx) and not any(s.on_floor for s in segs)
+        familiar = lead.familiar or lifted
+        if len(idx) == 1 and familiar == lead.familiar:
             cls = lead
         else:
             probs = np.average([classes[i].probabilities for i in idx], axis=0, weights=weights)
             score = float(np.average([classes[i].known_score for i in idx], weights=weights))
             # an unfamiliar lead piece makes the object unknown; a small odd piece does not
-            if lead.best == UNKNOWN or score < reject_threshold or not lead.familiar:
+            if lead.best == UNKNOWN or score < reject_threshold or not familiar:
                 names = [(UNKNOWN, 1.0)]
             else:
                 order = np.argsort(-probs)[:TOP_K]
                 names = [(class_names[int(k)], float(probs[k])) for k in order]
-            cls = Classification(
-                names, None, score, probs.astype(np.float32), lead.best, lead.familiar
-            )
+            cls = Classification(names, None, score, probs.astype(np.float32), lead.best, familiar)
         groups.append(
             PieceGroup(
                 members=idx,

@@ -139,3 +139,14 @@ def test_lifted_pieces_held_by_the_gripper_are_one_object_whatever_their_names()
     # on the floor, pieces of different names touching the robot are still two things
     _, pieces, classes = _held_pipe(height=0.04)
     assert len(group_pieces(pieces, classes, NAMES)) == 2
+
+
+def test_the_density_does_not_decide_for_an_object_the_gripper_lifts() -> None:
+    for height, name in ((0.5, "pipe"), (0.04, "unknown")):
+        _, pieces, classes = _held_pipe(height)
+        classes = [
+            replace(c, names=[("unknown", 1.0)], best="pipe", familiar=False) if c.is_object else c
+            for c in classes
+        ]
+        names = sorted(g.classification.names[0][0] for g in group_pieces(pieces, classes, NAMES))
+        assert names[0] == name, f"at {height} m"
