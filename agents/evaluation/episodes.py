@@ -164,6 +164,7 @@ class EpisodeRun:
                 t0 = time.perf_counter()
                 image = site.render(WIDE)
                 truth = site.truth()
+                self.pipeline.on_teammate(site.local_odometry())  # as the agent hears it
                 seq += 1
                 frame = rgbd_frame(image, seq, camera, sent_wall=time.time())
                 t1 = time.perf_counter()

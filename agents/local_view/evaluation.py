@@ -510,6 +510,8 @@ def run_episode(
                         core.on_frame(rgbd_frame(image, seq, local_renderer.model), now)
             odom = site.local_odometry()
             core.on_odometry(odom)
+            if pipeline is not None:
+                pipeline.on_teammate(odom)  # as the wide view agent hears it
             velocities.append(odom.velocity)
             if site.step_count % tick_every == 0:
                 out_tick = core.tick(now)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Protocol
@@ -84,6 +85,9 @@ class PerceptionParams:
     robot_max_height: float = 0.35  # m: points below this give the robot's floor centre
     name_smoothing: float = 0.35  # weight of the newest classification in a track's names
     publish_coast_s: float = 0.5  # s a missed track is still reported (predicted)
+    # m: what lies this close to a teammate's reported position is that teammate (the local
+    # monitoring robot: 0.18 m footprint, its camera mast, and its odometry's lag)
+    teammate_radius_m: float = 0.35
     segmentation: SegmentationParams = field(default_factory=SegmentationParams)
     tracker: TrackerParams = field(default_factory=TrackerParams)
 
@@ -627,9 +631,17 @@ class WidePerception:
 
     # --- with tracking ------------------------------------------------------
 
-    def step(self, frame: FrameLike) -> tuple[list[TrackedObject], RobotTrack | None, Perception]:
-        """Perceive and track: the objects and the robot as the wide view publishes them."""
+    def step(
+        self, frame: FrameLike, teammates: Sequence[tuple[float, float]] = ()
+    ) -> tuple[list[TrackedObject], RobotTrack | None, Perception]:
+        """Perceive and track: the objects and the robot as the wide view publishes them.
+
+        `teammates`: world xy of the team's own robots (the local monitor's odometry): what
+        lies within `teammate_radius_m` of one is that robot, not an object of the site.
+        Seen moving and turning, the classifier does not always know it for what it is."""
         per = self.perceive(frame)
+        if teammates:
+            per.objects[:] = [o for o in per.objects if not self._is_teammate(o, teammates)]
         t0 = time.perf_counter()
         if self.tracker.clock_went_back(per.stamp):
             self.restart_tracking(per.stamp)
@@ -637,6 +649,11 @@ class WidePerception:
         robot = self._track_robot(per)
         per.timings_ms["track"] = (time.perf_counter() - t0) * 1e3
         return tracked, robot, per
+
+    def _is_teammate(self, obj: DetectedObject, teammates: Sequence[tuple[float, float]]) -> bool:
+        x, y = obj.position[0], obj.position[1]
+        r = self.params.teammate_radius_m
+        return any((x - tx) ** 2 + (y - ty) ** 2 <= r * r for tx, ty in teammates)
 
     def restart_tracking(self, stamp: float) -> None:
         """The camera's clock went back: tracks and the robot's filter start afresh. Kept,

@@ -1,10 +1,10 @@
 """The wide-view monitor: RGB-D frames in; objects, relations, ROI, situation, warnings out.
 
-Subscribes P/cam/wide/rgbd (latest only: a late frame is worth nothing) and
-P/local/roi; publishes P/wide/objects, P/wide/relations, P/wide/roi (and
-answers queries for the latest proposal, for a local view that joins late),
-P/wide/situation and P/warning. When frames stop it publishes `stale`, never
-a silent green.
+Subscribes P/cam/wide/rgbd (latest only: a late frame is worth nothing), P/local/roi and
+P/local/base/odom (the local monitor is no object of the site); publishes P/wide/objects,
+P/wide/relations, P/wide/roi (and answers queries for the latest proposal, for a local
+view that joins late), P/wide/situation and P/warning. When frames stop it publishes
+`stale`, never a silent green.
 """
 
 from __future__ import annotations
@@ -34,6 +34,8 @@ class WideView(Agent[WideViewConfig]):
             raise ModelMissing(f"{exc} (make it with `team train situation`)") from None
         self.frames = self.bus.subscribe(keys.CAM_WIDE, mode="latest")
         self.merged = self.bus.subscribe(keys.LOCAL_ROI, mode="latest")
+        # the local monitor's pose: the wide camera sees it, and it is no object of the site
+        self.teammate = self.bus.subscribe(keys.LOCAL_ODOM, mode="latest")
         self.pub_objects = self.bus.publisher(keys.WIDE_OBJECTS)
         self.pub_relations = self.bus.publisher(keys.WIDE_RELATIONS)
         self.pub_roi = self.bus.publisher(keys.WIDE_ROI)
@@ -56,6 +58,9 @@ class WideView(Agent[WideViewConfig]):
         merged = self.merged.take()
         if merged is not None:
             self.pipeline.merged = merged
+        odometry = self.teammate.take()
+        if odometry is not None:
+            self.pipeline.on_teammate(odometry)
         frame: RgbdFrame | None = self.frames.take()
         now = time.time()
         if frame is None:

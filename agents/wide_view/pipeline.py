@@ -42,6 +42,7 @@ from agents.wide_view.config import WideViewConfig
 from team.config import REPO_ROOT
 from team.messages import (
     DangerWarning,
+    LocalOdometry,
     MergedRoi,
     NameProbability,
     RelationEntry,
@@ -56,11 +57,16 @@ from team.messages import (
     WideObjects,
 )
 
+#: s of sim time between the teammate's odometry and a frame beyond which it is not used
+TEAMMATE_MAX_AGE_S = 0.5
+
 
 class PerceptionStep(Protocol):
     """What the wide view needs of perception: a frame in, tracks and the robot out."""
 
-    def step(self, frame: Any) -> tuple[list[TrackedObject], RobotTrack | None, Any]: ...
+    def step(
+        self, frame: Any, teammates: Sequence[tuple[float, float]] = ()
+    ) -> tuple[list[TrackedObject], RobotTrack | None, Any]: ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -102,6 +108,7 @@ class WideViewPipeline:
         self.situations = SituationTracker(situation_config or SituationConfig())
         self.roi_seq = 0
         self.merged: MergedRoi | None = None
+        self.teammate: LocalOdometry | None = None
         # The documents of the last frame's objects (tokens the model read), for training.
         self.last_documents: dict[int, ObjectDocument] = {}
         # The last frame's assessment (θ per object and of the frame), for the evaluations.
@@ -109,6 +116,16 @@ class WideViewPipeline:
         # The common fate the last frame latched, per track id: `relate` reuses it.
         self._common_fate: dict[int, bool] = {}
         self._semantic_cache: dict[tuple[tuple[str, float], ...], float] = {}
+
+    def on_teammate(self, odometry: LocalOdometry) -> None:
+        """The local monitoring robot's odometry: where it stands is no object of the site."""
+        self.teammate = odometry
+
+    def _teammates(self, stamp: float) -> list[tuple[float, float]]:
+        odometry = self.teammate
+        if odometry is None or abs(odometry.stamp - stamp) > TEAMMATE_MAX_AGE_S:
+            return []
+        return [(odometry.pose[0], odometry.pose[1])]
 
     def semantic(self, obj: TrackedObject) -> float:
         """E_s of an object's top-k names (cached: names change slowly)."""
@@ -125,7 +142,7 @@ class WideViewPipeline:
     def process(self, frame: RgbdFrame, now: float) -> WideViewOutput:
         timings: dict[str, float] = {}
         t0 = time.perf_counter()
-        objects, robot, _ = self.perception.step(frame)
+        objects, robot, _ = self.perception.step(frame, self._teammates(frame.stamp))
         t1 = time.perf_counter()
         timings["perceive"] = (t1 - t0) * 1e3
         reported = WideObjects(

@@ -23,7 +23,7 @@ class Tracks:
     def __init__(self) -> None:
         self.t = 0.0
 
-    def step(self, frame: Any) -> tuple[list[TrackedObject], RobotTrack, None]:
+    def step(self, frame: Any, teammates: Any = ()) -> tuple[list[TrackedObject], RobotTrack, None]:
         x = 0.3 * self.t
 
         def obj(i: int, name: str, p: tuple[float, float], v: float) -> TrackedObject:

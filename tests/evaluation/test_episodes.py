@@ -48,10 +48,10 @@ class FramesOnly:
         self.inner = inner
         self.frames = 0
 
-    def step(self, frame: Any) -> Any:
+    def step(self, frame: Any, teammates: Any = ()) -> Any:
         assert type(frame) is RgbdFrame
         self.frames += 1
-        return self.inner.step(frame)
+        return self.inner.step(frame, teammates)
 
 
 @pytest.mark.slow  # about 15 s: WordNet and torch load, 30 frames rendered and perceived

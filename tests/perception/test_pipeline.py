@@ -147,3 +147,15 @@ def test_a_clock_that_starts_again_starts_tracking_afresh() -> None:
     # a late frame (less than the jump) is no restart
     perception.step(_frame([replace(BOXES[0], centre=(1.4, 0.3, 0.1))], stamp=0.3))
     assert any(t.id == new.id for t in perception.tracker.tracks)
+
+
+def test_what_stands_where_a_teammate_reports_itself_is_no_object() -> None:
+    # the local monitoring robot, seen by the wide camera, is not an object of the site
+    perception = WidePerception(EveryPieceIsAnObject(), NoRobot())
+    teammate = (BOXES[0].centre[0] + 0.05, BOXES[0].centre[1])
+    for k in range(4):
+        tracked, _, per = perception.step(_frame(BOXES, stamp=0.1 * k), [teammate])
+    assert len(per.objects) == 1 and len(tracked) == 1
+    assert abs(tracked[0].position[0] - BOXES[1].centre[0]) < 0.05
+    tracked, _, per = perception.step(_frame(BOXES, stamp=0.5))
+    assert len(per.objects) == 2, "without the teammate's pose both boxes are objects"

@@ -57,7 +57,9 @@ class ScriptedPerception:
         self.robot: tuple[np.ndarray, np.ndarray] | None = None
         self.objects: dict[int, tuple[str, np.ndarray, np.ndarray]] = {}
 
-    def step(self, frame: Any) -> tuple[list[TrackedObject], RobotTrack | None, None]:
+    def step(
+        self, frame: Any, teammates: Any = ()
+    ) -> tuple[list[TrackedObject], RobotTrack | None, None]:
         tracked = [
             TrackedObject(
                 id=i,
