@@ -107,6 +107,10 @@ class LocalViewConfig:
     # --- safety and motion ------------------------------------------------------------
     # Free distance kept between the local robot's footprint and any object's or the robot's.
     safety_distance_m: float = 0.3
+    # Grown onto every object's circle for the safety distance (m): what perception may miss
+    # of an object, a thin end cut away or a piece not tracked (a wrench split in three
+    # brought the base to 0.275 m of its true outline in `team eval viewpoint`).
+    obstacle_margin_m: float = 0.05
     # The local robot's footprint circle (m).
     footprint_radius: float = 0.18
     # Planar speed, acceleration, jerk limits (m/s, m/s², m/s³) and the yaw's (rad/s...).
@@ -162,6 +166,10 @@ class LocalViewConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be > 0, got {value!r}")
+        if not (math.isfinite(self.obstacle_margin_m) and 0 <= self.obstacle_margin_m <= 0.5):
+            raise ValueError(
+                f"obstacle_margin_m must be within [0, 0.5], got {self.obstacle_margin_m!r}"
+            )
         if not (math.isfinite(self.viewpoint_period_s) and self.viewpoint_period_s >= 0):
             raise ValueError(f"viewpoint_period_s must be >= 0, got {self.viewpoint_period_s!r}")
         if set(self.weights) != set(COMPONENTS):
@@ -190,7 +198,8 @@ class LocalViewConfig:
             occlusion_tolerance=self.occlusion_tolerance,
             predict_s=self.predict_s,
             cruise_speed=self.cruise_speed_mps,
-            safety_distance_m=self.safety_distance_m,
+            # a viewpoint the motion's margin forbids would be chosen and never reached
+            safety_distance_m=self.safety_distance_m + self.obstacle_margin_m,
             base_radius=self.footprint_radius,
             site=self.site,
             framing_share=self.framing_share,

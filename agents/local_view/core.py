@@ -281,8 +281,10 @@ class LocalViewCore:
             else None
         )
         scene = Scene(members=members, others=others, robot=working)
+        grow = self.config.obstacle_margin_m
         obstacles = [
-            Obstacle(o.position[0], o.position[1], o.footprint_radius) for o in [*members, *others]
+            Obstacle(o.position[0], o.position[1], o.footprint_radius + grow)
+            for o in [*members, *others]
         ]
         if working is not None:
             obstacles.append(Obstacle(*working.position, working.radius, *working.velocity))

@@ -267,3 +267,19 @@ def test_the_viewpoint_looks_for_a_member_whole_as_the_wide_view_measures_it() -
     assert [(m.id, m.position, m.size) for m in core.last_members] == [
         (4, VALVE.position, VALVE.size)
     ]
+
+
+def test_objects_are_kept_clear_by_a_margin_for_what_perception_misses() -> None:
+    def clearance(margin: float) -> float:
+        core = LocalViewCore(dataclasses.replace(CONFIG, obstacle_margin_m=margin), None)
+        base = KinematicBase((-1.0, -2.0, 0.0))
+        core.on_proposal(proposal(1), 0.0)
+        core.on_wide_objects(WideObjects(0.0, 1, [tracked(5, (0.0, -2.0))], ROBOT), 0.0)
+        core.on_odometry(base.odometry())
+        out = core.tick(0.05)
+        assert out.motion is not None
+        return out.motion.clearance_m
+
+    assert clearance(0.0) - clearance(0.05) == pytest.approx(0.05)
+    with pytest.raises(ValueError, match="obstacle_margin_m"):
+        dataclasses.replace(CONFIG, obstacle_margin_m=-0.1)
