@@ -379,7 +379,7 @@ def group_pieces(
         for b in held[k + 1 :]:
             lifted = not (segments[a].on_floor or segments[b].on_floor)
             if lifted or classes[a].best == classes[b].best:
-                ba, bb = pieces.segments[a].box, pieces.segments[b].box
+                ba, bb = segments[a].box, segments[b].box
                 gap_x = max(ba[0] - bb[2], bb[0] - ba[2], 0)
                 gap_y = max(ba[1] - bb[3], bb[1] - ba[3], 0)
                 if max(gap_x, gap_y) <= bridge_px:
@@ -408,8 +408,9 @@ def group_pieces(
         # Lifted by the gripper, an object's crops hold fingers and the forearm: logits
         # unlike any seen of it on the floor. There the density does not decide (it named
         # the carried pipe unknown in twice as many frames); the softmax still does.
-        lifted = any(touches_robot[i] for i in idx) and not any(s.on_floor for s in segs)
-        familiar = lead.familiar or lifted
+        touches = any(touches_robot[i] for i in idx)
+        on_floor = any(s.on_floor for s in segs)
+        familiar = lead.familiar or (touches and not on_floor)
         if len(idx) == 1 and familiar == lead.familiar:
             cls = lead
         else:
@@ -433,8 +434,8 @@ def group_pieces(
                     max(s.box[3] for s in segs),
                 ),
                 classification=cls,
-                on_floor=any(s.on_floor for s in segs),
-                touches_robot=any(touches_robot[i] for i in idx),
+                on_floor=on_floor,
+                touches_robot=touches,
             )
         )
     return groups

@@ -380,12 +380,8 @@ def train_classifier(
         # exposed outliers train an explicit `unknown` output; the other unlearned
         # classes stay unseen
         outputs.append(UNKNOWN)
-    y_all = _class_index([UNKNOWN if n in outlier_names else n for n in data.names], outputs)
+    y_all, in_val, tr, va = _labels_and_split(data, outputs, outlier_names, val_fraction, seed)
     n_scenes_seen = int(data.scene.max()) + 1 if len(data) else 0
-    in_val = _validation_crops(data, val_fraction, seed)
-    learned = y_all >= 0
-    tr = np.flatnonzero(learned & ~in_val)
-    va = np.flatnonzero(learned & in_val)
     is_outlier = np.array([n in outlier_names for n in data.names], dtype=bool)
     tr_out = np.flatnonzero(is_outlier & ~in_val)
     net = ObjectClassifierNet(len(outputs), width=width)
@@ -468,30 +464,54 @@ def train_classifier(
     card["open_set"]["logit_density"] = fit_logit_density(
         ObjectClassifier(net, card), data, obj_tr, val_obj, y_all
     )
-    clf = ObjectClassifier(net, card)
+    _score_and_save(
+        out_dir, name, ObjectClassifier(net, card), data, va, eval_scenes, eval_seed, progress
+    )
+    return card
+
+
+def _score_and_save(
+    out_dir: Path,
+    name: str,
+    clf: ObjectClassifier,
+    data: CropSet,
+    va: NDArray[np.int64],
+    eval_scenes: int,
+    eval_seed: int,
+    progress: bool,
+) -> None:
+    """Score the classifier on the validation crops `va` and on a fresh render (if
+    `eval_scenes`), writing weights and card (clf.card, updated) each time."""
+    card = clf.card
     card["held_out"] = {
         "split": "scenes of the training seed held out from training",
-        **_classifier_scores(clf, X[va].numpy(), S[va].numpy(), [data.names[i] for i in va]),
+        **_classifier_scores(clf, data.crops[va], data.sizes[va], [data.names[i] for i in va]),
     }
-    save_model(out_dir, name, net, card)
+    save_model(out_dir, name, clf.net, card)
     if eval_scenes:
         cameras = ("local",) if name == LOCAL_NAME else ("wide",)
         fresh = eval_classifier(
             out_dir, n_scenes=eval_scenes, seed=eval_seed, cameras=cameras, progress=progress
         )
         card["held_out_eval"] = {"split": f"fresh render, seed {eval_seed}", **fresh}
-        save_model(out_dir, name, net, card)
-    return card
+        save_model(out_dir, name, clf.net, card)
 
 
-def _validation_crops(data: CropSet, val_fraction: float, seed: int) -> NDArray[np.bool_]:
-    """Which crops validate: whole scenes, so crops of one scene never sit on both sides."""
+def _labels_and_split(
+    data: CropSet, outputs: list[str], outlier_names: set[str], val_fraction: float, seed: int
+) -> tuple[NDArray[np.int64], NDArray[np.bool_], NDArray[np.int64], NDArray[np.int64]]:
+    """Each crop's output index (exposed outliers are `unknown`; -1: not trained on), which
+    crops validate, and the labelled training and validation crops. Validation takes whole
+    scenes, so crops of one scene never sit on both sides."""
+    y_all = _class_index([UNKNOWN if n in outlier_names else n for n in data.names], outputs)
     n_scenes = int(data.scene.max()) + 1 if len(data) else 0
     rng = np.random.default_rng(seed)
     val_scenes = set(
         rng.permutation(n_scenes)[: max(1, int(round(val_fraction * n_scenes)))].tolist()
     )
-    return np.array([s in val_scenes for s in data.scene], dtype=bool)
+    in_val = np.array([s in val_scenes for s in data.scene], dtype=bool)
+    learned = y_all >= 0
+    return y_all, in_val, np.flatnonzero(learned & ~in_val), np.flatnonzero(learned & in_val)
 
 
 DENSITY_SHRINKAGE = 0.3  # of each class's covariance towards the pooled one
@@ -509,20 +529,13 @@ def fit_logit_density(
     the learned-object crops `fit`, the threshold per camera at DENSITY_QUANTILE of the
     scores of the held-out learned-object crops `calibrate`."""
 
-    def logits(idx: NDArray[np.int64]) -> NDArray[np.float32]:
-        parts = [
-            clf.logits(
-                np.ascontiguousarray(data.crops[idx[i : i + 512]], dtype=np.float32),
-                np.ascontiguousarray(data.sizes[idx[i : i + 512]], dtype=np.float32),
-            )
-            for i in range(0, len(idx), 512)
-        ]
-        return np.concatenate(parts) if parts else np.zeros((0, len(clf.outputs)), np.float32)
-
     density = LogitDensity.fit(
-        logits(fit), labels[fit], len(clf.classes), shrinkage=DENSITY_SHRINKAGE
+        _logits_batched(clf, data.crops, data.sizes, fit),
+        labels[fit],
+        len(clf.classes),
+        shrinkage=DENSITY_SHRINKAGE,
     )
-    scores = density.score(logits(calibrate))
+    scores = density.score(_logits_batched(clf, data.crops, data.sizes, calibrate))
     cameras = np.array([data.camera(int(i)) for i in calibrate])
     thresholds = {
         str(cam): float(np.quantile(scores[cameras == cam], DENSITY_QUANTILE))
@@ -551,9 +564,9 @@ def refit_logit_density(
 ) -> dict[str, Any]:
     """Fit the LogitDensity of a trained classifier without training it again.
 
-    Renders the card's training scenes once more (same seeds, jitter and split, checked
-    against the card's crop counts), fits as `train_classifier` does, and writes the card
-    back with its held-out scores; the weights stay as they are.
+    Renders the card's training scenes once more (same seeds, jitter and scene split,
+    checked against the card's scene count), fits as `train_classifier` does, and writes
+    the card back with its held-out scores; the weights stay as they are.
     """
     torch.set_num_threads(TRAIN_THREADS)
     card = load_card(model_dir, name)
@@ -570,11 +583,7 @@ def refit_logit_density(
     )
     clf = ObjectClassifier.load(model_dir, "local" if name == LOCAL_NAME else "wide")
     outlier_names = {UNLEARNED + c for c in card["open_set"].get("outlier_classes", [])}
-    y_all = _class_index([UNKNOWN if n in outlier_names else n for n in data.names], clf.outputs)
-    in_val = _validation_crops(data, val_fraction, seed)
-    learned = y_all >= 0
-    tr = np.flatnonzero(learned & ~in_val)
-    va = np.flatnonzero(learned & in_val)
+    y_all, _, tr, va = _labels_and_split(data, clf.outputs, outlier_names, val_fraction, seed)
     # The split is by scene, so the validation scenes are the training run's; the crops
     # may differ a little where the segmentation changed since (the card says by how much).
     scenes = int(data.scene.max()) + 1 if len(data) else 0
@@ -593,23 +602,7 @@ def refit_logit_density(
         f"on {info['crops_train']} / {info['crops_val']})"
     )
     clf = ObjectClassifier(clf.net, card, clf.camera)
-    card["held_out"] = {
-        "split": "scenes of the training seed held out from training",
-        **_classifier_scores(
-            clf,
-            data.crops[va].astype(np.float32),
-            data.sizes[va],
-            [data.names[i] for i in va],
-        ),
-    }
-    save_model(model_dir, name, clf.net, card)
-    if eval_scenes:
-        cameras = ("local",) if name == LOCAL_NAME else ("wide",)
-        fresh = eval_classifier(
-            model_dir, n_scenes=eval_scenes, seed=eval_seed, cameras=cameras, progress=progress
-        )
-        card["held_out_eval"] = {"split": f"fresh render, seed {eval_seed}", **fresh}
-        save_model(model_dir, name, clf.net, card)
+    _score_and_save(model_dir, name, clf, data, va, eval_scenes, eval_seed, progress)
     return card
 
 
@@ -629,17 +622,28 @@ def _known_scores(
 
 
 def _classify_batched(
-    clf: ObjectClassifier, crops: NDArray[np.float32], sizes: NDArray[np.float32]
-) -> list[Any]:
-    out = []
-    for i in range(0, len(crops), 512):
-        out.extend(
-            clf.classify(
-                np.ascontiguousarray(crops[i : i + 512], dtype=np.float32),
-                np.ascontiguousarray(sizes[i : i + 512], dtype=np.float32),
-            )
+    clf: ObjectClassifier, crops: NDArray[np.floating], sizes: NDArray[np.floating]
+) -> list[Classification]:
+    return clf.decide(_logits_batched(clf, crops, sizes))
+
+
+def _logits_batched(
+    clf: ObjectClassifier,
+    crops: NDArray[np.floating],
+    sizes: NDArray[np.floating],
+    idx: NDArray[np.int64] | None = None,
+) -> NDArray[np.float32]:
+    """The network's logits for the crops (those at `idx`), 512 at a time: the float32
+    copy of a batch is made only for that batch."""
+    rows = np.arange(len(crops)) if idx is None else idx
+    parts = [
+        clf.logits(
+            np.ascontiguousarray(crops[rows[i : i + 512]], dtype=np.float32),
+            np.ascontiguousarray(sizes[rows[i : i + 512]], dtype=np.float32),
         )
-    return out
+        for i in range(0, len(rows), 512)
+    ]
+    return np.concatenate(parts) if parts else np.zeros((0, len(clf.outputs)), np.float32)
 
 
 def _classifier_scores(
@@ -658,8 +662,7 @@ def _classifier_scores(
     learned pieces named `unknown`. internal_accuracy: robot parts handed to the
     robot, monitor-robot and background pieces recognised as such.
     """
-    results = _classify_batched(clf, crops.astype(np.float32), sizes.astype(np.float32))
-    return _score(clf, results, names)
+    return _score(clf, _classify_batched(clf, crops, sizes), names)
 
 
 def _score(

@@ -28,6 +28,11 @@ class _Frame:
         self.rgb, self.depth, self.seg = f.rgb, f.depth, f.seg
 
 
+def _pieces(frame: _Frame):
+    pieces, _ = cut_pieces(validate_frame(frame), FloorModel(), PerceptionParams(depth_median=0))
+    return pieces
+
+
 def _classes(frame: _Frame, pieces, kinds: dict[int, str]) -> list[Classification]:
     """What a perfect classifier would say: each piece named by the box under most of it."""
     out = []
@@ -53,7 +58,7 @@ def test_a_finger_across_a_carried_pipe_does_not_make_two_pipes() -> None:
     arm = SyntheticBox((1.6, 0.2, 0.58), (0.05, 0.5, 0.04), 0.0, (140, 140, 145))
     crate = SyntheticBox((2.4, -0.6, 0.15), (0.3, 0.3, 0.3), 0.3, (150, 100, 50))
     frame = _Frame([body, pipe, finger, arm, crate])
-    pieces, _ = cut_pieces(validate_frame(frame), FloorModel(), PerceptionParams(depth_median=0))
+    pieces = _pieces(frame)
     kinds = {0: ROBOT_PART, 1: "pipe", 2: ROBOT_PART, 3: ROBOT_PART, 4: "crate"}
     classes = _classes(frame, pieces, kinds)
     assert sum(c.is_object and c.names[0][0] == "pipe" for c in classes) == 2, "cut in two"
@@ -77,7 +82,7 @@ def test_touching_pieces_of_different_names_stay_apart() -> None:
     pipe = SyntheticBox((1.6, 0.0, 0.04), (0.08, 0.6, 0.08), 0.0, (40, 90, 200))
     crate = SyntheticBox((1.6, 0.45, 0.04), (0.3, 0.3, 0.08), 0.0, (150, 100, 50))
     frame = _Frame([pipe, crate])
-    pieces, _ = cut_pieces(validate_frame(frame), FloorModel(), PerceptionParams(depth_median=0))
+    pieces = _pieces(frame)
     classes = _classes(frame, pieces, {0: "pipe", 1: "crate"})
     groups = group_pieces(pieces, classes, NAMES)
     assert sorted(g.classification.names[0][0] for g in groups) == ["crate", "pipe"]
@@ -89,7 +94,7 @@ def test_pieces_of_one_name_close_on_the_floor_are_one_object_far_apart_two() ->
     b = SyntheticBox((1.6, 0.195, 0.04), (0.15, 0.12, 0.08), 0.0, (150, 100, 50))
     far = SyntheticBox((1.6, 0.65, 0.04), (0.15, 0.12, 0.08), 0.0, (150, 100, 50))
     frame = _Frame([a, b, far])
-    pieces, _ = cut_pieces(validate_frame(frame), FloorModel(), PerceptionParams(depth_median=0))
+    pieces = _pieces(frame)
     classes = _classes(frame, pieces, {0: "crate", 1: "crate", 2: "crate"})
     assert len(pieces.segments) == 3, "the image shows three pieces"
     groups = group_pieces(pieces, classes, NAMES, join_gap_m=0.10)
@@ -101,7 +106,7 @@ def test_an_unfamiliar_biggest_piece_makes_its_object_unknown_a_small_one_does_n
     big = SyntheticBox((1.6, 0.0, 0.04), (0.3, 0.3, 0.08), 0.0, (150, 100, 50))
     small = SyntheticBox((1.6, 0.2, 0.04), (0.1, 0.1, 0.08), 0.0, (40, 90, 200))
     frame = _Frame([big, small])
-    pieces, _ = cut_pieces(validate_frame(frame), FloorModel(), PerceptionParams(depth_median=0))
+    pieces = _pieces(frame)
     classes = _classes(frame, pieces, {0: "crate", 1: "crate"})
     assert len(pieces.segments) == 2, "two colours, two pieces"
     biggest = int(np.argmax([len(s.pixels) for s in pieces.segments]))
@@ -122,7 +127,7 @@ def _held_pipe(height: float) -> tuple[_Frame, object, list[Classification]]:
     finger = SyntheticBox((1.6, 0.45, height), (0.14, 0.04, 0.16), 0.0, (140, 140, 145))
     arm = SyntheticBox((1.6, 0.2, height + 0.08), (0.05, 0.5, 0.04), 0.0, (140, 140, 145))
     frame = _Frame([body, pipe, finger, arm])
-    pieces, _ = cut_pieces(validate_frame(frame), FloorModel(), PerceptionParams(depth_median=0))
+    pieces = _pieces(frame)
     kinds = {0: ROBOT_PART, 1: "pipe", 2: ROBOT_PART, 3: ROBOT_PART}
     classes = _classes(frame, pieces, kinds)
     halves = [i for i, c in enumerate(classes) if c.is_object]

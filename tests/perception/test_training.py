@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from agents.perception.classifier import INTERNAL_CLASSES, ObjectClassifier
@@ -17,6 +18,7 @@ from agents.perception.synthetic import synthetic_scenes
 from agents.perception.training import (
     eval_classifier,
     eval_detector,
+    refit_logit_density,
     train_classifier,
     train_detector,
 )
@@ -62,6 +64,13 @@ def test_train_on_simulator_renders_smoke(tmp_path: Path) -> None:
     assert card["held_out_eval"]["n_scenes"] == 2
     exposed = set(card["open_set"]["outlier_classes"])
     assert exposed <= {"random_object"} and bool(exposed) == card["explicit_unknown"]
+    # `team train open-set` on those weights renders the same scenes and fits the same density
+    inline = card["open_set"]["logit_density"]
+    refitted = refit_logit_density(tmp_path, eval_scenes=0, progress=False)
+    again = refitted["open_set"]["logit_density"]
+    for key in ("means", "log_dets"):
+        np.testing.assert_allclose(again[key], inline[key], rtol=1e-6, err_msg=key)
+    assert again["threshold_by_camera"] == pytest.approx(inline["threshold_by_camera"])
     det = train_detector(
         tmp_path, n_scenes=4, epochs=1, batch_size=2, eval_scenes=2, progress=False
     )
