@@ -12,7 +12,10 @@ of the two each frame) and a camera 1.5 m behind the working robot, facing its w
 Prints one JSON object:
 {"local": {"visible_all_frac", "centred_frac", "jerk_rms", "switches_per_min",
 "min_clearance_m"}, "fixed_corners": {"visible_all_frac"}, "follow_behind":
-{"visible_all_frac"}}; progress and the details go to stderr.
+{"visible_all_frac"}, "published_roi": {...}}; progress and the details go to stderr.
+`published_roi` judges the same frames for the ROI the local view itself published (what
+it was asked to show, whatever the wide view's ROI lacked against the reference), so the
+viewpoint's own share can be told from the wide view's (issue #5's ceiling).
 
 The wide view needs its trained models (classifier, detector, situation model). Without
 them (`--quick` on a fresh checkout) the proposal comes from the simulator's reference ROI
@@ -145,6 +148,14 @@ class Tally:
     local_centred: int = 0
     corners_visible: int = 0
     follow_visible: int = 0
+    # The same judgement for the ROI the local view itself published (its merged ROI, each
+    # member taken as the true object within ASSOCIATION_M of it): what it was asked to show,
+    # whatever the wide view's ROI lacked. Frames with such an ROI, and those seen.
+    team_frames: int = 0
+    team_local_visible: int = 0
+    team_local_centred: int = 0
+    team_corners_visible: int = 0
+    team_follow_visible: int = 0
     jerk_sq: float = 0.0
     jerk_n: int = 0
     switches: int = 0
@@ -177,6 +188,15 @@ class Tally:
             },
             "fixed_corners": {"visible_all_frac": self.corners_visible / n},
             "follow_behind": {"visible_all_frac": self.follow_visible / n},
+            "published_roi": {
+                "frames": self.team_frames,
+                "local_visible_all_frac": self.team_local_visible / max(self.team_frames, 1),
+                "local_centred_frac": self.team_local_centred / max(self.team_frames, 1),
+                "fixed_corners_visible_all_frac": self.team_corners_visible
+                / max(self.team_frames, 1),
+                "follow_behind_visible_all_frac": self.team_follow_visible
+                / max(self.team_frames, 1),
+            },
         }
 
 
@@ -335,6 +355,24 @@ def nearest_obstacle(site: Any, local_radius: float) -> tuple[float, str]:
         polygons.append((obj.cls, footprint(T[:3, 3], yaw, obj.size[0], obj.size[1])))
     gap, name = min((point_polygon_distance(centre, poly), name) for name, poly in polygons)
     return gap - local_radius, name
+
+
+def published_bodies(core: LocalViewCore, truth: SimTruth, uid_of: dict[int, int]) -> list[int]:
+    """The bodies of the ROI the local view last published: each member as the true object
+    nearest to it on the floor, within ASSOCIATION_M (a member with none there is something
+    perception made up, which no mask can show)."""
+    merge = core.last_merge
+    if merge is None or not merge.members:
+        return []
+    objects = [o for o in truth.objects if o.id in uid_of]
+    bodies: list[int] = []
+    for member in merge.members:
+        near = [(math.dist(o.position[:2], member.position[:2]), o.id) for o in objects]
+        if near:
+            gap, oid = min(near)
+            if gap <= ASSOCIATION_M and uid_of[oid] not in bodies:
+                bodies.append(uid_of[oid])
+    return bodies
 
 
 # --- the reference ROI as a stand-in proposal ----------------------------------------------
@@ -545,6 +583,22 @@ def run_episode(
 
             misses = misses_in(local_image.seg, local_image.depth)
             tally.local_visible += int(not misses)
+            published = published_bodies(core, truth, uid_of)
+            if published:
+                tally.team_frames += 1
+                tally.team_local_visible += int(
+                    not misses_in(local_image.seg, local_image.depth, published)
+                )
+                body_of = {uid_of[o.id]: o for o in truth.objects if o.id in uid_of}
+                tally.team_local_centred += int(
+                    centred(
+                        np.mean([body_of[b].position for b in published], axis=0),
+                        local_image.K,
+                        local_image.world_T_camera,
+                        local_image.rgb.shape[1],
+                        local_image.rgb.shape[0],
+                    )
+                )
             tally.local_misses.update(misses)
             positions = np.array([o.position for o in truth.objects if o.id in truth.reference_roi])
             bd = tally.breakdown
@@ -615,11 +669,15 @@ def run_episode(
                 site.local_uid, [100.0, 100.0, 0.0], [0, 0, 0, 1], physicsClientId=site.client
             )
             seen_corner = False
+            team_corner = False
             for renderer, pose in zip(corner, corners, strict=True):
                 img = renderer.render(
                     "corner", now, rb.local_camera_pose(pose), site.config.lighting, None
                 )
                 seen_corner = seen_corner or not misses_in(img.seg, img.depth)
+                team_corner = team_corner or bool(
+                    published and not misses_in(img.seg, img.depth, published)
+                )
             img = baseline.render(
                 "follow",
                 now,
@@ -629,6 +687,10 @@ def run_episode(
             )
             tally.follow_visible += int(not misses_in(img.seg, img.depth))
             tally.corners_visible += int(seen_corner)
+            tally.team_corners_visible += int(team_corner)
+            tally.team_follow_visible += int(
+                bool(published) and not misses_in(img.seg, img.depth, published)
+            )
             bd.corner_saw_missed += int(seen_corner and bool(misses))
             if selection is not None:
                 # The chosen viewpoint as if the base already stood there.
@@ -717,14 +779,18 @@ def evaluate(settings: EvalSettings) -> dict[str, Any]:
             t0 = time.monotonic()
             frames, visible = tally.frames, tally.local_visible
             corners, follow = tally.corners_visible, tally.follow_visible
+            team_frames, team_visible = tally.team_frames, tally.team_local_visible
             run_episode(scenario, episode, settings, source, models, tally)
             n = max(tally.frames - frames, 1)
+            own_n = max(tally.team_frames - team_frames, 1)
+            own = (tally.team_local_visible - team_visible) / own_n
             _log(
                 f"eval viewpoint: {scenario} episode {episode} ({source} ROI): "
                 f"{tally.frames} frames so far, {time.monotonic() - t0:.1f} s; this episode "
                 f"visible_all local {(tally.local_visible - visible) / n:.2f}, corners "
                 f"{(tally.corners_visible - corners) / n:.2f}, follow "
-                f"{(tally.follow_visible - follow) / n:.2f}"
+                f"{(tally.follow_visible - follow) / n:.2f}; its own published ROI "
+                f"{own:.2f}"
             )
     result = tally.result()
     _log(

@@ -56,7 +56,18 @@ def test_a_short_run_gives_the_json_the_cli_prints() -> None:
         config=LocalViewConfig(rate_hz=30.0, own_perception=False),
     )
     result = evaluate(settings)
-    assert set(result) == {"local", "fixed_corners", "follow_behind"}
+    assert set(result) == {"local", "fixed_corners", "follow_behind", "published_roi"}
+    published = result["published_roi"]
+    # On the reference proposal without own perception the local view publishes what it
+    # was sent, so every judged frame has a published ROI to judge too.
+    assert published["frames"] > 0
+    for key in (
+        "local_visible_all_frac",
+        "local_centred_frac",
+        "fixed_corners_visible_all_frac",
+        "follow_behind_visible_all_frac",
+    ):
+        assert 0.0 <= published[key] <= 1.0
     assert set(result["local"]) == {
         "visible_all_frac",
         "centred_frac",
@@ -74,6 +85,38 @@ def test_a_short_run_gives_the_json_the_cli_prints() -> None:
         assert 0.0 <= value <= 1.0
     assert math.isfinite(result["local"]["jerk_rms"]) and result["local"]["jerk_rms"] >= 0.0
     assert math.isfinite(result["local"]["min_clearance_m"])
+
+
+def test_the_published_roi_is_judged_as_the_true_objects_its_members_stand_on() -> None:
+    from types import SimpleNamespace
+    from typing import Any, cast
+
+    from agents.local_view.evaluation import published_bodies
+
+    def member(x: float, y: float) -> Any:
+        return SimpleNamespace(position=(x, y, 0.1))
+
+    truth = SimpleNamespace(
+        objects=[
+            SimpleNamespace(id=1, position=(0.0, 0.0, 0.1)),
+            SimpleNamespace(id=2, position=(1.0, 0.0, 0.1)),
+            SimpleNamespace(id=3, position=(5.0, 5.0, 0.1)),  # not in the simulation's bodies
+        ]
+    )
+    uid_of = {1: 11, 2: 12}
+    core = SimpleNamespace(
+        last_merge=SimpleNamespace(
+            # Two pieces of object 1, object 2 a little off, a made-up member far from all.
+            members=[member(0.05, 0.0), member(-0.1, 0.1), member(1.2, 0.1), member(3.0, 3.0)]
+        )
+    )
+    assert published_bodies(cast(Any, core), cast(Any, truth), uid_of) == [11, 12]
+    core.last_merge.members = [member(0.0, 0.5)]  # 0.5 m from object 1: none of them
+    assert published_bodies(cast(Any, core), cast(Any, truth), uid_of) == []
+    assert (
+        published_bodies(cast(Any, SimpleNamespace(last_merge=None)), cast(Any, truth), uid_of)
+        == []
+    )
 
 
 def test_a_start_inside_the_safety_distance_counts_from_when_the_base_is_clear() -> None:
