@@ -105,6 +105,9 @@ class LocalViewConfig:
     site: tuple[float, float, float, float] = (-2.5, -2.7, 2.5, 2.7)
 
     # --- safety and motion ------------------------------------------------------------
+    # On its way to a target the base goes round the ROI's centroid at this distance (m):
+    # nearer, the ROI does not fit the image (the candidate rings start at 1.5 m). 0: off.
+    roi_keep_away_m: float = 1.3
     # Free distance kept between the local robot's footprint and any object's or the robot's.
     safety_distance_m: float = 0.3
     # Grown onto every object's circle for the safety distance (m): what perception may miss
@@ -169,6 +172,10 @@ class LocalViewConfig:
         if not (math.isfinite(self.obstacle_margin_m) and 0 <= self.obstacle_margin_m <= 0.5):
             raise ValueError(
                 f"obstacle_margin_m must be within [0, 0.5], got {self.obstacle_margin_m!r}"
+            )
+        if not (math.isfinite(self.roi_keep_away_m) and 0 <= self.roi_keep_away_m <= 5.0):
+            raise ValueError(
+                f"roi_keep_away_m must be within [0, 5] m, got {self.roi_keep_away_m!r}"
             )
         if not (math.isfinite(self.viewpoint_period_s) and self.viewpoint_period_s >= 0):
             raise ValueError(f"viewpoint_period_s must be >= 0, got {self.viewpoint_period_s!r}")

@@ -333,15 +333,23 @@ class LocalViewCore:
             self.last_motion = None
             return TickOutput(roi_msg, viewpoint, command, selection, None)
         aim = None
+        go_around = []
         if members:
             centroid = roi_centroid(members)
             aim = (float(centroid[0]), float(centroid[1]))
+            if c.roi_keep_away_m > 0.0:
+                # Nearer than the candidate rings the ROI does not fit the image: on the way
+                # to a target the base goes round it (a detour, not a safety limit).
+                mp = self.motion.params
+                reach = c.roi_keep_away_m - mp.base_radius - mp.safety_distance_m
+                go_around.append(Obstacle(*aim, max(reach - mp.detour_margin_m, 0.0)))
         motion = self.motion.step(
             odom.pose,
             odom.velocity,
             selection.target if selection is not None else None,
             aim,
             obstacles,
+            go_around,
         )
         self.last_motion = motion
         command = LocalBaseCommand(

@@ -154,6 +154,8 @@ class Tally:
     team_frames: int = 0
     team_local_visible: int = 0
     team_local_centred: int = 0
+    # Its members the local camera missed, per class and reason.
+    team_local_misses: collections.Counter[str] = field(default_factory=collections.Counter)
     team_corners_visible: int = 0
     team_follow_visible: int = 0
     jerk_sq: float = 0.0
@@ -586,10 +588,15 @@ def run_episode(
             published = published_bodies(core, truth, uid_of)
             if published:
                 tally.team_frames += 1
-                tally.team_local_visible += int(
-                    not misses_in(local_image.seg, local_image.depth, published)
-                )
                 body_of = {uid_of[o.id]: o for o in truth.objects if o.id in uid_of}
+                own_misses = {
+                    body: misses_in(local_image.seg, local_image.depth, [body])
+                    for body in published
+                }
+                tally.team_local_visible += int(not any(own_misses.values()))
+                tally.team_local_misses.update(
+                    f"{body_of[body].cls}:{why[0]}" for body, why in own_misses.items() if why
+                )
                 tally.team_local_centred += int(
                     centred(
                         np.mean([body_of[b].position for b in published], axis=0),
@@ -796,7 +803,8 @@ def evaluate(settings: EvalSettings) -> dict[str, Any]:
     _log(
         f"eval viewpoint: {tally.frames} judged frames, {tally.seconds:.0f} s simulated, "
         f"roi_source={source}, {time.monotonic() - started:.0f} s wall; local camera misses "
-        f"by reason: {dict(tally.local_misses)}"
+        f"by reason: {dict(tally.local_misses)}; of its own published ROI: "
+        f"{dict(tally.team_local_misses.most_common())}"
     )
     if tally.start_overlaps:
         _log(

@@ -260,11 +260,14 @@ class MotionController:
         target: Pose2 | None,
         aim_xy: Vec2 | None,
         obstacles: Sequence[Obstacle],
+        go_around: Sequence[Obstacle] = (),
     ) -> MotionCommand:
         """The command for this tick from the odometry (pose, world velocity).
 
         target: where the base should go (None: come to a stop where it is). aim_xy: the ROI
         centroid the camera must face (None: keep the target's yaw, or the current one).
+        go_around: circles the path detours round like obstacles but the safety filter does
+        not hold the base out of (the ROI itself, too close to be seen whole).
         """
         p = self.params
         if not self._synced:
@@ -280,7 +283,7 @@ class MotionController:
 
         goal_xy = (target[0], target[1]) if target is not None else (ref[0], ref[1])
         if target is not None:
-            goal_xy = detour((pose[0], pose[1]), goal_xy, obstacles, p)
+            goal_xy = detour((pose[0], pose[1]), goal_xy, [*obstacles, *go_around], p)
         if aim_xy is not None and math.hypot(aim_xy[0] - ref[0], aim_xy[1] - ref[1]) > 0.05:
             # DESIGN §7: the camera stays on the ROI while moving.
             aim = math.atan2(aim_xy[1] - ref[1], aim_xy[0] - ref[0])

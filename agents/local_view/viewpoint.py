@@ -523,10 +523,14 @@ class ViewpointSelector:
         self.anchor: tuple[float, float] | None = None
         self.switches = 0
         self.since = -math.inf  # when the current target was chosen
+        self._members: frozenset[int] = frozenset()  # the ROI the current target was for
+        self._target_xy: tuple[float, float] | None = None  # where the current target is
 
     def reset(self) -> None:
         self.current = None
         self.anchor = None
+        self._members = frozenset()
+        self._target_xy = None
 
     def select(self, scene: Scene, base_pose: Pose2, stamp: float = 0.0) -> Selection | None:
         """The target for this tick, or None when there is no ROI or no valid candidate.
@@ -536,6 +540,15 @@ class ViewpointSelector:
         if not scene.members:
             return None
         p = self.params
+        members = frozenset(m.id for m in scene.members)
+        if members != self._members and self.current is not None and self._target_xy is not None:
+            # A ring target is a place relative to the ROI's centroid, and a member that
+            # joins or leaves moves the centroid: the same ring and bearing would be a jump
+            # across the site. The target stays where it is instead (an anchor in the
+            # world), and a new one must beat it by the margin like any other.
+            self.current = ANCHOR
+            self.anchor = self._target_xy
+        self._members = members
         centroid = roi_centroid(scene.members)
         poses, keys = candidate_poses(centroid[:2], p)
         extra = [(HERE, (base_pose[0], base_pose[1]))]
@@ -586,6 +599,7 @@ class ViewpointSelector:
             self.anchor = (float(poses[chosen, 0]), float(poses[chosen, 1]))
             key = ANCHOR
         self.current = key
+        self._target_xy = (float(poses[chosen, 0]), float(poses[chosen, 1]))
         candidates = [
             ViewCandidate(_pose2(scores.poses[i]), float(scores.total[i]), scores.breakdown(i))
             for i in order[: p.top_k]

@@ -283,3 +283,9 @@ def test_objects_are_kept_clear_by_a_margin_for_what_perception_misses() -> None
     assert clearance(0.0) - clearance(0.05) == pytest.approx(0.05)
     with pytest.raises(ValueError, match="obstacle_margin_m"):
         dataclasses.replace(CONFIG, obstacle_margin_m=-0.1)
+
+
+@pytest.mark.parametrize("bad", [-0.5, math.inf, math.nan, 9.0])
+def test_a_bad_roi_keep_away_is_refused_with_its_name(bad: float) -> None:
+    with pytest.raises(ValueError, match="roi_keep_away_m"):
+        dataclasses.replace(CONFIG, roi_keep_away_m=bad)

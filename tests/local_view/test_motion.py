@@ -145,6 +145,25 @@ def test_detour_passes_on_the_side_the_line_passes() -> None:
     assert detour((0.0, 0.0), (3.0, 0.0), [Obstacle(1.5, 2.0, 0.2)], PARAMS) == (3.0, 0.0)
 
 
+def test_the_path_goes_round_the_roi_but_is_not_held_out_of_it() -> None:
+    # The ROI (a circle about its centroid) lies on the straight line to the target, a
+    # little north of it: the base heads south of it, and without the circle straight on.
+    roi = [Obstacle(1.5, 0.05, 0.4)]
+    straight = MotionController(PARAMS, GEOMETRY)
+    around = MotionController(PARAMS, GEOMETRY)
+    pose, still = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+    for _ in range(5):
+        plain = straight.step(pose, still, (3.0, 0.0, 0.0), None, [])
+        detoured = around.step(pose, still, (3.0, 0.0, 0.0), None, [], roi)
+    assert abs(plain.velocity_world[1]) < 1e-9 and plain.velocity_world[0] > 0.0
+    assert detoured.velocity_world[1] < -1e-3 and detoured.velocity_world[0] > 0.0
+    # Inside the circle nothing pushes it out: with the target inside too, it goes there.
+    inside = MotionController(PARAMS, GEOMETRY)
+    for _ in range(5):
+        cmd = inside.step((1.4, 0.0, 0.0), still, (1.7, 0.0, 0.0), None, [], roi)
+    assert cmd.velocity_world[0] > 0.0 and abs(cmd.velocity_world[1]) < 1e-9
+
+
 def test_commands_are_consistent_wheel_speeds() -> None:
     controller = MotionController(PARAMS, GEOMETRY)
     cmd = controller.step((0.0, 0.0, 0.3), (0.2, 0.1, 0.0), (2.0, 1.0, 0.0), (3.0, 1.0), [])

@@ -154,6 +154,27 @@ def test_hysteresis_keeps_the_target_until_beaten_by_the_margin() -> None:
     assert selector.switches == 1
 
 
+def test_a_member_joining_leaves_the_target_where_it_stands() -> None:
+    selector = ViewpointSelector(PARAMS, CAMERA)
+    first = selector.select(SCENE, (2.0, 0.0, 0.0), 0.0)
+    assert first is not None and first.target[:2] == pytest.approx((4.0, 0.0))
+    # A second member 1 m south moves the centroid to (2, -0.5): the same ring and bearing
+    # would now be (4, -0.5). The target stays at (4, 0), which sees both members, and
+    # nothing beats a full view by twice the margin: no switch, no move.
+    joined = Scene(
+        members=[TARGET, SceneObject(3, (2.0, -1.0, 0.05), (0.1, 0.1, 0.1))],
+        others=[WALL],
+        robot=ROBOT,
+    )
+    second = selector.select(joined, (4.0, 0.0, math.pi), 5.0)
+    assert second is not None and not second.switched
+    assert second.target[:2] == pytest.approx((4.0, 0.0))
+    assert second.breakdown["all_visible"] == 1.0
+    # Facing the new centroid.
+    assert second.target[2] == pytest.approx(math.atan2(-0.5, -2.0))
+    assert selector.switches == 0
+
+
 def test_no_members_no_viewpoint() -> None:
     assert ViewpointSelector(PARAMS, CAMERA).select(Scene(members=[]), (0.0, 0.0, 0.0)) is None
 
