@@ -3,7 +3,9 @@
 Each tick:
 1. Ruckig (online, one tick of `dt`) moves a reference state (x, y, yaw) toward the target
    pose under velocity, acceleration and jerk limits. x and y are time-synchronised (straight
-   approach); yaw is not, so it turns as fast as its limits allow.
+   approach); yaw is not, so it turns as fast as its limits allow. Where that line crosses an
+   obstacle's keep-out circle, or a circle the caller wants passed at a distance (the ROI,
+   too close there to frame), the base heads for a detour point past it instead.
 2. The yaw target is recomputed every tick to face the ROI centroid from where the base is
    now, so the camera stays on the ROI while the base travels.
 3. The reference velocity plus a proportional pull of the base toward the reference gives the

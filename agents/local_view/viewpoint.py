@@ -22,7 +22,8 @@ travel time, capped), with the camera facing the ROI's centroid then:
 
 `ViewpointSelector` keeps the current target and switches only when the best candidate beats
 it by a margin (no jitter). A target is a place relative to the ROI (ring, bearing), so while
-the ROI moves the target moves with it without counting as a switch.
+the ROI moves the target moves with it without counting as a switch; when a member joins or
+leaves (the centroid jumps), the target stays where it is in the world instead.
 
 Pure numpy, vectorised over candidates × members × sight lines × obstacles; no bus, no clock.
 """
