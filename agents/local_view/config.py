@@ -81,6 +81,10 @@ class LocalViewConfig:
     # turns) chose worse views and switched more.
     predict_s: float = 0.0
     cruise_speed_mps: float = 0.4
+    # Candidates must also keep the safety distance from where the working robot will be
+    # this far ahead (s) at its velocity: the base leaves its path by a planned move, not by
+    # the safety filter's push (that push was most of the jerk in `team eval viewpoint`).
+    robot_lookahead_s: float = 1.0
     # The ROI's ideal share of the horizontal field of view.
     framing_share: float = 0.5
     # Travel score exp(-distance / scale).
@@ -205,6 +209,7 @@ class LocalViewConfig:
             occlusion_tolerance=self.occlusion_tolerance,
             predict_s=self.predict_s,
             cruise_speed=self.cruise_speed_mps,
+            robot_lookahead_s=self.robot_lookahead_s,
             # a viewpoint the motion's margin forbids would be chosen and never reached
             safety_distance_m=self.safety_distance_m + self.obstacle_margin_m,
             base_radius=self.footprint_radius,

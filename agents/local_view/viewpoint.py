@@ -126,6 +126,8 @@ class ViewpointParams:
     predict_s: float = 0.0
     cruise_speed: float = 0.4
     safety_distance_m: float = 0.3  # between footprints; closer candidates are discarded
+    # ...also from where the working robot will be this far ahead (s) at its velocity.
+    robot_lookahead_s: float = 1.0
     base_radius: float = 0.18  # the local robot's footprint circle, m
     # The floor the local robot may use (x_min, y_min, x_max, y_max), m; the whole base must
     # stay inside. The wide view's site is 2.6 m x 3.0 m about the origin; the local robot
@@ -155,6 +157,10 @@ class ViewpointParams:
             raise ValueError(f"radii must be positive, got {self.radii!r}")
         if self.bearings < 1:
             raise ValueError("bearings must be >= 1")
+        if not (math.isfinite(self.robot_lookahead_s) and 0.0 <= self.robot_lookahead_s <= 10.0):
+            raise ValueError(
+                f"robot_lookahead_s must be within [0, 10] s, got {self.robot_lookahead_s!r}"
+            )
         if not 0.0 <= self.fov_margin < 1.0:
             raise ValueError("fov_margin must lie in [0, 1)")
         if set(self.weights) != set(COMPONENTS) or any(w < 0 for w in self.weights.values()):
@@ -432,6 +438,20 @@ def score_poses(
 
     # Safety and the site: the whole base footprint inside, clear of everything.
     clearance = clearance_of(poses[:, :2], scene, params.base_radius)
+    if scene.robot is not None and params.robot_lookahead_s > 0.0:
+        # Where the working robot will be shortly counts too: a view it is driving into is
+        # left by a planned move now, not by the safety filter's push when it gets there.
+        robot = scene.robot
+        ahead = (
+            robot.position[0] + params.robot_lookahead_s * robot.velocity[0],
+            robot.position[1] + params.robot_lookahead_s * robot.velocity[1],
+        )
+        gap = (
+            np.linalg.norm(poses[:, :2] - np.asarray(ahead), axis=1)
+            - robot.radius
+            - params.base_radius
+        )
+        clearance = np.minimum(clearance, gap)
     x0, y0, x1, y1 = params.site
     r = params.base_radius
     inside = (

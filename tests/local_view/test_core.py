@@ -289,3 +289,9 @@ def test_objects_are_kept_clear_by_a_margin_for_what_perception_misses() -> None
 def test_a_bad_roi_keep_away_is_refused_with_its_name(bad: float) -> None:
     with pytest.raises(ValueError, match="roi_keep_away_m"):
         dataclasses.replace(CONFIG, roi_keep_away_m=bad)
+
+
+@pytest.mark.parametrize("bad", [-1.0, math.nan, 60.0])
+def test_a_bad_robot_lookahead_is_refused_with_its_name(bad: float) -> None:
+    with pytest.raises(ValueError, match="robot_lookahead_s"):
+        dataclasses.replace(CONFIG, robot_lookahead_s=bad)

@@ -175,6 +175,24 @@ def test_a_member_joining_leaves_the_target_where_it_stands() -> None:
     assert selector.switches == 0
 
 
+def test_a_view_the_robot_is_driving_into_is_not_a_candidate() -> None:
+    # The robot 0.8 m north of the target drives east at 0.6 m/s: in a second it stands at
+    # (2.6, 0.8), and its reach (radius 0.35) plus the base (0.25) plus the safety distance
+    # (0.3) rules out what lies within 0.9 m of there.
+    driving = Scene(members=[TARGET], others=[WALL], robot=WorkingRobot((2.0, 0.8), (0.6, 0.0)))
+    poses = np.array([[3.0, 1.0, 0.0], [3.0, -1.5, 0.0]])
+    now = score_poses(
+        poses, driving, (2.0, 0.0), CAMERA, dataclasses.replace(PARAMS, robot_lookahead_s=0.0)
+    )
+    ahead = score_poses(poses, driving, (2.0, 0.0), CAMERA, PARAMS)
+    # (3.0, 1.0) is 1.02 m from the robot now (0.42 m clear) but 0.45 m from it in a second.
+    assert now.valid[0] and not ahead.valid[0]
+    assert ahead.clearance[0] == pytest.approx(math.hypot(0.4, 0.2) - 0.35 - 0.25)
+    # A pose far from both is a candidate either way, with the same clearance.
+    assert now.valid[1] and ahead.valid[1]
+    assert ahead.clearance[1] == pytest.approx(now.clearance[1])
+
+
 def test_no_members_no_viewpoint() -> None:
     assert ViewpointSelector(PARAMS, CAMERA).select(Scene(members=[]), (0.0, 0.0, 0.0)) is None
 
