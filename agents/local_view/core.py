@@ -340,9 +340,9 @@ class LocalViewCore:
             if c.roi_keep_away_m > 0.0:
                 # Nearer than the candidate rings the ROI does not fit the image: on the way
                 # to a target the base goes round it (a detour, not a safety limit).
-                mp = self.motion.params
-                reach = c.roi_keep_away_m - mp.base_radius - mp.safety_distance_m
-                go_around.append(Obstacle(*aim, max(reach - mp.detour_margin_m, 0.0)))
+                limits = self.motion.params
+                reach = c.roi_keep_away_m - limits.base_radius - limits.safety_distance_m
+                go_around.append(Obstacle(*aim, max(reach - limits.detour_margin_m, 0.0)))
         motion = self.motion.step(
             odom.pose,
             odom.velocity,

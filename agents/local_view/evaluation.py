@@ -151,13 +151,13 @@ class Tally:
     # The same judgement for the ROI the local view itself published (its merged ROI, each
     # member taken as the true object within ASSOCIATION_M of it): what it was asked to show,
     # whatever the wide view's ROI lacked. Frames with such an ROI, and those seen.
-    team_frames: int = 0
-    team_local_visible: int = 0
-    team_local_centred: int = 0
+    published_frames: int = 0
+    published_visible: int = 0
+    published_centred: int = 0
     # Its members the local camera missed, per class and reason.
-    team_local_misses: collections.Counter[str] = field(default_factory=collections.Counter)
-    team_corners_visible: int = 0
-    team_follow_visible: int = 0
+    published_misses: collections.Counter[str] = field(default_factory=collections.Counter)
+    published_corners_visible: int = 0
+    published_follow_visible: int = 0
     jerk_sq: float = 0.0
     jerk_n: int = 0
     switches: int = 0
@@ -191,13 +191,13 @@ class Tally:
             "fixed_corners": {"visible_all_frac": self.corners_visible / n},
             "follow_behind": {"visible_all_frac": self.follow_visible / n},
             "published_roi": {
-                "frames": self.team_frames,
-                "local_visible_all_frac": self.team_local_visible / max(self.team_frames, 1),
-                "local_centred_frac": self.team_local_centred / max(self.team_frames, 1),
-                "fixed_corners_visible_all_frac": self.team_corners_visible
-                / max(self.team_frames, 1),
-                "follow_behind_visible_all_frac": self.team_follow_visible
-                / max(self.team_frames, 1),
+                "frames": self.published_frames,
+                "local_visible_all_frac": self.published_visible / max(self.published_frames, 1),
+                "local_centred_frac": self.published_centred / max(self.published_frames, 1),
+                "fixed_corners_visible_all_frac": self.published_corners_visible
+                / max(self.published_frames, 1),
+                "follow_behind_visible_all_frac": self.published_follow_visible
+                / max(self.published_frames, 1),
             },
         }
 
@@ -587,17 +587,17 @@ def run_episode(
             tally.local_visible += int(not misses)
             published = published_bodies(core, truth, uid_of)
             if published:
-                tally.team_frames += 1
+                tally.published_frames += 1
                 body_of = {uid_of[o.id]: o for o in truth.objects if o.id in uid_of}
                 own_misses = {
                     body: misses_in(local_image.seg, local_image.depth, [body])
                     for body in published
                 }
-                tally.team_local_visible += int(not any(own_misses.values()))
-                tally.team_local_misses.update(
+                tally.published_visible += int(not any(own_misses.values()))
+                tally.published_misses.update(
                     f"{body_of[body].cls}:{why[0]}" for body, why in own_misses.items() if why
                 )
-                tally.team_local_centred += int(
+                tally.published_centred += int(
                     centred(
                         np.mean([body_of[b].position for b in published], axis=0),
                         local_image.K,
@@ -676,13 +676,13 @@ def run_episode(
                 site.local_uid, [100.0, 100.0, 0.0], [0, 0, 0, 1], physicsClientId=site.client
             )
             seen_corner = False
-            team_corner = False
+            published_corner = False
             for renderer, pose in zip(corner, corners, strict=True):
                 img = renderer.render(
                     "corner", now, rb.local_camera_pose(pose), site.config.lighting, None
                 )
                 seen_corner = seen_corner or not misses_in(img.seg, img.depth)
-                team_corner = team_corner or bool(
+                published_corner = published_corner or bool(
                     published and not misses_in(img.seg, img.depth, published)
                 )
             img = baseline.render(
@@ -694,8 +694,8 @@ def run_episode(
             )
             tally.follow_visible += int(not misses_in(img.seg, img.depth))
             tally.corners_visible += int(seen_corner)
-            tally.team_corners_visible += int(team_corner)
-            tally.team_follow_visible += int(
+            tally.published_corners_visible += int(published_corner)
+            tally.published_follow_visible += int(
                 bool(published) and not misses_in(img.seg, img.depth, published)
             )
             bd.corner_saw_missed += int(seen_corner and bool(misses))
@@ -786,11 +786,11 @@ def evaluate(settings: EvalSettings) -> dict[str, Any]:
             t0 = time.monotonic()
             frames, visible = tally.frames, tally.local_visible
             corners, follow = tally.corners_visible, tally.follow_visible
-            team_frames, team_visible = tally.team_frames, tally.team_local_visible
+            published_frames, published_seen = tally.published_frames, tally.published_visible
             run_episode(scenario, episode, settings, source, models, tally)
             n = max(tally.frames - frames, 1)
-            own_n = max(tally.team_frames - team_frames, 1)
-            own = (tally.team_local_visible - team_visible) / own_n
+            own_n = max(tally.published_frames - published_frames, 1)
+            own = (tally.published_visible - published_seen) / own_n
             _log(
                 f"eval viewpoint: {scenario} episode {episode} ({source} ROI): "
                 f"{tally.frames} frames so far, {time.monotonic() - t0:.1f} s; this episode "
@@ -804,7 +804,7 @@ def evaluate(settings: EvalSettings) -> dict[str, Any]:
         f"eval viewpoint: {tally.frames} judged frames, {tally.seconds:.0f} s simulated, "
         f"roi_source={source}, {time.monotonic() - started:.0f} s wall; local camera misses "
         f"by reason: {dict(tally.local_misses)}; of its own published ROI: "
-        f"{dict(tally.team_local_misses.most_common())}"
+        f"{dict(tally.published_misses.most_common())}"
     )
     if tally.start_overlaps:
         _log(
