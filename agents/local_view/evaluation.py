@@ -786,11 +786,11 @@ def evaluate(settings: EvalSettings) -> dict[str, Any]:
             t0 = time.monotonic()
             frames, visible = tally.frames, tally.local_visible
             corners, follow = tally.corners_visible, tally.follow_visible
-            published_frames, published_seen = tally.published_frames, tally.published_visible
+            pub_frames, pub_seen = tally.published_frames, tally.published_visible
             run_episode(scenario, episode, settings, source, models, tally)
             n = max(tally.frames - frames, 1)
-            own_n = max(tally.published_frames - published_frames, 1)
-            own = (tally.published_visible - published_seen) / own_n
+            own_n = max(tally.published_frames - pub_frames, 1)
+            own = (tally.published_visible - pub_seen) / own_n
             _log(
                 f"eval viewpoint: {scenario} episode {episode} ({source} ROI): "
                 f"{tally.frames} frames so far, {time.monotonic() - t0:.1f} s; this episode "
