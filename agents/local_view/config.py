@@ -70,8 +70,10 @@ class LocalViewConfig:
     # Candidate rings (m from the ROI centroid) and bearings per ring.
     radii: tuple[float, ...] = (1.5, 2.0, 2.5)
     bearings: int = 24
-    # Fraction of each half field of view kept free at the image edges.
-    fov_margin: float = 0.15
+    # Fraction of each half field of view kept free at the image edges. A member the border
+    # cuts counts as unseen; at 0.15 a crate cut by it was the commonest miss of `team eval
+    # viewpoint` (0.25: jerk 2.83 -> 2.33, its published ROI seen 0.618 -> 0.634).
+    fov_margin: float = 0.25
     # Share of a member's sight lines (to its box's centre, top and corners) that may be
     # blocked and it still counts as seen.
     occlusion_tolerance: float = 0.15
