@@ -73,7 +73,7 @@ class LocalViewConfig:
     # Fraction of each half field of view kept free at the image edges. A member the border
     # cuts counts as unseen; at 0.15 a crate cut by it was the commonest miss of `team eval
     # viewpoint` (0.25: jerk 2.83 -> 2.33, its published ROI seen 0.618 -> 0.634).
-    fov_margin: float = 0.25
+    fov_margin: float = 0.3
     # Share of a member's sight lines (to its box's centre, top and corners) that may be
     # blocked and it still counts as seen.
     occlusion_tolerance: float = 0.15
@@ -87,8 +87,11 @@ class LocalViewConfig:
     # this far ahead (s) at its velocity: the base leaves its path by a planned move, not by
     # the safety filter's push (that push was most of the jerk in `team eval viewpoint`).
     robot_lookahead_s: float = 1.0
-    # The ROI's ideal share of the horizontal field of view.
-    framing_share: float = 0.5
+    # The ROI's ideal share of the horizontal field of view: less than half leaves room at
+    # the edges for what the ROI's boxes do not tell (members joining, moving, measured
+    # small). 0.5 -> 0.35 with fov_margin 0.25 -> 0.3 in `team eval viewpoint`: its
+    # published ROI seen whole 0.634 -> 0.679, the reference ROI 0.432 -> 0.524.
+    framing_share: float = 0.35
     # Travel score exp(-distance / scale).
     travel_scale_m: float = 1.5
     # Weights of the composition score's parts.
