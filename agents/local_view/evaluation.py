@@ -179,6 +179,7 @@ class Tally:
 
     def result(self) -> dict[str, Any]:
         n = max(self.frames, 1)
+        m = max(self.published_frames, 1)
         minutes = max(self.seconds / 60.0, 1e-9)
         return {
             "local": {
@@ -192,12 +193,10 @@ class Tally:
             "follow_behind": {"visible_all_frac": self.follow_visible / n},
             "published_roi": {
                 "frames": self.published_frames,
-                "local_visible_all_frac": self.published_visible / max(self.published_frames, 1),
-                "local_centred_frac": self.published_centred / max(self.published_frames, 1),
-                "fixed_corners_visible_all_frac": self.published_corners_visible
-                / max(self.published_frames, 1),
-                "follow_behind_visible_all_frac": self.published_follow_visible
-                / max(self.published_frames, 1),
+                "local_visible_all_frac": self.published_visible / m,
+                "local_centred_frac": self.published_centred / m,
+                "fixed_corners_visible_all_frac": self.published_corners_visible / m,
+                "follow_behind_visible_all_frac": self.published_follow_visible / m,
             },
         }
 
@@ -585,10 +584,10 @@ def run_episode(
 
             misses = misses_in(local_image.seg, local_image.depth)
             tally.local_visible += int(not misses)
+            body_of = {uid_of[o.id]: o for o in truth.objects if o.id in uid_of}
             published = published_bodies(core, truth, uid_of)
             if published:
                 tally.published_frames += 1
-                body_of = {uid_of[o.id]: o for o in truth.objects if o.id in uid_of}
                 own_misses = {
                     body: misses_in(local_image.seg, local_image.depth, [body])
                     for body in published
@@ -611,8 +610,6 @@ def run_episode(
             bd = tally.breakdown
             bd.frames += 1
             bd.missed += int(bool(misses))
-            centre_of = {uid_of[o.id]: o.position for o in truth.objects if o.id in uid_of}
-            cls_of = {uid_of[o.id]: o.cls for o in truth.objects if o.id in uid_of}
             if misses:
                 causes = set()
                 for body in roi:
@@ -620,7 +617,7 @@ def run_episode(
                         local_image.seg,
                         local_image.depth,
                         body,
-                        centre_of[body],
+                        body_of[body].position,
                         local_image.K,
                         local_image.world_T_camera,
                         depth_range,
@@ -630,7 +627,7 @@ def run_episode(
                     )
                     if cause is not None:
                         causes.add(cause)
-                        bd.member_causes[f"{cls_of[body]}:{cause}"] += 1
+                        bd.member_causes[f"{body_of[body].cls}:{cause}"] += 1
                 bd.causes.update(causes)
             selection = core.last_selection
             speed = math.hypot(*site.local_odometry().velocity[:2])
