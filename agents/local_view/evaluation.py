@@ -28,6 +28,8 @@ from __future__ import annotations
 import argparse
 import collections
 import contextlib
+import dataclasses
+import json
 import math
 import sys
 import time
@@ -41,6 +43,14 @@ import numpy as np
 from agents.local_view.config import LocalViewConfig
 from agents.local_view.core import LocalViewCore
 from agents.local_view.own_view import PerceptionStep
+from agents.local_view.viewpoint import (
+    Scene,
+    SceneObject,
+    WorkingRobot,
+    candidate_poses,
+    roi_centroid,
+    score_poses,
+)
 from agents.local_view.visibility import (
     VisibilityParams,
     centred,
@@ -79,6 +89,13 @@ class EvalSettings:
     roi_source: RoiSource | None = None  # None: the wide view if its models load
     model_dir: Path | None = None
     measure_every: int = 1  # judge every n-th local camera frame
+    # One JSON line per judged frame (time, base, target, what was missed and why), for
+    # studying where the viewpoint loses frames; None writes nothing.
+    trace: Path | None = None
+    # The ceiling: per judged frame, render this many of the most promising poses of a dense
+    # ring set (ranked on the true scene) and count the frame if any sees the whole ROI; an
+    # estimate of the best any viewpoint could do with this camera (0: not measured).
+    ceiling_poses: int = 0
     # Ticks at the simulator's control rate (30 Hz): one command per control step.
     config: LocalViewConfig = field(default_factory=lambda: LocalViewConfig(rate_hz=30.0))
 
@@ -158,6 +175,10 @@ class Tally:
     published_misses: collections.Counter[str] = field(default_factory=collections.Counter)
     published_corners_visible: int = 0
     published_follow_visible: int = 0
+    # Frames in which some pose of the dense ring set saw the whole reference ROI, of those
+    # judged for it (see EvalSettings.ceiling_poses).
+    ceiling_frames: int = 0
+    ceiling_visible: int = 0
     jerk_sq: float = 0.0
     jerk_n: int = 0
     switches: int = 0
@@ -181,7 +202,16 @@ class Tally:
         n = max(self.frames, 1)
         m = max(self.published_frames, 1)
         minutes = max(self.seconds / 60.0, 1e-9)
+        ceiling = (
+            {
+                "frames": self.ceiling_frames,
+                "visible_all_frac": self.ceiling_visible / self.ceiling_frames,
+            }
+            if self.ceiling_frames
+            else {}
+        )
         return {
+            **({"ceiling": ceiling} if ceiling else {}),
             "local": {
                 "visible_all_frac": self.local_visible / n,
                 "centred_frac": self.local_centred / n,
@@ -376,6 +406,51 @@ def published_bodies(core: LocalViewCore, truth: SimTruth, uid_of: dict[int, int
     return bodies
 
 
+# --- the ceiling: the best any viewpoint could do ------------------------------------------
+
+#: The dense ring set of the ceiling: radii (m) around the ROI centroid and bearings.
+CEILING_RADII = (1.0, 1.25, 1.5, 1.75, 2.0, 2.25, 2.5, 2.75, 3.0, 3.25)
+CEILING_BEARINGS = 36
+
+
+def ceiling_poses(
+    truth: SimTruth, config: LocalViewConfig, count: int
+) -> list[tuple[float, float, float]]:
+    """The `count` poses of the dense ring set that the viewpoint's visibility model, given
+    the true scene and no margins, finds most promising (valid ones only)."""
+    roi = set(truth.reference_roi)
+    members = [SceneObject(o.id, o.position, o.size) for o in truth.objects if o.id in roi]
+    if not members:
+        return []
+    others = [SceneObject(o.id, o.position, o.size) for o in truth.objects if o.id not in roi]
+    x, y, _ = truth.robot_pose
+    robot = WorkingRobot(
+        (x, y),
+        (truth.robot_velocity[0], truth.robot_velocity[1]),
+        radius=config.robot_radius,
+        height=config.robot_height,
+        body_radius=config.robot_body_radius,
+    )
+    params = dataclasses.replace(
+        config.viewpoint_params(),
+        radii=CEILING_RADII,
+        bearings=CEILING_BEARINGS,
+        fov_margin=0.0,
+        occlusion_tolerance=0.3,
+        robot_lookahead_s=0.0,
+        view_hold_s=0.0,
+    )
+    centroid = roi_centroid(members)
+    poses, _ = candidate_poses(centroid[:2], params)
+    scene = Scene(members, others, robot)
+    scores = score_poses(
+        poses, scene, (float(centroid[0]), float(centroid[1])), config.camera(), params
+    )
+    promise = np.where(scores.valid, scores.components["visibility"], -np.inf)
+    best = [int(i) for i in np.argsort(-promise, kind="stable")[:count] if scores.valid[i]]
+    return [(float(poses[i, 0]), float(poses[i, 1]), float(poses[i, 2])) for i in best]
+
+
 # --- the reference ROI as a stand-in proposal ----------------------------------------------
 
 
@@ -496,7 +571,7 @@ def run_episode(
     pipeline = models.wide_pipeline() if roi_source == "wide" and models is not None else None
     core = LocalViewCore(config, perception)
     visibility = VisibilityParams()
-    with Site(layout, episode=episode) as site:
+    with Site(layout, episode=episode) as site, contextlib.ExitStack() as closing:
         operator = ScriptedOperator(spec, layout, site.config.control_hz)
         control_dt = 1.0 / site.config.control_hz
         limit = spec.task.time_limit_s
@@ -517,6 +592,7 @@ def run_episode(
         start_switches = core.selector.switches
         clearance_meter = ClearanceMeter(config.safety_distance_m)
         closest = ""
+        trace = closing.enter_context(settings.trace.open("a")) if settings.trace else None
         while not site.judge.done and site.time < limit:
             site.apply_worker_command(operator.command(site.worker_state()))
             site.step()
@@ -605,6 +681,8 @@ def run_episode(
                         local_image.rgb.shape[0],
                     )
                 )
+            else:
+                own_misses = {}
             tally.local_misses.update(misses)
             positions = np.array([o.position for o in truth.objects if o.id in truth.reference_roi])
             bd = tally.breakdown
@@ -696,6 +774,24 @@ def run_episode(
                 bool(published) and not misses_in(img.seg, img.depth, published)
             )
             bd.corner_saw_missed += int(seen_corner and bool(misses))
+            if settings.ceiling_poses > 0:
+                tally.ceiling_frames += 1
+                tally.ceiling_visible += int(
+                    any(
+                        not misses_in(img.seg, img.depth)
+                        for img in (
+                            baseline.render(
+                                "ceiling",
+                                now,
+                                rb.local_camera_pose(pose),
+                                site.config.lighting,
+                                None,
+                            )
+                            for pose in ceiling_poses(truth, config, settings.ceiling_poses)
+                        )
+                    )
+                )
+            published_sees: bool | None = None
             if selection is not None:
                 # The chosen viewpoint as if the base already stood there.
                 at_target = baseline.render(
@@ -706,6 +802,9 @@ def run_episode(
                     None,
                 )
                 sees = not misses_in(at_target.seg, at_target.depth)
+                published_sees = (
+                    not misses_in(at_target.seg, at_target.depth, published) if published else None
+                )
                 bd.target_judged += 1
                 bd.target_sees += int(sees)
                 believed = "yes" if selection.breakdown.get("all_visible") else "no"
@@ -713,6 +812,31 @@ def run_episode(
                 if misses:
                     bd.target_judged_missed += 1
                     bd.target_sees_missed += int(sees)
+            if trace is not None:
+                record = {
+                    "scenario": scenario,
+                    "episode": episode,
+                    "t": round(now, 3),
+                    "base": [round(float(v), 3) for v in (lx, ly, lyaw)],
+                    "target": (
+                        [round(float(v), 3) for v in selection.target]
+                        if selection is not None
+                        else None
+                    ),
+                    "travelling": travelling,
+                    "reference_missed": sorted(misses),
+                    "published": [body_of[b].cls for b in published],
+                    "published_missed": sorted(
+                        f"{body_of[b].cls}:{why[0]}" for b, why in own_misses.items() if why
+                    ),
+                    "target_sees_published": published_sees,
+                    "model_all_visible": (
+                        bool(selection.breakdown.get("all_visible"))
+                        if selection is not None
+                        else None
+                    ),
+                }
+                trace.write(json.dumps(record) + "\n")
             p.resetBasePositionAndOrientation(
                 site.local_uid,
                 [float(lx), float(ly), 0.0],
@@ -784,17 +908,22 @@ def evaluate(settings: EvalSettings) -> dict[str, Any]:
             frames, visible = tally.frames, tally.local_visible
             corners, follow = tally.corners_visible, tally.follow_visible
             pub_frames, pub_seen = tally.published_frames, tally.published_visible
+            ceil_frames, ceil_seen = tally.ceiling_frames, tally.ceiling_visible
             run_episode(scenario, episode, settings, source, models, tally)
             n = max(tally.frames - frames, 1)
             own_n = max(tally.published_frames - pub_frames, 1)
             own = (tally.published_visible - pub_seen) / own_n
+            ceil_n = tally.ceiling_frames - ceil_frames
+            ceiling = (
+                f"; ceiling {(tally.ceiling_visible - ceil_seen) / ceil_n:.2f}" if ceil_n else ""
+            )
             _log(
                 f"eval viewpoint: {scenario} episode {episode} ({source} ROI): "
                 f"{tally.frames} frames so far, {time.monotonic() - t0:.1f} s; this episode "
                 f"visible_all local {(tally.local_visible - visible) / n:.2f}, corners "
                 f"{(tally.corners_visible - corners) / n:.2f}, follow "
                 f"{(tally.follow_visible - follow) / n:.2f}; its own published ROI "
-                f"{own:.2f}"
+                f"{own:.2f}{ceiling}"
             )
     result = tally.result()
     _log(
@@ -817,7 +946,6 @@ def evaluate(settings: EvalSettings) -> dict[str, Any]:
 def main(argv: Sequence[str] | None = None) -> int:
     """`python -m agents.local_view.evaluation`: the same evaluation with the knobs exposed,
     for studying the viewpoint (the ROI's source, episodes, length, judging rate)."""
-    import json
 
     from agents.worker_sim.scenario import SCENARIOS
 
@@ -828,12 +956,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--seconds", type=float, help="cut each episode at this sim time")
     parser.add_argument("--every", type=int, default=2, help="judge every n-th local frame")
+    parser.add_argument("--trace", type=Path, help="append one JSON line per judged frame")
+    parser.add_argument(
+        "--ceiling",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also render the N most promising poses of a dense ring set per judged frame",
+    )
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="a local view setting"
     )
     args = parser.parse_args(argv)
     import ast
-    import dataclasses
 
     overrides = {}
     for item in args.set:
@@ -847,6 +982,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         max_seconds=args.seconds,
         roi_source=args.roi,
         measure_every=args.every,
+        trace=args.trace,
+        ceiling_poses=args.ceiling,
         config=config,
     )
     print(json.dumps(evaluate(settings)))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -197,3 +198,54 @@ def test_miss_causes_name_why_a_member_was_not_seen() -> None:
     speck_seg = seg.copy()
     speck_seg[14:16, 19:21] = 7
     assert cause(speck_seg, depth) == "too_small"
+
+
+def test_ceiling_poses_avoid_the_side_a_wall_hides() -> None:
+    from types import SimpleNamespace
+    from typing import cast
+
+    from agents.local_view.evaluation import ceiling_poses
+
+    def thing(oid: int, xy: tuple[float, float], size: tuple[float, float, float]) -> Any:
+        return SimpleNamespace(id=oid, position=(*xy, 0.5 * size[2]), size=size)
+
+    # A small target at the origin, a wall 0.8 m west of it taller than the camera, the
+    # working robot far off: the promising poses look from anywhere but the west.
+    truth = SimpleNamespace(
+        reference_roi=[1],
+        objects=[thing(1, (0.0, 0.0), (0.1, 0.1, 0.1)), thing(2, (-0.8, 0.0), (0.3, 1.2, 1.5))],
+        robot_pose=(0.0, 2.4, 0.0),
+        robot_velocity=(0.0, 0.0, 0.0),
+    )
+    poses = ceiling_poses(cast(Any, truth), LocalViewConfig(), 12)
+    assert len(poses) == 12
+    for x, y, yaw in poses:
+        assert not (x < -1.0 and abs(y) < 0.5)  # behind the wall
+        assert math.cos(yaw - math.atan2(-y, -x)) > 0.999  # facing the target
+    truth.reference_roi = []
+    assert ceiling_poses(cast(Any, truth), LocalViewConfig(), 12) == []
+
+
+def test_a_run_with_trace_and_ceiling_writes_a_line_per_judged_frame(tmp_path: Any) -> None:
+    import json
+
+    pytest.importorskip("pybullet")
+    trace = tmp_path / "trace.jsonl"
+    settings = EvalSettings(
+        scenarios=("avoidance",),
+        episodes=1,
+        max_seconds=1.5,
+        roi_source="reference",
+        measure_every=3,
+        trace=trace,
+        ceiling_poses=3,
+        config=LocalViewConfig(rate_hz=30.0, own_perception=False),
+    )
+    result = evaluate(settings)
+    lines = [json.loads(line) for line in trace.read_text().splitlines()]
+    assert result["ceiling"]["frames"] == len(lines) > 0
+    assert 0.0 <= result["ceiling"]["visible_all_frac"] <= 1.0
+    first = lines[0]
+    assert first["scenario"] == "avoidance" and first["episode"] == settings.first_episode
+    assert set(first) >= {"t", "base", "target", "travelling", "reference_missed", "published"}
+    assert all(isinstance(line["reference_missed"], list) for line in lines)
