@@ -41,6 +41,9 @@ from agents.local_view.kinematics import (
 )
 from team.messages import Pose2, Vec2, Vec3
 
+#: The least share of the planar acceleration and jerk limits an axis gets (see `step`).
+MIN_AXIS_SHARE = 0.3
+
 
 @dataclass(frozen=True, slots=True)
 class Obstacle:
@@ -314,17 +317,27 @@ class MotionController:
         dx, dy = goal_xy[0] - ref[0], goal_xy[1] - ref[1]
         dist = math.hypot(dx, dy)
         share = (abs(dx) / dist, abs(dy) / dist) if dist > 1e-6 else (1.0, 1.0)
-        share = (max(share[0], 0.05), max(share[1], 0.05))
         planar_v = min(p.max_velocity[0], p.max_velocity[1])
         planar_a = min(p.max_acceleration[0], p.max_acceleration[1])
         planar_j = min(p.max_jerk[0], p.max_jerk[1])
-        self._inp.max_velocity = [planar_v * share[0], planar_v * share[1], p.max_velocity[2]]
+        # An axis the line hardly uses still has to brake what speed it has when the target
+        # moves: with its limits at that small share, time synchronisation stretched the
+        # whole move to its slow braking (the base crawled at 0.19 m/s for seconds in `team
+        # eval viewpoint`). It keeps at least MIN_AXIS_SHARE of the acceleration and jerk,
+        # and a speed limit no lower than its speed now.
+        v_now = self._inp.current_velocity
+        self._inp.max_velocity = [
+            max(planar_v * share[0], abs(v_now[0])),
+            max(planar_v * share[1], abs(v_now[1])),
+            p.max_velocity[2],
+        ]
+        a_share = (max(share[0], MIN_AXIS_SHARE), max(share[1], MIN_AXIS_SHARE))
         self._inp.max_acceleration = [
-            planar_a * share[0],
-            planar_a * share[1],
+            planar_a * a_share[0],
+            planar_a * a_share[1],
             p.max_acceleration[2],
         ]
-        self._inp.max_jerk = [planar_j * share[0], planar_j * share[1], p.max_jerk[2]]
+        self._inp.max_jerk = [planar_j * a_share[0], planar_j * a_share[1], p.max_jerk[2]]
         self._inp.target_position = [goal_xy[0], goal_xy[1], goal_yaw]
         self._inp.target_velocity = [0.0, 0.0, aim_rate]
         self._inp.target_acceleration = [0.0, 0.0, 0.0]

@@ -84,6 +84,31 @@ def test_diagonal_travel_respects_the_planar_speed_limit() -> None:
     assert np.linalg.norm(velocities[:, :2], axis=1).max() <= PARAMS.max_velocity[0] + 1e-6
 
 
+def test_a_new_target_across_the_motion_is_reached_at_full_speed() -> None:
+    # Cruising along +x, the target jumps to 2 m along -y (and 5 cm along x): the x axis
+    # must brake its 0.5 m/s although the new line hardly uses it. Braking, turning and
+    # 2 m at 0.5 m/s take about 5 s. When that axis kept only its share of the limits, time
+    # synchronisation held the whole move to its slow braking: a second without progress,
+    # 6 s in all (in `team eval viewpoint`, with the target moving on, seconds at 0.19 m/s).
+    controller = MotionController(PARAMS, GEOMETRY)
+    pose, velocity = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+    target: tuple[float, float, float] = (5.0, 0.0, 0.0)
+    for i in range(int(8.0 / PARAMS.dt)):
+        if i == int(2.0 / PARAMS.dt):
+            target = (pose[0] + 0.05, pose[1] - 2.0, 0.0)
+        cmd = controller.step(pose, velocity, target, None, [])
+        velocity = body_to_world(body_twist(cmd.wheels, GEOMETRY), pose[2])
+        pose = (
+            pose[0] + velocity[0] * PARAMS.dt,
+            pose[1] + velocity[1] * PARAMS.dt,
+            wrap_angle(pose[2] + velocity[2] * PARAMS.dt),
+        )
+        if i == int(2.0 / PARAMS.dt) + int(5.5 / PARAMS.dt):
+            break
+    assert math.dist(pose[:2], target[:2]) < 0.05
+    assert math.hypot(velocity[0], velocity[1]) <= PARAMS.max_velocity[0] + 1e-6
+
+
 def test_camera_stays_on_the_roi_while_moving() -> None:
     # Driving from (0, 0) to (1, 2) while the ROI sits at (2, 0), starting with the camera
     # facing away: the heading turns toward the ROI at once — π rad at 1.5 rad/s with the
