@@ -83,6 +83,9 @@ class LocalViewConfig:
     # turns) chose worse views and switched more.
     predict_s: float = 0.0
     cruise_speed_mps: float = 0.4
+    # A view is worth what the camera sees on the way there (for the travel time) and then
+    # from the view for this long (s): the ROI changes every few seconds. 0: the view alone.
+    view_hold_s: float = 0.0
     # Candidates must also keep the safety distance from where the working robot will be
     # this far ahead (s) at its velocity: the base leaves its path by a planned move, not by
     # the safety filter's push (that push was most of the jerk in `team eval viewpoint`).
@@ -214,6 +217,7 @@ class LocalViewConfig:
             occlusion_tolerance=self.occlusion_tolerance,
             predict_s=self.predict_s,
             cruise_speed=self.cruise_speed_mps,
+            view_hold_s=self.view_hold_s,
             robot_lookahead_s=self.robot_lookahead_s,
             # a viewpoint the motion's margin forbids would be chosen and never reached
             safety_distance_m=self.safety_distance_m + self.obstacle_margin_m,

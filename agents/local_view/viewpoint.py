@@ -125,6 +125,10 @@ class ViewpointParams:
     # cruise_speed, m/s), at most predict_s ahead (s; 0: the scene as it is now).
     predict_s: float = 0.0
     cruise_speed: float = 0.4
+    # Visibility is judged on the way there at cruise_speed (at transit_samples points along
+    # the line) for the travel time, then at the view for view_hold_s (s); 0: the view alone.
+    view_hold_s: float = 0.0
+    transit_samples: int = 2
     safety_distance_m: float = 0.3  # between footprints; closer candidates are discarded
     # ...also from where the working robot will be this far ahead (s) at its velocity.
     robot_lookahead_s: float = 1.0
@@ -161,6 +165,10 @@ class ViewpointParams:
             raise ValueError(
                 f"robot_lookahead_s must be within [0, 10] s, got {self.robot_lookahead_s!r}"
             )
+        if not (math.isfinite(self.view_hold_s) and 0.0 <= self.view_hold_s <= 60.0):
+            raise ValueError(f"view_hold_s must be within [0, 60] s, got {self.view_hold_s!r}")
+        if not 1 <= self.transit_samples <= 16:
+            raise ValueError(f"transit_samples must be 1..16, got {self.transit_samples!r}")
         if not 0.0 <= self.fov_margin < 1.0:
             raise ValueError("fov_margin must lie in [0, 1)")
         if set(self.weights) != set(COMPONENTS) or any(w < 0 for w in self.weights.values()):
@@ -323,6 +331,62 @@ def camera_axes(yaw: FloatArray, pitch: float) -> tuple[FloatArray, FloatArray, 
     return forward, right, down
 
 
+def _sight(
+    cam: FloatArray,
+    yaw: FloatArray,
+    centre: FloatArray,
+    arrival: FloatArray,
+    scene: Scene,
+    camera: CameraModel,
+    params: ViewpointParams,
+) -> tuple[FloatArray, BoolArray]:
+    """How well cameras at `cam` (K, 3) facing `yaw` (K,) see each member, its centre at
+    `centre` (K, M, 3), the robot moved on for `arrival` (K,) s: the share of each member
+    seen (K, M) and whether every member counts as visible (K,)."""
+    members = list(scene.members)
+    k = len(cam)
+    half = 0.5 * np.array([m.size for m in members], dtype=np.float64)  # (M, 3)
+    points = centre[:, :, None, :] + BOX_SAMPLES[None, None] * half[None, :, None, :]
+    axis_f, axis_r, axis_d = camera_axes(yaw, camera.pitch)  # (K, 3) each
+    rel = points - cam[:, None, None, :]
+    z_cam = np.einsum("kmsi,ki->kms", rel, axis_f)
+    x_cam = np.einsum("kmsi,ki->kms", rel, axis_r)
+    y_cam = np.einsum("kmsi,ki->kms", rel, axis_d)
+    tan_h = math.tan(0.5 * camera.hfov) * (1.0 - params.fov_margin)
+    tan_v = math.tan(0.5 * camera.vfov) * (1.0 - params.fov_margin)
+    point_in_view = (
+        (z_cam > 1e-3) & (np.abs(x_cam) <= tan_h * z_cam) & (np.abs(y_cam) <= tan_v * z_cam)
+    )  # (K, M, S)
+    in_view = point_in_view.all(axis=2)  # (K, M)
+    lo, hi = camera.depth_range
+    in_range = (z_cam[..., 0] >= lo) & (z_cam[..., 0] <= hi)  # (K, M), at the centre
+
+    o_xy, o_r, z_lo, z_hi, owner = _obstacles(scene, sight=True)
+    # Members and the robot where they will be on arrival, per candidate: (K, 1, 1, J, 2).
+    o_at = np.broadcast_to(o_xy, (k, len(o_xy), 2)).copy()
+    o_at[:, : len(members)] = centre[:, :, :2]
+    if scene.robot is not None:
+        robot_v = np.asarray(scene.robot.velocity, dtype=np.float64)
+        o_at[:, -1] = o_xy[-1] + arrival[:, None] * robot_v
+    o_at = o_at[:, None, None]
+    blocked = sight_blocked(
+        np.broadcast_to(cam[:, None, None, :], points.shape),
+        points,
+        o_at,
+        o_r,
+        z_lo,
+        z_hi,
+        anchor=np.broadcast_to(centre[:, :, None, :], points.shape),
+    )  # (K, M, S, J)
+    member_index = np.arange(len(members))[None, :, None, None]
+    blocked &= owner[None, None, None, :] != member_index  # a member does not hide itself
+    clear_share = (~blocked.any(axis=3)).mean(axis=2)  # (K, M)
+    member_frac = in_range * point_in_view.mean(axis=2) * clear_share  # (K, M)
+    member_visible = in_view & in_range & (clear_share >= 1.0 - params.occlusion_tolerance)
+    all_visible: BoolArray = member_visible.all(axis=1)
+    return member_frac, all_visible
+
+
 def score_poses(
     poses: FloatArray,
     scene: Scene,
@@ -364,46 +428,39 @@ def score_poses(
     # member's outline on the image border and hardly any bordering a nearer body: here
     # every point must project inside the image with the margin, and the sight lines to
     # nearly all of them must pass clear of the other objects and the robot.
-    half = 0.5 * np.array([m.size for m in members], dtype=np.float64)  # (M, 3)
-    points = centre[:, :, None, :] + BOX_SAMPLES[None, None] * half[None, :, None, :]
-    axis_f, axis_r, axis_d = camera_axes(yaw, camera.pitch)  # (K, 3) each
-    rel = points - cam[:, None, None, :]
-    z_cam = np.einsum("kmsi,ki->kms", rel, axis_f)
-    x_cam = np.einsum("kmsi,ki->kms", rel, axis_r)
-    y_cam = np.einsum("kmsi,ki->kms", rel, axis_d)
-    tan_h = math.tan(0.5 * camera.hfov) * (1.0 - params.fov_margin)
-    tan_v = math.tan(0.5 * camera.vfov) * (1.0 - params.fov_margin)
-    point_in_view = (
-        (z_cam > 1e-3) & (np.abs(x_cam) <= tan_h * z_cam) & (np.abs(y_cam) <= tan_v * z_cam)
-    )  # (K, M, S)
-    in_view = point_in_view.all(axis=2)  # (K, M)
-    lo, hi = camera.depth_range
-    in_range = (z_cam[..., 0] >= lo) & (z_cam[..., 0] <= hi)  # (K, M), at the centre
-
-    o_xy, o_r, z_lo, z_hi, owner = _obstacles(scene, sight=True)
-    # Members and the robot where they will be on arrival, per candidate: (K, 1, 1, J, 2).
-    o_at = np.broadcast_to(o_xy, (k, len(o_xy), 2)).copy()
-    o_at[:, : len(members)] = centre[:, :, :2]
-    if scene.robot is not None:
-        robot_v = np.asarray(scene.robot.velocity, dtype=np.float64)
-        o_at[:, -1] = o_xy[-1] + arrival[:, None] * robot_v
-    o_at = o_at[:, None, None]
-    blocked = sight_blocked(
-        np.broadcast_to(cam[:, None, None, :], points.shape),
-        points,
-        o_at,
-        o_r,
-        z_lo,
-        z_hi,
-        anchor=np.broadcast_to(centre[:, :, None, :], points.shape),
-    )  # (K, M, S, J)
-    member_index = np.arange(len(members))[None, :, None, None]
-    blocked &= owner[None, None, None, :] != member_index  # a member does not hide itself
-    clear_share = (~blocked.any(axis=3)).mean(axis=2)  # (K, M)
-    member_frac = in_range * point_in_view.mean(axis=2) * clear_share  # (K, M)
-    member_visible = in_view & in_range & (clear_share >= 1.0 - params.occlusion_tolerance)
-    all_visible = member_visible.all(axis=1)
+    member_frac, all_visible = _sight(cam, yaw, centre, arrival, scene, camera, params)
     visibility = 0.5 * member_frac.mean(axis=1) + 0.5 * all_visible
+    if params.view_hold_s > 0.0:
+        # The ROI is watched on the way too: a view is worth what the camera sees while the
+        # base travels there (at points along the straight line, facing the centroid as the
+        # motion does), for the travel time, and then from the view, for view_hold_s.
+        n = params.transit_samples
+        fractions = np.arange(1, n + 1, dtype=np.float64) / (n + 1)
+        start = np.asarray(base_xy, dtype=np.float64)
+        along = start[None, None] + fractions[:, None, None] * (poses[None, :, :2] - start)
+        along = along.reshape(-1, 2)  # (n * K, 2)
+        to_roi = now.mean(axis=0)[:2] - along
+        along_yaw = np.arctan2(to_roi[:, 1], to_roi[:, 0])
+        along_cam = np.concatenate(
+            [
+                along + camera.forward * np.stack([np.cos(along_yaw), np.sin(along_yaw)], axis=1),
+                np.full((len(along), 1), camera.height),
+            ],
+            axis=1,
+        )
+        frac_on_way, all_on_way = _sight(
+            along_cam,
+            along_yaw,
+            np.broadcast_to(now, (len(along), *now.shape)),
+            np.zeros(len(along)),
+            scene,
+            camera,
+            params,
+        )
+        on_way = (0.5 * frac_on_way.mean(axis=1) + 0.5 * all_on_way).reshape(n, k).mean(axis=0)
+        hold = params.view_hold_s
+        transit = travel_d / params.cruise_speed
+        visibility = (transit * on_way + hold * visibility) / (transit + hold)
 
     # Framing: the ROI's angular extent over the horizontal field of view.
     ang_half = np.arctan2(half_w[None, :], dist)

@@ -301,3 +301,35 @@ def test_prediction_judges_the_view_on_arrival() -> None:
     ahead = dataclasses.replace(PARAMS, site=site, predict_s=2.0, cruise_speed=0.4)
     assert score_poses(pose, scene, base, CAMERA, now).all_visible[0]
     assert not score_poses(pose, scene, base, CAMERA, ahead).all_visible[0]
+
+
+def test_a_view_whose_way_there_is_hidden_loses_to_one_seen_all_the_way() -> None:
+    # From (1.9, -1.5) south of the target, the views west (0.5, 0) and east (3.5, 0) both see
+    # it, and the west one is a little nearer. Two walls stand on the lines of sight from the
+    # points one and two thirds of the way west, so the target is hidden on that way; the way
+    # east stays in view. Judged at the view alone the west wins (less travel); judged on the
+    # way (about 5 s at 0.4 m/s) and then 4 s at the view, the east does.
+    walls = [
+        SceneObject(2, (1.546, -0.8, 0.3), (0.3, 0.3, 0.6)),
+        SceneObject(3, (1.277, -0.35, 0.3), (0.3, 0.3, 0.6)),
+    ]
+    scene = Scene(members=[TARGET], others=walls)
+    poses = np.array([[0.5, 0.0, 0.0], [3.5, 0.0, math.pi]])
+    at_view = score_poses(poses, scene, (1.9, -1.5), CAMERA, PARAMS)
+    assert at_view.all_visible.tolist() == [True, True]
+    assert at_view.total[0] > at_view.total[1]
+    over_way = dataclasses.replace(PARAMS, view_hold_s=4.0)
+    on_way = score_poses(poses, scene, (1.9, -1.5), CAMERA, over_way)
+    assert on_way.total[1] > on_way.total[0]
+    # The east view is seen on its way as well as at the end: its visibility stays.
+    assert on_way.components["visibility"][1] == pytest.approx(
+        at_view.components["visibility"][1], abs=0.05
+    )
+    # The west view: hidden for the 5 s on the way, then seen for 4 s.
+    assert on_way.components["visibility"][0] == pytest.approx(4.0 / (4.0 + 2.06 / 0.4), abs=0.02)
+
+
+def test_a_bad_view_hold_time_is_refused() -> None:
+    for bad in (-1.0, math.nan, 1e6):
+        with pytest.raises(ValueError, match="view_hold_s"):
+            dataclasses.replace(PARAMS, view_hold_s=bad)
