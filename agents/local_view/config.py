@@ -70,10 +70,12 @@ class LocalViewConfig:
     # Candidate rings (m from the ROI centroid) and bearings per ring.
     radii: tuple[float, ...] = (1.5, 2.0, 2.5)
     bearings: int = 24
-    # Fraction of each half field of view kept free at the image edges. A member the border
-    # cuts counts as unseen; at 0.15 a crate cut by it was the commonest miss of `team eval
-    # viewpoint` (0.25: jerk 2.83 -> 2.33, its published ROI seen 0.618 -> 0.634).
-    fov_margin: float = 0.3
+    # Fraction of each half field of view kept free at the image edges. Checked against
+    # renders of true scenes, 0.3 rejected half the views that see the whole ROI (0.1: a
+    # fifth, as many wrongly kept). `team eval viewpoint` with view_hold_s 4, 0.2 -> 0.1:
+    # driven by the reference ROI 0.679 -> 0.752 seen whole; by the wide view's ROI
+    # 0.576 -> 0.566 (its published ROI 0.717 -> 0.701, within the episodes' spread).
+    fov_margin: float = 0.1
     # Share of a member's sight lines (to its box's centre, top and corners) that may be
     # blocked and it still counts as seen.
     occlusion_tolerance: float = 0.15
@@ -85,7 +87,9 @@ class LocalViewConfig:
     cruise_speed_mps: float = 0.4
     # A view is worth what the camera sees on the way there (for the travel time) and then
     # from the view for this long (s): the ROI changes every few seconds. 0: the view alone.
-    view_hold_s: float = 0.0
+    # 4 s in `team eval viewpoint`: its published ROI seen whole 0.679 -> 0.701, switches
+    # and jerk down (2 s: 0.683, 8 s: 0.671).
+    view_hold_s: float = 4.0
     # Candidates must also keep the safety distance from where the working robot will be
     # this far ahead (s) at its velocity: the base leaves its path by a planned move, not by
     # the safety filter's push (that push was most of the jerk in `team eval viewpoint`).
