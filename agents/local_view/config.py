@@ -71,10 +71,11 @@ class LocalViewConfig:
     radii: tuple[float, ...] = (1.5, 2.0, 2.5)
     bearings: int = 24
     # Fraction of each half field of view kept free at the image edges. Checked against
-    # renders of true scenes, 0.3 rejected half the views that see the whole ROI (0.1: a
-    # fifth, as many wrongly kept). `team eval viewpoint` with view_hold_s 4, 0.2 -> 0.1:
-    # driven by the reference ROI 0.679 -> 0.752 seen whole; by the wide view's ROI
-    # 0.576 -> 0.566 (its published ROI 0.717 -> 0.701, within the episodes' spread).
+    # renders of true scenes, 0.3 rejected 47 % of the views that see the whole ROI, 0.1
+    # only 29 %, with about as many wrongly kept (precision 0.92 / 0.91). `team eval
+    # viewpoint` with view_hold_s 4, 0.2 -> 0.1: driven by the reference ROI 0.679 -> 0.752
+    # seen whole; by the wide view's ROI 0.576 -> 0.566 (its published ROI 0.717 -> 0.701,
+    # within the episodes' spread).
     fov_margin: float = 0.1
     # Share of a member's sight lines (to its box's centre, top and corners) that may be
     # blocked and it still counts as seen.
