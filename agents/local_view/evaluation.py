@@ -662,12 +662,11 @@ def run_episode(
             tally.local_visible += int(not misses)
             body_of = {uid_of[o.id]: o for o in truth.objects if o.id in uid_of}
             published = published_bodies(core, truth, uid_of)
+            own_misses = {
+                body: misses_in(local_image.seg, local_image.depth, [body]) for body in published
+            }
             if published:
                 tally.published_frames += 1
-                own_misses = {
-                    body: misses_in(local_image.seg, local_image.depth, [body])
-                    for body in published
-                }
                 tally.published_visible += int(not any(own_misses.values()))
                 tally.published_misses.update(
                     f"{body_of[body].cls}:{why[0]}" for body, why in own_misses.items() if why
@@ -681,8 +680,6 @@ def run_episode(
                         local_image.rgb.shape[0],
                     )
                 )
-            else:
-                own_misses = {}
             tally.local_misses.update(misses)
             positions = np.array([o.position for o in truth.objects if o.id in truth.reference_roi])
             bd = tally.breakdown

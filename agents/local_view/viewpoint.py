@@ -331,6 +331,20 @@ def camera_axes(yaw: FloatArray, pitch: float) -> tuple[FloatArray, FloatArray, 
     return forward, right, down
 
 
+def _camera_centres(xy: FloatArray, yaw: FloatArray, camera: CameraModel) -> FloatArray:
+    """(K, 3) optical centres of the camera on bases at `xy` (K, 2) facing `yaw` (K,)."""
+    heading = np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
+    height = np.full((len(xy), 1), camera.height)
+    centres: FloatArray = np.concatenate([xy + camera.forward * heading, height], axis=1)
+    return centres
+
+
+def _visibility(member_frac: FloatArray, all_visible: BoolArray) -> FloatArray:
+    """The visibility score (K,): half the mean share seen, half whether all are seen."""
+    score: FloatArray = 0.5 * member_frac.mean(axis=1) + 0.5 * all_visible
+    return score
+
+
 def _sight(
     cam: FloatArray,
     yaw: FloatArray,
@@ -342,7 +356,13 @@ def _sight(
 ) -> tuple[FloatArray, BoolArray]:
     """How well cameras at `cam` (K, 3) facing `yaw` (K,) see each member, its centre at
     `centre` (K, M, 3), the robot moved on for `arrival` (K,) s: the share of each member
-    seen (K, M) and whether every member counts as visible (K,)."""
+    seen (K, M) and whether every member counts as visible (K,).
+
+    Sample points of each member's box (its size along the world axes): the centre, the
+    top's centre and the eight corners. The judge (evaluation.py) wants hardly any of a
+    member's outline on the image border and hardly any bordering a nearer body: here every
+    point must project inside the image with the margin, and the sight lines to nearly all
+    of them must pass clear of the other objects and the robot."""
     members = list(scene.members)
     k = len(cam)
     half = 0.5 * np.array([m.size for m in members], dtype=np.float64)  # (M, 3)
@@ -415,21 +435,13 @@ def score_poses(
         yaw = np.where(
             np.linalg.norm(ahead, axis=1) > 0.05, np.arctan2(ahead[:, 1], ahead[:, 0]), yaw
         )
-    heading = np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
-    cam = np.concatenate(
-        [poses[:, :2] + camera.forward * heading, np.full((k, 1), camera.height)], axis=1
-    )
+    cam = _camera_centres(poses[:, :2], yaw, camera)
     half_w = np.array([0.5 * max(m.size[0], m.size[1]) for m in members])
     view = centre[..., :2] - cam[:, None, :2]  # (K, M, 2)
     dist = np.maximum(np.linalg.norm(view, axis=2), 1e-9)
 
-    # Sample points of each member's box (its size along the world axes): the centre, the
-    # top's centre and the eight corners. The judge (evaluation.py) wants hardly any of a
-    # member's outline on the image border and hardly any bordering a nearer body: here
-    # every point must project inside the image with the margin, and the sight lines to
-    # nearly all of them must pass clear of the other objects and the robot.
     member_frac, all_visible = _sight(cam, yaw, centre, arrival, scene, camera, params)
-    visibility = 0.5 * member_frac.mean(axis=1) + 0.5 * all_visible
+    visibility = _visibility(member_frac, all_visible)
     if params.view_hold_s > 0.0:
         # The ROI is watched on the way too: a view is worth what the camera sees while the
         # base travels there (at points along the straight line, facing the centroid as the
@@ -441,15 +453,8 @@ def score_poses(
         along = along.reshape(-1, 2)  # (n * K, 2)
         to_roi = now.mean(axis=0)[:2] - along
         along_yaw = np.arctan2(to_roi[:, 1], to_roi[:, 0])
-        along_cam = np.concatenate(
-            [
-                along + camera.forward * np.stack([np.cos(along_yaw), np.sin(along_yaw)], axis=1),
-                np.full((len(along), 1), camera.height),
-            ],
-            axis=1,
-        )
         frac_on_way, all_on_way = _sight(
-            along_cam,
+            _camera_centres(along, along_yaw, camera),
             along_yaw,
             np.broadcast_to(now, (len(along), *now.shape)),
             np.zeros(len(along)),
@@ -457,7 +462,7 @@ def score_poses(
             camera,
             params,
         )
-        on_way = (0.5 * frac_on_way.mean(axis=1) + 0.5 * all_on_way).reshape(n, k).mean(axis=0)
+        on_way = _visibility(frac_on_way, all_on_way).reshape(n, k).mean(axis=0)
         hold = params.view_hold_s
         transit = travel_d / params.cruise_speed
         visibility = (transit * on_way + hold * visibility) / (transit + hold)
