@@ -113,7 +113,7 @@ class LocalViewConfig:
     member_join_s: float = 0.3
     member_leave_s: float = 0.5
     # The viewpoint is chosen again this often (s; 0: every tick) and whenever the ROI's
-    # members change; in between the last choice follows the ROI. A choice costs ~12 ms
+    # members change; in between the last choice follows the ROI. A choice costs ~9-12 ms
     # here (~4 ms without view_hold_s's points on the way), and choosing less often saw
     # less in `team eval viewpoint`.
     viewpoint_period_s: float = 0.0
