@@ -95,6 +95,14 @@ class LocalViewConfig:
     # this far ahead (s) at its velocity: the base leaves its path by a planned move, not by
     # the safety filter's push (that push was most of the jerk in `team eval viewpoint`).
     robot_lookahead_s: float = 1.0
+    # Objects within watch_gap_m of the robot's way over the next watch_horizon_s (at its
+    # velocity) may join the ROI soon (the reference ROI looks 2 s ahead); views that frame
+    # them too score `anticipation`. 0 s: none watched. 4 s (weight 0.15) in `team eval
+    # viewpoint`, driven by the reference ROI: 0.752 -> 0.764 seen whole (avoidance
+    # 0.91 / 0.89 -> 0.94 / 0.94, the rest the same); by the wide view's, unchanged (0.566,
+    # published 0.701 -> 0.700). Weight 0.3 or 6 s: 0.715 / 0.743 (peg_in_hole worse).
+    watch_horizon_s: float = 4.0
+    watch_gap_m: float = 0.3
     # The ROI's ideal share of the horizontal field of view: less than half leaves room at
     # the edges for what the ROI's boxes do not tell (members joining, moving, measured
     # small). 0.5 -> 0.35 with fov_margin 0.25 -> 0.3 in `team eval viewpoint`: its
@@ -197,6 +205,12 @@ class LocalViewConfig:
             )
         if not (math.isfinite(self.viewpoint_period_s) and self.viewpoint_period_s >= 0):
             raise ValueError(f"viewpoint_period_s must be >= 0, got {self.viewpoint_period_s!r}")
+        if not (math.isfinite(self.watch_horizon_s) and 0 <= self.watch_horizon_s <= 10.0):
+            raise ValueError(
+                f"watch_horizon_s must be within [0, 10] s, got {self.watch_horizon_s!r}"
+            )
+        if not (math.isfinite(self.watch_gap_m) and 0 <= self.watch_gap_m <= 2.0):
+            raise ValueError(f"watch_gap_m must be within [0, 2] m, got {self.watch_gap_m!r}")
         if set(self.weights) != set(COMPONENTS):
             raise ValueError(f"weights must name exactly {', '.join(COMPONENTS)}")
         # Build every part once so that a bad value fails here, at start-up, with its reason.

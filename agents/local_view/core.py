@@ -30,6 +30,7 @@ from agents.local_view.viewpoint import (
     SteadyMembers,
     ViewpointSelector,
     WorkingRobot,
+    objects_ahead,
     roi_centroid,
 )
 from team.messages import (
@@ -280,7 +281,12 @@ class LocalViewCore:
             if robot is not None
             else None
         )
-        scene = Scene(members=members, others=others, robot=working)
+        watch = (
+            objects_ahead(others, working, c.watch_horizon_s, c.watch_gap_m)
+            if working is not None and c.watch_horizon_s > 0.0
+            else []
+        )
+        scene = Scene(members=members, others=others, robot=working, watch=watch)
         grow = self.config.obstacle_margin_m
         obstacles = [
             Obstacle(o.position[0], o.position[1], o.footprint_radius + grow)

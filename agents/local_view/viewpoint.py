@@ -44,7 +44,7 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 #: The score's parts, in the order they are reported.
-COMPONENTS = ("visibility", "framing", "centring", "side", "travel")
+COMPONENTS = ("visibility", "framing", "centring", "side", "travel", "anticipation")
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,6 +77,9 @@ class Scene:
     members: Sequence[SceneObject]  # the merged ROI
     others: Sequence[SceneObject] = ()  # every other object the monitors know of
     robot: WorkingRobot | None = None
+    # Those of `others` that may join the ROI soon (`objects_ahead`): a view that has them
+    # in frame too need not move when they do.
+    watch: Sequence[SceneObject] = ()
 
 
 @dataclass(frozen=True, slots=True)
@@ -148,6 +151,8 @@ class ViewpointParams:
             "centring": 0.15,
             "side": 0.10,
             "travel": 0.20,
+            # What may join the ROI next (Scene.watch) in frame too: none watched, none counts.
+            "anticipation": 0.15,
         }
     )
     hysteresis: float = 0.08  # the best must beat the current target by this to win
@@ -194,6 +199,25 @@ class Scores:
         out["all_visible"] = float(self.all_visible[k])
         out["clearance_m"] = round(float(self.clearance[k]), 4)
         return out
+
+
+def objects_ahead(
+    objects: Sequence[SceneObject], robot: WorkingRobot, horizon_s: float, gap_m: float
+) -> list[SceneObject]:
+    """The objects whose footprint comes within gap_m of the robot's body along its way over
+    the next horizon_s at its present velocity: what the ROI (which looks about 2 s ahead)
+    may take in next. A straight-line guess, so it only adds to what is watched."""
+    start = np.asarray(robot.position, dtype=np.float64)
+    way = horizon_s * np.asarray(robot.velocity, dtype=np.float64)
+    reach = (robot.body_radius if robot.body_radius is not None else robot.radius) + gap_m
+    length2 = float(way @ way)
+    ahead = []
+    for o in objects:
+        rel = np.asarray(o.position[:2], dtype=np.float64) - start
+        along = min(max(float(rel @ way) / length2, 0.0), 1.0) if length2 > 1e-12 else 0.0
+        if float(np.linalg.norm(rel - along * way)) <= reach + o.footprint_radius:
+            ahead.append(o)
+    return ahead
 
 
 def roi_centroid(members: Sequence[SceneObject]) -> FloatArray:
@@ -467,6 +491,28 @@ def score_poses(
         transit = travel_d / params.cruise_speed
         visibility = (transit * on_way + hold * visibility) / (transit + hold)
 
+    # Anticipation: how well the view also shows the objects that may join the ROI soon,
+    # judged as members are (1 when there are none: no view is better for them).
+    anticipation = np.ones(k)
+    if scene.watch:
+        watch_ids = {o.id for o in scene.watch}
+        ahead_scene = Scene(
+            members=scene.watch,
+            others=[*members, *(o for o in scene.others if o.id not in watch_ids)],
+            robot=scene.robot,
+        )
+        ahead = np.array([o.position for o in scene.watch], dtype=np.float64)
+        frac_ahead, all_ahead = _sight(
+            cam,
+            yaw,
+            np.broadcast_to(ahead, (k, *ahead.shape)),
+            arrival,
+            ahead_scene,
+            camera,
+            params,
+        )
+        anticipation = _visibility(frac_ahead, all_ahead)
+
     # Framing: the ROI's angular extent over the horizontal field of view.
     ang_half = np.arctan2(half_w[None, :], dist)
     centre_bearing = _wrap(np.arctan2(view[..., 1], view[..., 0]) - yaw[:, None])
@@ -530,6 +576,7 @@ def score_poses(
         "centring": centring,
         "side": side,
         "travel": travel,
+        "anticipation": anticipation,
     }
     total = sum(params.weights[name] * components[name] for name in COMPONENTS)
     total = np.where(valid, total, -np.inf)

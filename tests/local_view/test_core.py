@@ -136,6 +136,7 @@ def test_merged_roi_and_viewpoint_messages() -> None:
         "centring",
         "side",
         "travel",
+        "anticipation",
     }
     assert out.command is not None and out.command.mode == "wheels"
     assert out.command.source == "local_view"

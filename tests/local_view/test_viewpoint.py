@@ -16,12 +16,20 @@ from agents.local_view.viewpoint import (
     ViewpointSelector,
     WorkingRobot,
     candidate_poses,
+    objects_ahead,
     score_poses,
     sight_blocked,
 )
 
 # Pinned here, not the defaults, so that the worked numbers below stay true.
-WEIGHTS = {"visibility": 0.45, "framing": 0.15, "centring": 0.15, "side": 0.15, "travel": 0.10}
+WEIGHTS = {
+    "visibility": 0.45,
+    "framing": 0.15,
+    "centring": 0.15,
+    "side": 0.15,
+    "travel": 0.10,
+    "anticipation": 0.0,
+}
 PARAMS = ViewpointParams(
     radii=(1.0, 1.5, 2.0),
     base_radius=0.25,
@@ -333,3 +341,42 @@ def test_a_bad_view_hold_time_is_refused() -> None:
     for bad in (-1.0, math.nan, 1e6):
         with pytest.raises(ValueError, match="view_hold_s"):
             dataclasses.replace(PARAMS, view_hold_s=bad)
+
+
+def test_objects_ahead_are_those_near_the_robots_way() -> None:
+    robot = WorkingRobot((0.0, 0.0), (0.3, 0.0), radius=0.65, body_radius=0.36)
+    box = (0.2, 0.2, 0.2)  # footprint radius 0.14: within 0.36 + 0.3 + 0.14 = 0.80 of the way
+    beside = SceneObject(1, (1.0, 0.5, 0.1), box)
+    far_off = SceneObject(2, (1.0, 1.5, 0.1), box)
+    behind = SceneObject(3, (-1.0, 0.0, 0.1), box)
+    beyond = SceneObject(4, (2.2, 0.0, 0.1), box)  # 1.0 m past where 4 s take the robot
+    objects = [beside, far_off, behind, beyond]
+    assert objects_ahead(objects, robot, 4.0, 0.3) == [beside]
+    assert objects_ahead(objects, robot, 8.0, 0.3) == [beside, beyond]
+    # Standing still, only what is near it now.
+    still = WorkingRobot((0.0, 0.0), (0.0, 0.0), radius=0.65, body_radius=0.36)
+    near = SceneObject(5, (0.5, 0.3, 0.1), box)
+    assert objects_ahead([*objects, near], still, 4.0, 0.3) == [near]
+
+
+def test_a_view_that_also_frames_what_lies_ahead_scores_anticipation() -> None:
+    # Both views see the target whole. From the south (2, -2) facing north, the object
+    # 1.2 m beyond the target is straight ahead too; from the east (4, 0) facing west it is
+    # 31° off the axis, outside the 30° half field of view.
+    ahead = SceneObject(3, (2.0, 1.2, 0.05), (0.1, 0.1, 0.1))
+    poses = np.array([[2.0, -2.0, math.pi / 2], [4.0, 0.0, math.pi]])
+    params = dataclasses.replace(
+        PARAMS, weights={**WEIGHTS, "anticipation": 0.3}, site=(0.0, -3.0, 4.5, 3.0)
+    )
+    scene = Scene(members=[TARGET], others=[ahead], watch=[ahead])
+    scores = score_poses(poses, scene, (3.0, -1.0), CAMERA, params)
+    assert scores.all_visible.all()
+    assert scores.components["anticipation"][0] == pytest.approx(1.0)
+    assert scores.components["anticipation"][1] < 0.5
+    # Nothing watched: no view is better for it.
+    plain = score_poses(poses, Scene([TARGET], [ahead]), (3.0, -1.0), CAMERA, params)
+    assert (plain.components["anticipation"] == 1.0).all()
+    gain = scores.total - plain.total
+    assert gain[0] == pytest.approx(0.0) and gain[1] == pytest.approx(
+        0.3 * (scores.components["anticipation"][1] - 1.0)
+    )
