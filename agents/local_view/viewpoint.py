@@ -403,7 +403,9 @@ def _sight(
     )  # (K, M, S)
     in_view = point_in_view.all(axis=2)  # (K, M)
     lo, hi = camera.depth_range
-    in_range = (z_cam[..., 0] >= lo) & (z_cam[..., 0] <= hi)  # (K, M), at the centre
+    # Every point, not just the centre: the judge wants most of its pixels with a depth
+    # return, and a far member's back half lies beyond the range when its centre is not.
+    in_range = ((z_cam >= lo) & (z_cam <= hi)).all(axis=2)  # (K, M)
 
     o_xy, o_r, z_lo, z_hi, owner = _obstacles(scene, sight=True)
     # Members and the robot where they will be on arrival, per candidate: (K, 1, 1, J, 2).

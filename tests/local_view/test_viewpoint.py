@@ -283,6 +283,22 @@ def test_the_whole_box_must_be_in_view_not_just_its_centre() -> None:
     assert score_poses(far, scene, (-8.0, 0.0), camera, params).all_visible[0]
 
 
+def test_a_member_whose_far_side_lies_beyond_the_depth_range_is_not_seen() -> None:
+    # A 0.4 m box straight ahead with its centre 3.4 m deep: its near face (3.2 m) is in the
+    # 3.5 m range and its far face (3.6 m) is not, so half its pixels have no depth return.
+    crate = SceneObject(1, (3.4, 0.0, 0.2), (0.4, 0.4, 0.4))
+    params = dataclasses.replace(PARAMS, site=(-10.0, -10.0, 10.0, 10.0))
+    camera = dataclasses.replace(CAMERA, pitch=math.radians(5.0))
+    scene = Scene(members=[crate])
+    assert not score_poses(
+        np.array([[0.0, 0.0, 0.0]]), scene, (0.0, 0.0), camera, params
+    ).all_visible[0]
+    # 0.2 m nearer, all of it is in range.
+    assert score_poses(np.array([[0.2, 0.0, 0.0]]), scene, (0.2, 0.0), camera, params).all_visible[
+        0
+    ]
+
+
 def test_between_choices_the_target_follows_the_roi() -> None:
     selector = ViewpointSelector(PARAMS, CAMERA)
     first = selector.select(SCENE, (2.0, 0.0, 0.0), 0.0)
