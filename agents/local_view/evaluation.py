@@ -89,8 +89,8 @@ class EvalSettings:
     roi_source: RoiSource | None = None  # None: the wide view if its models load
     model_dir: Path | None = None
     measure_every: int = 1  # judge every n-th local camera frame
-    # One JSON line per judged frame (time, base, target, what was missed and why), for
-    # studying where the viewpoint loses frames; None writes nothing.
+    # One JSON line per judged frame (time, base, target, what was missed and why, here and
+    # at the target), for studying where the viewpoint loses frames; None writes nothing.
     trace: Path | None = None
     # The ceiling: per judged frame, render this many of the most promising poses of a dense
     # ring set (ranked on the true scene) and count the frame if any sees the whole ROI; an
@@ -789,6 +789,7 @@ def run_episode(
                     )
                 )
             published_sees: bool | None = None
+            target_misses: dict[int, list[str]] = {}
             if selection is not None:
                 # The chosen viewpoint as if the base already stood there.
                 at_target = baseline.render(
@@ -799,9 +800,10 @@ def run_episode(
                     None,
                 )
                 sees = not misses_in(at_target.seg, at_target.depth)
-                published_sees = (
-                    not misses_in(at_target.seg, at_target.depth, published) if published else None
-                )
+                target_misses = {
+                    body: misses_in(at_target.seg, at_target.depth, [body]) for body in published
+                }
+                published_sees = not any(target_misses.values()) if published else None
                 bd.target_judged += 1
                 bd.target_sees += int(sees)
                 believed = "yes" if selection.breakdown.get("all_visible") else "no"
@@ -827,6 +829,9 @@ def run_episode(
                         f"{body_of[b].cls}:{why[0]}" for b, why in own_misses.items() if why
                     ),
                     "target_sees_published": published_sees,
+                    "target_missed": sorted(
+                        f"{body_of[b].cls}:{why[0]}" for b, why in target_misses.items() if why
+                    ),
                     "model_all_visible": (
                         bool(selection.breakdown.get("all_visible"))
                         if selection is not None

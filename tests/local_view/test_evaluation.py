@@ -247,5 +247,17 @@ def test_a_run_with_trace_and_ceiling_writes_a_line_per_judged_frame(tmp_path: A
     assert 0.0 <= result["ceiling"]["visible_all_frac"] <= 1.0
     first = lines[0]
     assert first["scenario"] == "avoidance" and first["episode"] == settings.first_episode
-    assert set(first) >= {"t", "base", "target", "travelling", "reference_missed", "published"}
+    assert set(first) >= {
+        "t",
+        "base",
+        "target",
+        "travelling",
+        "reference_missed",
+        "published",
+        "target_missed",
+    }
     assert all(isinstance(line["reference_missed"], list) for line in lines)
+    # What the judge misses at the target is what keeps it from seeing the published ROI.
+    for line in lines:
+        if line["target_sees_published"] is not None:
+            assert line["target_sees_published"] == (not line["target_missed"])
