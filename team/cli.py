@@ -112,6 +112,11 @@ def build_parser() -> argparse.ArgumentParser:
     wide.add_argument("--width", type=int, default=640)
     wide.add_argument("--frames", type=int, default=20)
     wide.add_argument("--objects", type=int, nargs="+", default=[5, 20, 50])
+    local = bench_sub.add_parser(
+        "local", help="local view: a viewpoint choice and a motion step on scenario scenes"
+    )
+    local.add_argument("--json", action="store_true")
+    local.add_argument("--repeat", type=int, default=20)
     sim = bench_sub.add_parser("sim", help="simulator render and control-tick times")
     sim.add_argument("--json", action="store_true")
     sim.add_argument("--repeat", type=int, default=30)
@@ -218,6 +223,10 @@ def _dispatch(args: argparse.Namespace) -> int:
             times = {n: result[str(n)]["median_ms"] for n in args.objects}  # type: ignore[index]
             if 5 in times and 50 in times:
                 result["ratio_50_over_5"] = round(times[50] / times[5], 2)
+        elif args.bench == "local":
+            from agents.local_view import bench as local_bench
+
+            result = dict(local_bench.bench(repeat=args.repeat))
         elif args.bench == "sim":
             from agents.worker_sim import bench as sim_bench
 

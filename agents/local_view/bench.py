@@ -1,0 +1,116 @@
+"""Local view timings on this machine: `team bench local` prints one JSON object.
+
+A viewpoint choice (`ViewpointSelector.select`, the costly part of a tick) and a motion step
+(ruckig, the safety filter, the wheels) on the scenes of the scenarios: each scenario runs
+with its scripted operator to a few instants, and the true objects, the reference ROI and
+the working robot make the scene, as the local view would have it. Medians over the
+instants and `repeat` runs, ms, on one core. The agent ticks at 20 Hz (50 ms a tick).
+"""
+
+from __future__ import annotations
+
+import functools
+import statistics
+import time
+from collections.abc import Callable, Sequence
+
+from agents.local_view.config import LocalViewConfig
+from agents.local_view.motion import MotionController, Obstacle
+from agents.local_view.viewpoint import (
+    Scene,
+    SceneObject,
+    ViewpointSelector,
+    WorkingRobot,
+    objects_ahead,
+)
+
+#: Sim seconds at which each scenario's scene is taken.
+INSTANTS_S = (2.0, 5.0, 8.0)
+
+
+def _times_ms(fn: Callable[[], object], repeat: int) -> list[float]:
+    fn()  # warm
+    samples = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        samples.append((time.perf_counter() - t) * 1000.0)
+    return samples
+
+
+def scenes(scenario: str, config: LocalViewConfig) -> list[Scene]:
+    """The scene of `scenario` (first evaluation episode) at each of INSTANTS_S that has a
+    reference ROI."""
+    from agents.local_view.evaluation import EVAL_FIRST_EPISODE
+    from agents.worker_sim.operator import ScriptedOperator
+    from agents.worker_sim.scenario import load_scenario, resolve
+    from agents.worker_sim.site import Site
+
+    spec = load_scenario(scenario)
+    layout = resolve(spec, EVAL_FIRST_EPISODE)
+    out = []
+    with Site(layout, episode=EVAL_FIRST_EPISODE) as site:
+        operator = ScriptedOperator(spec, layout, site.config.control_hz)
+        for instant in INSTANTS_S:
+            while site.time < instant and not site.judge.done:
+                site.apply_worker_command(operator.command(site.worker_state()))
+                site.step()
+            truth = site.truth()
+            roi = set(truth.reference_roi)
+            objects = [
+                SceneObject(o.id, o.position, o.size, (o.velocity[0], o.velocity[1]))
+                for o in truth.objects
+            ]
+            members = [o for o in objects if o.id in roi]
+            if not members:
+                continue
+            others = [o for o in objects if o.id not in roi]
+            robot = WorkingRobot(
+                (truth.robot_pose[0], truth.robot_pose[1]),
+                (truth.robot_velocity[0], truth.robot_velocity[1]),
+                radius=config.robot_radius,
+                height=config.robot_height,
+                body_radius=config.robot_body_radius,
+            )
+            watch = objects_ahead(others, robot, config.watch_horizon_s, config.watch_gap_m)
+            out.append(Scene(members, others, robot, watch))
+    return out
+
+
+def bench(
+    repeat: int = 20, scenarios: Sequence[str] = ("transportation", "peg_in_hole", "unlearned")
+) -> dict[str, float]:
+    config = LocalViewConfig()
+    choice: list[float] = []
+    motion: list[float] = []
+    members = watched = 0
+    base = (2.0, -1.5, 2.4)
+    for scenario in scenarios:
+        for scene in scenes(scenario, config):
+            members += len(scene.members)
+            watched += len(scene.watch)
+            selector = ViewpointSelector(config.viewpoint_params(), config.camera())
+            choice += _times_ms(functools.partial(selector.select, scene, base, 0.0), repeat)
+            selection = selector.select(scene, base, 0.0)
+            if selection is None:
+                continue
+            planner = MotionController(config.motion_params(), config.geometry())
+            obstacles = [
+                Obstacle(o.position[0], o.position[1], o.footprint_radius)
+                for o in [*scene.members, *scene.others]
+            ]
+            aim = (scene.members[0].position[0], scene.members[0].position[1])
+            step = functools.partial(
+                planner.step, base, (0.0, 0.0, 0.0), selection.target, aim, obstacles, []
+            )
+            motion += _times_ms(step, repeat)
+    n = max(len(choice) // repeat, 1)
+    return {
+        "scenes": n,
+        "members_mean": round(members / n, 2),
+        "watched_mean": round(watched / n, 2),
+        "choice_median_ms": round(statistics.median(choice), 2),
+        "choice_p90_ms": round(statistics.quantiles(choice, n=10)[-1], 2),
+        "motion_step_median_ms": round(statistics.median(motion), 3),
+        "tick_budget_ms": round(1000.0 / config.rate_hz, 1),
+    }
