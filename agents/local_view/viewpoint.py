@@ -7,7 +7,7 @@ be when the base gets there (members and the robot moved on at their velocities 
 travel time, capped), with the camera facing the ROI's centroid then:
 
 - visibility: every member's box (centre, top, eight corners) projected inside the image with
-  a margin, its centre within the depth range, and nearly all its lines of sight not blocked
+  a margin, all of it within the depth range, and nearly all its lines of sight not blocked
   by another object or the working robot — the test `team eval viewpoint` judges by (hardly
   any outline on the image border or bordering a nearer body), made from what the local view
   knows. Obstacles are vertical cylinders over their footprints (2.5-D: a line of sight
@@ -18,7 +18,10 @@ travel time, capped), with the camera facing the ROI's centroid then:
 - centring: how far the ROI centroid projects from the image centre;
 - side: the viewing direction perpendicular to the line from the robot to the ROI (a side
   view of the robot–target interaction);
-- travel: how far the base has to go.
+- travel: how far the base has to go;
+- anticipation: the visibility, judged the same way, of the objects that may join the ROI
+  soon (near the working robot's way ahead, `objects_ahead`), so that the base need not
+  move when they do.
 
 `ViewpointSelector` keeps the current target and switches only when the best candidate beats
 it by a margin (no jitter). A target is a place relative to the ROI (ring, bearing), so while
