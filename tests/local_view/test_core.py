@@ -296,3 +296,13 @@ def test_a_bad_roi_keep_away_is_refused_with_its_name(bad: float) -> None:
 def test_a_bad_robot_lookahead_is_refused_with_its_name(bad: float) -> None:
     with pytest.raises(ValueError, match="robot_lookahead_s"):
         dataclasses.replace(CONFIG, robot_lookahead_s=bad)
+
+
+@pytest.mark.parametrize(
+    ("name", "bad"),
+    [("watch_horizon_s", -1.0), ("watch_horizon_s", math.nan), ("watch_horizon_s", 30.0)]
+    + [("watch_gap_m", -0.1), ("watch_gap_m", math.inf), ("watch_gap_m", 5.0)],
+)
+def test_a_bad_watch_setting_is_refused_with_its_name(name: str, bad: float) -> None:
+    with pytest.raises(ValueError, match=name):
+        dataclasses.replace(CONFIG, **{name: bad})
