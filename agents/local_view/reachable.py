@@ -52,7 +52,8 @@ class VisibilityGrid:
 
 def best_path_share(grid: VisibilityGrid, step_m: float) -> float:
     """The share of the samples seen whole along the best path from the start cell, moving
-    at most step_m between samples and only over free cells (dynamic programming)."""
+    at most step_m before each sample (the first too) and only over free cells (dynamic
+    programming)."""
     if not grid.times:
         return 0.0
     cells = grid.cells
