@@ -9,39 +9,24 @@ instants and `repeat` runs, ms, on one core. The agent ticks at 20 Hz (50 ms a t
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import statistics
-import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 from agents.local_view.config import LocalViewConfig
 from agents.local_view.motion import MotionController, Obstacle
-from agents.local_view.viewpoint import (
-    Scene,
-    SceneObject,
-    ViewpointSelector,
-    WorkingRobot,
-    objects_ahead,
-)
+from agents.local_view.viewpoint import Scene, ViewpointSelector, objects_ahead
+from agents.worker_sim.bench import times_ms
 
 #: Sim seconds at which each scenario's scene is taken.
 INSTANTS_S = (2.0, 5.0, 8.0)
 
 
-def _times_ms(fn: Callable[[], object], repeat: int) -> list[float]:
-    fn()  # warm
-    samples = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        samples.append((time.perf_counter() - t) * 1000.0)
-    return samples
-
-
 def scenes(scenario: str, config: LocalViewConfig) -> list[Scene]:
     """The scene of `scenario` (first evaluation episode) at each of INSTANTS_S that has a
     reference ROI."""
-    from agents.local_view.evaluation import EVAL_FIRST_EPISODE
+    from agents.local_view.evaluation import EVAL_FIRST_EPISODE, truth_scene
     from agents.worker_sim.operator import ScriptedOperator
     from agents.worker_sim.scenario import load_scenario, resolve
     from agents.worker_sim.site import Site
@@ -55,25 +40,13 @@ def scenes(scenario: str, config: LocalViewConfig) -> list[Scene]:
             while site.time < instant and not site.judge.done:
                 site.apply_worker_command(operator.command(site.worker_state()))
                 site.step()
-            truth = site.truth()
-            roi = set(truth.reference_roi)
-            objects = [
-                SceneObject(o.id, o.position, o.size, (o.velocity[0], o.velocity[1]))
-                for o in truth.objects
-            ]
-            members = [o for o in objects if o.id in roi]
-            if not members:
+            scene = truth_scene(site.truth(), config)
+            if scene is None or scene.robot is None:
                 continue
-            others = [o for o in objects if o.id not in roi]
-            robot = WorkingRobot(
-                (truth.robot_pose[0], truth.robot_pose[1]),
-                (truth.robot_velocity[0], truth.robot_velocity[1]),
-                radius=config.robot_radius,
-                height=config.robot_height,
-                body_radius=config.robot_body_radius,
+            watch = objects_ahead(
+                scene.others, scene.robot, config.watch_horizon_s, config.watch_gap_m
             )
-            watch = objects_ahead(others, robot, config.watch_horizon_s, config.watch_gap_m)
-            out.append(Scene(members, others, robot, watch))
+            out.append(dataclasses.replace(scene, watch=watch))
     return out
 
 
@@ -83,14 +56,15 @@ def bench(
     config = LocalViewConfig()
     choice: list[float] = []
     motion: list[float] = []
-    members = watched = 0
+    members = watched = n = 0
     base = (2.0, -1.5, 2.4)
     for scenario in scenarios:
         for scene in scenes(scenario, config):
+            n += 1
             members += len(scene.members)
             watched += len(scene.watch)
             selector = ViewpointSelector(config.viewpoint_params(), config.camera())
-            choice += _times_ms(functools.partial(selector.select, scene, base, 0.0), repeat)
+            choice += times_ms(functools.partial(selector.select, scene, base, 0.0), repeat)
             selection = selector.select(scene, base, 0.0)
             if selection is None:
                 continue
@@ -103,8 +77,8 @@ def bench(
             step = functools.partial(
                 planner.step, base, (0.0, 0.0, 0.0), selection.target, aim, obstacles, []
             )
-            motion += _times_ms(step, repeat)
-    n = max(len(choice) // repeat, 1)
+            motion += times_ms(step, repeat)
+    n = max(n, 1)
     return {
         "scenes": n,
         "members_mean": round(members / n, 2),

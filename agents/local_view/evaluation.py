@@ -413,24 +413,34 @@ CEILING_RADII = (1.0, 1.25, 1.5, 1.75, 2.0, 2.25, 2.5, 2.75, 3.0, 3.25)
 CEILING_BEARINGS = 36
 
 
-def ceiling_poses(
-    truth: SimTruth, config: LocalViewConfig, count: int
-) -> list[tuple[float, float, float]]:
-    """The `count` poses of the dense ring set that the viewpoint's visibility model, given
-    the true scene and no margins, finds most promising (valid ones only)."""
+def truth_scene(truth: SimTruth, config: LocalViewConfig) -> Scene | None:
+    """The scene as a perfect local view would have it: the reference ROI, every other
+    object and the working robot, all true; None without a reference ROI."""
     roi = set(truth.reference_roi)
-    members = [SceneObject(o.id, o.position, o.size) for o in truth.objects if o.id in roi]
+    objects = [
+        SceneObject(o.id, o.position, o.size, (o.velocity[0], o.velocity[1])) for o in truth.objects
+    ]
+    members = [o for o in objects if o.id in roi]
     if not members:
-        return []
-    others = [SceneObject(o.id, o.position, o.size) for o in truth.objects if o.id not in roi]
-    x, y, _ = truth.robot_pose
+        return None
     robot = WorkingRobot(
-        (x, y),
+        (truth.robot_pose[0], truth.robot_pose[1]),
         (truth.robot_velocity[0], truth.robot_velocity[1]),
         radius=config.robot_radius,
         height=config.robot_height,
         body_radius=config.robot_body_radius,
     )
+    return Scene(members, [o for o in objects if o.id not in roi], robot)
+
+
+def ceiling_poses(
+    truth: SimTruth, config: LocalViewConfig, count: int
+) -> list[tuple[float, float, float]]:
+    """The `count` poses of the dense ring set that the viewpoint's visibility model, given
+    the true scene and no margins, finds most promising (valid ones only)."""
+    scene = truth_scene(truth, config)
+    if scene is None:
+        return []
     params = dataclasses.replace(
         config.viewpoint_params(),
         radii=CEILING_RADII,
@@ -440,9 +450,8 @@ def ceiling_poses(
         robot_lookahead_s=0.0,
         view_hold_s=0.0,
     )
-    centroid = roi_centroid(members)
+    centroid = roi_centroid(scene.members)
     poses, _ = candidate_poses(centroid[:2], params)
-    scene = Scene(members, others, robot)
     scores = score_poses(
         poses, scene, (float(centroid[0]), float(centroid[1])), config.camera(), params
     )

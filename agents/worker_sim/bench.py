@@ -19,14 +19,19 @@ from agents.worker_sim.site import LOCAL, WIDE, CameraConfig, Site, SiteConfig
 from team.messages import WorkerCommand
 
 
-def _median_ms(fn: Callable[[], object], repeat: int) -> float:
-    fn()  # warm
+def times_ms(fn: Callable[[], object], repeat: int) -> list[float]:
+    """`repeat` timings of `fn` (ms), after one call to warm it."""
+    fn()
     samples = []
     for _ in range(repeat):
         t = time.perf_counter()
         fn()
         samples.append((time.perf_counter() - t) * 1000.0)
-    return round(statistics.median(samples), 2)
+    return samples
+
+
+def _median_ms(fn: Callable[[], object], repeat: int) -> float:
+    return round(statistics.median(times_ms(fn, repeat)), 2)
 
 
 def bench(repeat: int = 30, scenario: str = "transportation") -> dict[str, float]:

@@ -207,7 +207,9 @@ def test_ceiling_poses_avoid_the_side_a_wall_hides() -> None:
     from agents.local_view.evaluation import ceiling_poses
 
     def thing(oid: int, xy: tuple[float, float], size: tuple[float, float, float]) -> Any:
-        return SimpleNamespace(id=oid, position=(*xy, 0.5 * size[2]), size=size)
+        return SimpleNamespace(
+            id=oid, position=(*xy, 0.5 * size[2]), size=size, velocity=(0.0, 0.0, 0.0)
+        )
 
     # A small target at the origin, a wall 0.8 m west of it taller than the camera, the
     # working robot far off: the promising poses look from anywhere but the west.
