@@ -278,6 +278,36 @@ class Publisher(Generic[M]):
         self._publisher.undeclare()
 
 
+class RawPublisher:
+    """Puts payloads that are already msgpack messages on one key (large ones via SHM)."""
+
+    def __init__(
+        self, bus: Bus, key_expr: str, schema: str, *, congestion: Literal["drop", "block"]
+    ) -> None:
+        self._bus = bus
+        self.key = key_expr
+        self._publisher = bus.session.declare_publisher(
+            key_expr,
+            encoding=zenoh.Encoding.APPLICATION_OCTET_STREAM.with_schema(f"msgpack/{schema}"),
+            congestion_control=zenoh.CongestionControl.DROP
+            if congestion == "drop"
+            else zenoh.CongestionControl.BLOCK,
+        )
+
+    def put(self, payload: bytes) -> None:
+        self._publisher.put(
+            payload if len(payload) < SHM_THRESHOLD_BYTES else self._bus.zbytes(payload)
+        )
+
+    def has_subscribers(self) -> bool:
+        """Whether a subscriber anywhere matches the key now."""
+        status: Any = self._publisher.matching_status  # a MatchingStatus (the stub says bool)
+        return bool(getattr(status, "matching", status))
+
+    def undeclare(self) -> None:
+        self._publisher.undeclare()
+
+
 class Bus:
     """One Zenoh session and everything declared on it; close() undeclares all."""
 
@@ -374,6 +404,14 @@ class Bus:
         sub = self.session.declare_subscriber(keys.key(self.team, topic), callback)
         self._declared.append(sub)
         return inbox
+
+    def publisher_raw(
+        self, key_expr: str, schema: str, *, congestion: Literal["drop", "block"] = "block"
+    ) -> RawPublisher:
+        """A publisher of payloads already encoded (a replay), labelled like a typed one."""
+        pub = RawPublisher(self, key_expr, schema, congestion=congestion)
+        self._declared.append(pub)
+        return pub
 
     def subscribe_raw(self, key_expr: str, callback: Callable[[zenoh.Sample], None]) -> Any:
         sub = self.session.declare_subscriber(key_expr, callback)

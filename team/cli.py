@@ -1,4 +1,4 @@
-"""The `team` command: up, run, status, echo, bench, train, eval.
+"""The `team` command: up, run, status, echo, record, replay, bench, train, eval.
 
 Argument parsing lives here and nowhere else; each subcommand calls an
 importable function. Faults a person can fix (a bad config, an endpoint that
@@ -62,6 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
     from agents.console.options import add_arguments as add_console_arguments
 
     add_console_arguments(up)
+    up.add_argument("--record-bus", metavar="FILE.mcap", help="record every key to FILE.mcap")
 
     run = sub.add_parser("run", help="run one agent alone (e.g. on another host)")
     run.add_argument("agent", help="agent name from the team file")
@@ -89,6 +90,10 @@ def build_parser() -> argparse.ArgumentParser:
     from agents.teleop.cli import add_arguments as add_teleop_arguments
 
     add_teleop_arguments(teleop, config_args=False)
+
+    from team.recording.commands import add_parsers as add_recording_parsers
+
+    add_recording_parsers(sub, _add_config_args)
 
     sub.add_parser("prepare", help="prepare what runs need once per machine (WordNet for nltk)")
 
@@ -171,6 +176,10 @@ def _dispatch(args: argparse.Namespace) -> int:
         team = _load(args, extra)
         run_dir = new_run_dir(team)
         extra += overrides_from_args(args, team, run_dir)
+        if args.record_bus:
+            from team.recording.commands import bus_recording_overrides
+
+            extra += bus_recording_overrides(args.record_bus)
         team = _load(args, extra)  # again: --viewer may have added a console
         return launch(
             team,
@@ -207,6 +216,10 @@ def _dispatch(args: argparse.Namespace) -> int:
             timeout_s=args.timeout,
             full=args.full,
         )
+    if args.command in ("record", "replay"):
+        from team.recording.commands import dispatch as recording_dispatch
+
+        return recording_dispatch(args, _load(args))
     if args.command == "teleop":
         from agents.teleop.cli import run as run_teleop
 

@@ -35,6 +35,9 @@ KINDS: dict[str, AgentKind] = {
         "agents.local_view.config:LocalViewConfig", "agents.local_view.agent:LocalView"
     ),
     "console": AgentKind("agents.console.config:ConsoleConfig", "agents.console.agent:Console"),
+    "recorder": AgentKind(
+        "team.recording.recorder:RecorderConfig", "team.recording.recorder:BusRecorder"
+    ),
 }
 
 
