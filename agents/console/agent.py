@@ -4,7 +4,10 @@ Callbacks only decode into inboxes (latest-only for frames, FIFO for the rest);
 step() does the logging on the agent's thread, with images rate-limited and
 JPEG-compressed. The agents' status is asked for on a thread of its own, so a
 slow query never holds up the loop. One explicit `rr.RecordingStream`, no
-global rerun state; time is sim time ("sim_time") from each message's stamp.
+global rerun state. Three timelines: sim time ("sim_time") from each message's stamp,
+which starts again at 0 each episode; the wall clock when the console logged it
+("wall_time"), which never goes back; and the simulator's episode index ("episode"),
+so a looping `team up` keeps its episodes apart.
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ from team.messages import (
     Relations,
     RgbdFrame,
     RoiProposal,
+    SimClock,
     SimTruth,
     SituationReport,
     Viewpoint,
@@ -48,6 +52,8 @@ from team.messages import (
 
 APPLICATION_ID = "gestalt_team"
 TIMELINE = "sim_time"
+WALL_TIMELINE = "wall_time"
+EPISODE_TIMELINE = "episode"
 # How long teardown waits for rerun to write what it holds (the runner's stop deadline is 2 s).
 FLUSH_TIMEOUT_S = 1.0
 # Draw the wide image's frame at this size until a frame has told the real one.
@@ -94,6 +100,9 @@ class Console(Agent[ConsoleConfig]):
         self.worker: Inbox[WorkerState] = self._fifo(keys.WORKER_STATE)
         # Ground truth is only drawn on the map: the newest is all it needs.
         self.truth: Inbox[SimTruth] = bus.subscribe(keys.SIM_TRUTH, mode="latest")
+        # The episode index only; the newest clock is all it needs.
+        self.clock: Inbox[SimClock] = bus.subscribe(keys.SIM_CLOCK, mode="latest")
+        self.episode = 0
         self.statuses: Inbox[dict[str, AgentStatus]] = Inbox("latest")
 
         # What the overlays need from other keys: the latest of each.
@@ -142,6 +151,9 @@ class Console(Agent[ConsoleConfig]):
 
     def step(self) -> None:
         now_wall = time.time()
+        clock = self.clock.take()
+        if clock is not None:
+            self.episode = clock.episode
         sections: tuple[tuple[str, Callable[[], None]], ...] = (
             ("warning", lambda: self._warning(now_wall)),  # first: the operator's safety
             ("images", lambda: self._images(time.monotonic())),
@@ -161,6 +173,8 @@ class Console(Agent[ConsoleConfig]):
 
     def _at(self, stamp: float) -> None:
         self.recording.set_time(TIMELINE, duration=stamp)
+        self.recording.set_time(WALL_TIMELINE, timestamp=time.time())
+        self.recording.set_time(EPISODE_TIMELINE, sequence=self.episode)
         self.last_stamp = stamp
 
     def _log_all(self, logs: list[scene.Log]) -> None:

@@ -14,6 +14,7 @@ import time
 import urllib.request
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 from rerun.chunk import RrdReader
@@ -22,7 +23,7 @@ from agents.console.options import console_overrides
 from team import codec, keys
 from team.bus import Bus
 from team.config import load_team_config
-from team.messages import AgentStatus, WarningLevel
+from team.messages import AgentStatus, SimClock, WarningLevel
 from tests.conftest import free_port
 from tests.console import synthetic
 from tests.team.harness import TeamProcess
@@ -79,6 +80,23 @@ def team_bus() -> Iterator[tuple[Bus, str]]:
     bus.close()
 
 
+def timeline_values(
+    reader: RrdReader, entity: str, timelines: tuple[str, ...]
+) -> tuple[list[Any], ...]:
+    """The values of `timelines` at every row logged to `entity`, in logging order."""
+    found: list[list[Any]] = [[] for _ in timelines]
+    for chunk in reader.store().stream():
+        if chunk.entity_path != entity or chunk.is_static:
+            continue
+        batch = chunk.to_record_batch()
+        for values, name in zip(found, timelines, strict=True):
+            column = batch.column(name)
+            if str(column.type).startswith("timestamp"):  # nanoseconds as plain integers
+                column = column.cast("int64")
+            values.extend(column.to_pylist())
+    return tuple(found)
+
+
 def play_team(bus: Bus, seconds: float, rate_hz: float = 10.0) -> None:
     """Publish one of everything each tick, and malformed samples now and then."""
     pubs = {
@@ -96,6 +114,7 @@ def play_team(bus: Bus, seconds: float, rate_hz: float = 10.0) -> None:
             keys.LOCAL_ODOM,
             keys.WORKER_STATE,
             keys.SIM_TRUTH,
+            keys.SIM_CLOCK,
         )
     }
     ticks = int(seconds * rate_hz)
@@ -114,6 +133,9 @@ def play_team(bus: Bus, seconds: float, rate_hz: float = 10.0) -> None:
         pubs[keys.LOCAL_ODOM].put(synthetic.odometry(stamp))
         pubs[keys.WORKER_STATE].put(synthetic.worker(stamp))
         pubs[keys.SIM_TRUTH].put(synthetic.truth(stamp))
+        # Two episodes, sim time going on (the console takes the episode from the clock).
+        episode = 0 if seq < ticks // 2 else 1
+        pubs[keys.SIM_CLOCK].put(SimClock(stamp, seq, 1.0, "synthetic", episode))
         if seq % 5 == 0:  # bad input the console must shrug off
             bus.session.put(keys.key(TEAM.team, keys.WARNING), b"\x93not a message")
             bus.session.put(keys.key(TEAM.team, keys.CAM_WIDE), b"\xc1")
@@ -169,7 +191,10 @@ def test_console_records_every_screen_of_the_team_to_an_rrd(
     assert reader.blueprints(), "the operator's layout is stored with the run"
 
     columns = set(schema.column_names())
-    assert "sim_time" in columns
+    assert {"sim_time", "wall_time", "episode"} <= columns
+    episodes, walls = timeline_values(reader, "/map/local/base/odom", ("episode", "wall_time"))
+    assert set(episodes) == {0, 1}, "both episodes of the clock are on the episode timeline"
+    assert walls == sorted(walls) and walls[-1] > walls[0]
     assert "/cam/wide/rgbd:EncodedImage:blob" in columns  # JPEG, not raw pixels
     assert "/wide/relations/E/bars:Boxes2D:labels" in columns
     assert "/warning:TextDocument:text" in columns
