@@ -150,6 +150,8 @@ class Replayer:
         self.lockstep_timeouts = 0
         self._acks: _Acks | None = None
         self._answered = LOCKSTEP_ANSWERS.get(options.lockstep or "")
+        self._answered_suffix = self._answered or ""
+        self._answered_live: set[int] = set()
         self._filters = [self._key_expr(k) for k in options.keys]
 
     def _once(self, line: str) -> None:
@@ -242,6 +244,7 @@ class Replayer:
         assert topic is not None and answered is not None
         self._acks = _Acks()
         self.bus.subscribe(topic, mode="latest", on_message=self._acks.on_message)
+        self._answered_live = self._recorded_answers(topic)
         pub = self._publisher(keys.key(self.bus.team, answered), answered.type)
         if pub.has_subscribers():
             return
@@ -252,6 +255,32 @@ class Replayer:
                 if not self.stop.is_set():
                     self.say(f"lock-step: no subscriber of {self._answered}; replaying anyway")
                 return
+
+    def _recorded_answers(self, output: keys.Topic) -> set[int]:
+        """The frames the recorded run's agent answered: only those are replayed, so the live
+        agent sees what the recorded one saw (it had skipped frames while busy, or started
+        after the first ones). Empty when the recording holds no answers: all are replayed."""
+        decode: Callable[[bytes], Any] = codec.decoder_for(output.type)
+        answered: set[int] = set()
+        frames = 0
+        for sample in self.recording.samples():
+            topic = sample.channel.topic
+            if topic.endswith("/" + self._answered_suffix):
+                frames += 1
+            if sample.channel.role != ROLE_KEY or not topic.endswith("/" + output.suffix):
+                continue
+            try:
+                answered.add(int(decode(sample.payload).frame_seq))
+            except codec.DecodeError:
+                continue  # the replay itself says so, once
+        if answered:
+            self.say(
+                f"lock-step: replaying the {len(answered)} frames of {self._answered_suffix} "
+                f"that {output.suffix} answered in the recording (of {frames})"
+            )
+        else:
+            self.say(f"lock-step: the recording holds no {output.suffix}; replaying every frame")
+        return answered
 
     def run(self) -> ReplayResult:
         started = time.monotonic()
@@ -289,6 +318,10 @@ class Replayer:
             msg = self._decoded(sample, route)
             if msg is None:
                 continue
+            frame = self._acks is not None and route.suffix == self._answered
+            if frame and self._answered_live and int(msg.seq) not in self._answered_live:
+                self.skipped[route.suffix] += 1
+                continue
             if start_wall is None:
                 start_wall, start_log = time.monotonic(), sample.log_time_ns
             due = start_wall + paused + (sample.log_time_ns - start_log) / 1e9 / rate
@@ -298,7 +331,7 @@ class Replayer:
             route.publisher.put(sample.payload)
             self.published[route.suffix] += 1
             played += 1
-            if self._acks is not None and route.suffix == self._answered:
+            if frame:
                 waited = self._await_answer(msg)
                 paused += waited
         return played
