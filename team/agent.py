@@ -22,20 +22,24 @@ import threading
 import time
 import traceback
 from collections.abc import Iterator
-from typing import Any, ClassVar, Generic, TypeVar
+from typing import Any, ClassVar, Generic, NoReturn, TypeVar
 
 from team import codec, keys
 from team.bus import Bus
-from team.config import AgentSpec, TeamConfig
+from team.config import AgentSpec, ConfigError, TeamConfig
 from team.messages import AgentStatus
 
-__all__ = ["Agent", "SectionTimer", "run_agent"]
+__all__ = ["Agent", "SectionTimer", "exit_promptly", "run_agent", "serve_agent"]
 
 VERSION = "0.1.0"
 C = TypeVar("C")
 
-# A clean stop must finish within this; past it the process exits hard.
+# A clean stop must finish within this; past it the process exits hard (code 1).
 STOP_DEADLINE_S = 2.0
+# Exit codes the launcher tells apart: a refusal a restart can fix (a model still
+# being written, an endpoint not up yet) and one it cannot (the configuration).
+EXIT_REFUSED = 2
+EXIT_CONFIG_ERROR = 3
 # Exceptions in step() in a row before the agent gives up (and the launcher restarts it).
 MAX_CONSECUTIVE_STEP_FAILURES = 100
 
@@ -139,13 +143,50 @@ def run_agent(
     listen: tuple[str, ...] | None = None,
     connect: tuple[str, ...] | None = None,
     duration_s: float | None = None,
+) -> NoReturn:
+    """Run one agent in this process until SIGINT/SIGTERM (or `duration_s`), then exit.
+
+    The process ends here, with `os._exit`, once the agent and its bus are
+    closed: what the interpreter's own teardown would still do (torch's and
+    pybullet's finalizers, thread joins) costs seconds on a busy machine and
+    could only turn a clean stop into a watchdog kill.
+    """
+    exit_promptly(serve_agent(spec, team, listen=listen, connect=connect, duration_s=duration_s))
+
+
+def exit_promptly(code: int) -> NoReturn:
+    """Flush what was said, then end the process without the interpreter's teardown."""
+    with contextlib.suppress(Exception):
+        logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(code)
+
+
+def serve_agent(
+    spec: AgentSpec,
+    team: TeamConfig,
+    *,
+    listen: tuple[str, ...] | None = None,
+    connect: tuple[str, ...] | None = None,
+    duration_s: float | None = None,
 ) -> int:
-    """Run one agent in this process until SIGINT/SIGTERM (or `duration_s`); exit code."""
+    """The agent's life in this process: setup, the loop, close; its exit code.
+
+    A stop asked for before setup has finished ends the process at once with 0:
+    the agent has announced nothing and holds nothing outside this process, and
+    an import of torch or a model load cannot be interrupted any other way.
+    """
     from team.registry import agent_class_for
 
     stop = threading.Event()
+    starting = True
 
     def on_signal(signum: int, _frame: Any) -> None:
+        if starting:
+            print(f"agent {spec.name} stopped before it was running", flush=True)
+            exit_promptly(0)
         if not stop.is_set():
             _arm_stop_watchdog()  # the deadline counts from the request
         stop.set()
@@ -166,11 +207,12 @@ def run_agent(
     try:
         agent.setup()
     except Exception as exc:
+        code = refusal_exit_code(exc)
         log.error("refused to start: %s", exc)
         log.debug("%s", traceback.format_exc())
         agent.close()
         bus.close()
-        return 2
+        return code
 
     bus.declare_token(keys.agent_token(team.team, spec.name))
     bus.declare_queryable(
@@ -178,6 +220,7 @@ def run_agent(
         lambda: codec.encode(status_of(agent, spec.kind, started)),
     )
     agent.state = "running"
+    starting = False
     print(
         f"agent {spec.name} ({spec.kind}) running: pid {os.getpid()}, "
         f"host {socket.gethostname()}, team {team.team}",
@@ -227,6 +270,11 @@ def run_agent(
         bus.close()
     print(f"agent {spec.name} stopped", flush=True)
     return exit_code
+
+
+def refusal_exit_code(exc: BaseException) -> int:
+    """EXIT_CONFIG_ERROR when a restart cannot fix the refusal (a ConfigError), else 2."""
+    return EXIT_CONFIG_ERROR if isinstance(exc, ConfigError) else EXIT_REFUSED
 
 
 def _short_trace() -> str:
