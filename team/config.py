@@ -17,7 +17,16 @@ import typing
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
+from typing import (
+    Any,
+    Literal,
+    Protocol,
+    TypeVar,
+    get_args,
+    get_origin,
+    get_type_hints,
+    runtime_checkable,
+)
 
 __all__ = [
     "AgentSpec",
@@ -25,6 +34,8 @@ __all__ = [
     "LauncherConfig",
     "TeamConfig",
     "ZenohConfig",
+    "StartCheck",
+    "start_problems",
     "load_dataclass",
     "load_team_config",
     "parse_overrides",
@@ -37,7 +48,12 @@ T = TypeVar("T")
 
 
 class ConfigError(ValueError):
-    """A configuration fault; the message is one paragraph for a person to act on."""
+    """A configuration fault; the message is one paragraph for a person to act on.
+
+    Also what an agent raises when it refuses to start for a reason a restart
+    cannot fix (a scenario or a model file that is not there): the launcher then
+    stops the team at once instead of restarting it.
+    """
 
 
 @dataclass(frozen=True, slots=True)
@@ -101,6 +117,30 @@ class LauncherConfig:
         for name in ("backoff_s", "backoff_max_s", "stop_timeout_s", "ready_timeout_s"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0")
+
+
+@runtime_checkable
+class StartCheck(Protocol):
+    """Settings that can say, before any agent starts, that their agent could not.
+
+    `check_start` looks at what lies outside the settings (a scenario file, model
+    files) without importing what the agent itself loads (torch, pybullet), and
+    raises ConfigError naming the fault.
+    """
+
+    def check_start(self, team: TeamConfig) -> None: ...
+
+
+def start_problems(team: TeamConfig) -> list[str]:
+    """Every fault the team's enabled agents would refuse to start for, one per agent."""
+    problems: list[str] = []
+    for spec in team.agents.values():
+        if spec.enabled and isinstance(spec.settings, StartCheck):
+            try:
+                spec.settings.check_start(team)
+            except ConfigError as exc:
+                problems.append(f"{spec.name}: {exc}")
+    return problems
 
 
 RestartPolicy = Literal["never", "on-failure", "always"]

@@ -28,8 +28,9 @@ from pathlib import Path
 from typing import IO, Any
 
 from team import codec, keys
+from team.agent import EXIT_CONFIG_ERROR
 from team.bus import Bus
-from team.config import AgentSpec, TeamConfig
+from team.config import AgentSpec, TeamConfig, start_problems
 from team.messages import AgentStatus, DangerWarning, RoiProposal, WarningLevel
 
 TAIL_LINES = 20
@@ -62,6 +63,8 @@ class Child:
     finished: bool = False  # exited and will not be restarted
     failed_for_good: bool = False
     last_exit: int | None = None
+    # Why it refused to start, when a restart cannot fix it (exit EXIT_CONFIG_ERROR).
+    refusal: str = ""
     tail: collections.deque[str] = field(
         default_factory=lambda: collections.deque(maxlen=TAIL_LINES)
     )
@@ -166,6 +169,9 @@ class Launcher:
             for line in child.tail:
                 self.say(f"[team]   {line}")
         restart = policy == "always" or (policy == "on-failure" and failed)
+        if code == EXIT_CONFIG_ERROR:  # a configuration fault: a restart would refuse again
+            child.refusal = _refusal(child.tail)
+            restart = False
         if not restart:
             child.finished = True
             child.failed_for_good = failed
@@ -250,6 +256,10 @@ class Launcher:
         if not enabled:
             self.say("[team] no enabled agents in the config: nothing to run")
             return 2
+        problems = start_problems(self.team)
+        if problems:  # refused before anything starts, in one paragraph
+            self.say(f"[team] cannot start the team from {self.team.source}: {'; '.join(problems)}")
+            return 2
         self.log_dir.mkdir(parents=True, exist_ok=True)
         previous = {
             sig: signal.signal(sig, lambda *_: self.stop_requested.set())
@@ -311,8 +321,6 @@ class Launcher:
                 next_status = now + self.team.launcher.status_period_s
                 self.say(self._status_line(self.statuses(bus)))
             self.stop_requested.wait(0.2)
-        if not self.stop_requested.is_set() and end is None:
-            pass
         return self._finish()
 
     def _alive(self, bus: Bus) -> set[str]:
@@ -325,15 +333,27 @@ class Launcher:
         unclean = [
             n for n, c in self.children.items() if c.last_exit not in (0, None) and n not in bad
         ]
+        refused = {n: c.refusal for n, c in self.children.items() if c.refusal}
         if bad:
             self.say(f"[team] failed: {', '.join(sorted(set(bad)))}")
-            return 1
+            for name, reason in refused.items():  # the reason is what the user needs: last
+                self.say(f"[team] {name} refused to start: {reason}")
+            return 2 if refused else 1
         if unclean:
             codes = ", ".join(f"{n} ({self.children[n].last_exit})" for n in unclean)
             self.say(f"[team] stopped, but not cleanly: {codes}")
             return 1
         self.say("[team] all agents stopped cleanly")
         return 0
+
+
+def _refusal(tail: Sequence[str]) -> str:
+    """The reason in an agent's last "refused to start: ..." line (else its last line)."""
+    marker = "refused to start: "
+    for line in reversed(tail):
+        if marker in line:
+            return line.split(marker, 1)[1]
+    return tail[-1] if tail else "no reason given"
 
 
 def launch(team: TeamConfig, **kwargs: Any) -> int:

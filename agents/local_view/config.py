@@ -8,13 +8,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from agents.local_view.kinematics import OmniGeometry
 from agents.local_view.merge import MergeParams
 from agents.local_view.motion import MotionParams
 from agents.local_view.viewpoint import COMPONENTS, CameraModel, ViewpointParams
 from agents.relations import RelationParams, relation_params_of
+
+if TYPE_CHECKING:
+    from team.config import TeamConfig
 
 
 def _default_weights() -> dict[str, float]:
@@ -220,6 +223,13 @@ class LocalViewConfig:
         self.motion_params()
         self.geometry()
         self.camera()
+
+    def check_start(self, team: TeamConfig) -> None:
+        """Before anything starts: the networks its own perception loads are there."""
+        if self.own_perception:
+            from agents.model_files import check_model_files
+
+            check_model_files(self.model_dir, ("classifier", "detector"))
 
     def relation_params(self) -> RelationParams:
         return relation_params_of(self)

@@ -27,7 +27,6 @@ from dataclasses import dataclass
 from typing import Final, Literal
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from agents.relations import select_roi
 from team.messages import MergedMember, MergedRoi, RoiProposal, Vec3
@@ -103,6 +102,10 @@ def associate(wide_xy: np.ndarray, local_xy: np.ndarray, gate_m: float) -> list[
     # never trades a good pair for an impossible one; they are dropped afterwards.
     forbidden = gate_m * (len(wide) + len(local) + 1)
     cost = np.where(distance <= gate_m, distance, forbidden)
+    # Imported here: scipy.optimize costs a second or two, and loading a team file
+    # (which imports this module's params) must stay quick.
+    from scipy.optimize import linear_sum_assignment
+
     rows, cols = linear_sum_assignment(cost)
     return [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if distance[r, c] <= gate_m]
 

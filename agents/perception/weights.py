@@ -15,12 +15,17 @@ from typing import Any
 
 import torch
 
+from team.config import ConfigError
+
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_MODEL_DIR = REPO_ROOT / "models"
 
 
-class WeightsError(RuntimeError):
-    """A weight file or model card that cannot be used; the text says how to make it."""
+class WeightsError(ConfigError, RuntimeError):
+    """A weight file or model card that cannot be used; the text says how to make it.
+
+    A ConfigError: restarting the agent cannot make the file appear.
+    """
 
 
 def remedy(name: str) -> str:

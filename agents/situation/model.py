@@ -29,6 +29,7 @@ import numpy.typing as npt
 from scipy.optimize import linear_sum_assignment
 from scipy.special import psi
 
+from agents.model_files import SITUATION_ARRAYS_FILE, SITUATION_CARD_FILE
 from agents.situation.config import SituationConfig
 from agents.situation.labels import SITUATIONS, Situation
 from agents.situation.scores import situation_scores
@@ -38,8 +39,8 @@ FloatArray = npt.NDArray[np.float64]
 NUM_TOPICS: Final = 3
 ETA_FLOOR: Final = 0.001  # η of a word a situation never used, under eta_from_labels
 
-CARD_FILE: Final = "situation_model.json"
-ARRAYS_FILE: Final = "situation_lda.npz"
+CARD_FILE: Final = SITUATION_CARD_FILE
+ARRAYS_FILE: Final = SITUATION_ARRAYS_FILE
 CARD_SCHEMA: Final = "gestalt-team/situation-model"
 CARD_VERSION: Final = 1
 _MAKE_HINT: Final = "`team train situation` makes it"

@@ -16,11 +16,12 @@ from agents.wide_view.config import WideViewConfig
 from agents.wide_view.pipeline import build_pipeline
 from team import codec, keys
 from team.agent import Agent
+from team.config import ConfigError
 from team.messages import DangerWarning, RgbdFrame, RoiProposal, WarningLevel
 
 
-class ModelMissing(RuntimeError):  # noqa: N818 - reads as the condition it reports
-    pass
+class ModelMissing(ConfigError):  # noqa: N818 - reads as the condition it reports
+    """The situation model cannot be used; a restart cannot fix it."""
 
 
 class WideView(Agent[WideViewConfig]):

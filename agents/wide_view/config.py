@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from team.config import TeamConfig
 
 
 @dataclass(frozen=True, slots=True)
@@ -36,3 +40,9 @@ class WideViewConfig:
         for name in ("lambda_g", "lam"):
             if not 0 <= getattr(self, name) <= 1:
                 raise ValueError(f"{name} must be within [0, 1]")
+
+    def check_start(self, team: TeamConfig) -> None:
+        """Before anything starts: the networks and the situation model are there."""
+        from agents.model_files import check_model_files
+
+        check_model_files(self.model_dir, ("classifier", "detector"), situation=True)

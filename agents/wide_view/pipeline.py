@@ -12,11 +12,11 @@ import math
 import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
+from agents.model_files import SITUATION_DIR, resolve_model_dir
 from agents.relations import (
     ALL_FACTORS,
     CommonFateLatch,
@@ -39,7 +39,6 @@ from agents.situation import (
     assess_frame,
 )
 from agents.wide_view.config import WideViewConfig
-from team.config import REPO_ROOT
 from team.messages import (
     DangerWarning,
     LocalOdometry,
@@ -307,12 +306,6 @@ class WideViewPipeline:
         ]
 
 
-def resolve_model_dir(model_dir: str) -> Path:
-    """A config's model directory; relative paths are from the repository's root."""
-    path = Path(model_dir)
-    return path if path.is_absolute() else REPO_ROOT / path
-
-
 def relation_params(config: WideViewConfig) -> RelationParams:
     return relation_params_of(config)
 
@@ -340,7 +333,7 @@ def build_pipeline(
     model_dir = resolve_model_dir(config.model_dir)
     perception = WidePerception.from_model_dir(model_dir)
     if situation is None:
-        situation = SituationModel.load(model_dir / "situation")
+        situation = SituationModel.load(model_dir / SITUATION_DIR)
     load_wordnet()  # once, here, not in the loop (about 2 s)
     return WideViewPipeline(
         perception,

@@ -20,6 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as p
 
+# Re-exported: the site's size is the wide camera's view; offline code imports it from here.
+from agents.worker_sim.layout import SITE_HALF_X as SITE_HALF_X
+from agents.worker_sim.layout import SITE_HALF_Y as SITE_HALF_Y
 from team.messages import RgbdFrame
 
 # The renderer's own clip planes: wider than the sensor's range so that colour
@@ -32,8 +35,6 @@ RENDER_FAR = 12.0
 # is in view at depth 3.3 m; tilting the camera only pushes the far edge beyond
 # the 3.5 m range (see test_camera_geometry).
 WIDE_HEIGHT = 3.3
-SITE_HALF_X = 1.3
-SITE_HALF_Y = 1.5
 
 
 @dataclass(frozen=True, slots=True)

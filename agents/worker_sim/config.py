@@ -3,6 +3,17 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from team.config import TeamConfig
+
+
+def check_scenario(scenario: str, team: TeamConfig) -> None:
+    """The scenario (this agent's, or else the team's) loads; ScenarioError names the fault."""
+    from agents.worker_sim.scenario import load_scenario
+
+    load_scenario(scenario or team.scenario)
 
 
 @dataclass(frozen=True, slots=True)
@@ -66,8 +77,14 @@ class WorkerSimConfig:
         if self.episode_pause_s < 0 or self.first_episode < 0:
             raise ValueError("episode_pause_s and first_episode must be >= 0")
 
+    def check_start(self, team: TeamConfig) -> None:
+        check_scenario(self.scenario, team)
+
 
 @dataclass(frozen=True, slots=True)
 class ScriptedOperatorConfig:
     # The scenario whose plan it plays; empty: the team's scenario (as the simulator).
     scenario: str = ""
+
+    def check_start(self, team: TeamConfig) -> None:
+        check_scenario(self.scenario, team)

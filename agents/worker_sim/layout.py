@@ -14,6 +14,11 @@ from typing import Literal
 from team.messages import Pose2, Situation
 
 Rgb = tuple[float, float, float]
+
+# The floor area every layout keeps to: what the wide-view camera sees whole at its
+# mount (camera.py, WIDE_HEIGHT; see test_camera_geometry), half-extents in m.
+SITE_HALF_X = 1.3
+SITE_HALF_Y = 1.5
 TaskKind = Literal["transport", "peg", "reach_goal", "collide", "none"]
 
 

@@ -19,16 +19,16 @@ from typing import Any
 
 import numpy as np
 
-from agents.worker_sim.camera import SITE_HALF_X, SITE_HALF_Y
 from agents.worker_sim.catalog import known_class, sample_colour
-from agents.worker_sim.layout import Layout, PlacedObject, Task
+from agents.worker_sim.layout import SITE_HALF_X, SITE_HALF_Y, Layout, PlacedObject, Task
+from team.config import ConfigError
 from team.messages import Situation
 
 SCENARIO_DIR = Path(__file__).resolve().parents[2] / "config" / "scenarios"
 SCENARIOS = ("transportation", "avoidance", "collision", "peg_in_hole", "unlearned")
 
 
-class ScenarioError(ValueError):
+class ScenarioError(ConfigError):
     """A scenario file that cannot be used: the text names the file and the key."""
 
 
