@@ -28,6 +28,7 @@ from team import codec, keys
 from team.bus import Bus
 from team.config import AgentSpec, TeamConfig
 from team.messages import AgentStatus
+from team.security import session_security
 
 __all__ = ["Agent", "SectionTimer", "run_agent"]
 
@@ -161,6 +162,7 @@ def run_agent(
         team.zenoh,
         listen=team.zenoh.agent_listen if listen is None else listen,
         connect=team.zenoh.agent_connect if connect is None else connect,
+        security=session_security(team, spec.name),
     )
     agent: Agent[Any] = agent_cls(spec.name, spec.settings, bus, team)
     try:

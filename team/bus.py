@@ -24,7 +24,8 @@ from typing import Any, Generic, Literal, TypeVar
 import zenoh
 
 from team import codec, keys
-from team.config import ZenohConfig
+from team.config import ConfigError, ZenohConfig
+from team.security import SessionSecurity, secure_endpoint
 
 M = TypeVar("M")
 log = logging.getLogger("team.bus")
@@ -35,19 +36,66 @@ SHM_THRESHOLD_BYTES = 16 * 1024
 DROP_LOG_PERIOD_S = 5.0
 
 
+class UnreachableError(ConnectionError):
+    """No connect endpoint let this session in: nothing listens, or TLS refused it."""
+
+    def __init__(
+        self, connect: tuple[str, ...], security: SessionSecurity | None, cause: Exception
+    ) -> None:
+        where = ", ".join(secure_endpoint(e) if security else e for e in connect)
+        if security is not None:
+            why = (
+                f"no team there, or it refused {security.certificate} "
+                "(a certificate of another CA, or the team runs without mtls)"
+            )
+        else:
+            why = 'no team there, or it runs with zenoh.security = "mtls"'
+        super().__init__(f"cannot join the team at {where}: {why} ({type(cause).__name__})")
+
+
 def zenoh_config(
     settings: ZenohConfig,
     *,
     listen: tuple[str, ...] | None = None,
     connect: tuple[str, ...] | None = None,
+    security: SessionSecurity | None = None,
+    connect_timeout_s: float | None = None,
 ) -> zenoh.Config:
-    """The one place that turns team settings and CLI endpoints into a Zenoh config."""
+    """The one place that turns team settings and CLI endpoints into a Zenoh config.
+
+    With `security` (from `team.security.session_security`), every endpoint is a
+    TLS one, both ends of each link show a certificate of the team's CA, and the
+    team's access rules apply to every link. With `connect_timeout_s`, opening fails
+    when no connect endpoint lets the session in in time (a tool must not wait on
+    nothing).
+    """
+    listen, connect = tuple(listen or ()), tuple(connect or ())
+    if security is not None:
+        listen = tuple(secure_endpoint(e) for e in listen)
+        connect = tuple(secure_endpoint(e) for e in connect)
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps("peer"))
-    conf.insert_json5("listen/endpoints", json.dumps(list(listen or ())))
-    conf.insert_json5("connect/endpoints", json.dumps(list(connect or ())))
+    conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
     conf.insert_json5("scouting/multicast/enabled", json.dumps(settings.multicast_scouting))
     conf.insert_json5("transport/shared_memory/enabled", json.dumps(settings.shared_memory))
+    if connect_timeout_s is not None and connect:
+        conf.insert_json5("connect/timeout_ms", json.dumps(round(connect_timeout_s * 1000)))
+        conf.insert_json5("connect/exit_on_failure", "true")
+    if security is not None:
+        tls = {
+            "root_ca_certificate": str(security.ca_certificate),
+            "listen_certificate": str(security.certificate),
+            "listen_private_key": str(security.private_key),
+            "connect_certificate": str(security.certificate),
+            "connect_private_key": str(security.private_key),
+            "enable_mtls": True,
+            # Peers dial each other at whatever address gossip gave: the identity is the
+            # certificate's common name, checked against the team CA, not the host name.
+            "verify_name_on_connect": False,
+        }
+        conf.insert_json5("transport/link/tls", json.dumps(tls))
+        conf.insert_json5("access_control", json.dumps(security.access_control))
     return conf
 
 
@@ -264,6 +312,15 @@ class Publisher(Generic[M]):
             else zenoh.CongestionControl.BLOCK,
             express=express,
         )
+        # Whether any subscriber may hear this key now. Under mtls a peer declares its
+        # subscription only to those allowed to put there, so a put the access rules
+        # would refuse matches no one: Zenoh drops it at the source, and it is
+        # counted here as `puts_unheard` (as is a put before anyone subscribed).
+        self.heard = self._publisher.matching_status
+        self._matching = self._publisher.declare_matching_listener(self._on_matching)
+
+    def _on_matching(self, status: zenoh.MatchingStatus) -> None:
+        self.heard = status.matching
 
     def put(self, msg: M) -> None:
         if msg.__class__ is not self._type and not isinstance(msg, self._type):
@@ -273,8 +330,11 @@ class Publisher(Generic[M]):
             payload if len(payload) < SHM_THRESHOLD_BYTES else self._bus.zbytes(payload)
         )
         self._rate.tick(time.monotonic())
+        if not self.heard:
+            self._bus.stats.count("puts_unheard")
 
     def undeclare(self) -> None:
+        self._matching.undeclare()
         self._publisher.undeclare()
 
 
@@ -289,14 +349,33 @@ class Bus:
         listen: tuple[str, ...] = (),
         connect: tuple[str, ...] = (),
         wake: threading.Event | Wake | None = None,
+        security: SessionSecurity | None = None,
+        connect_timeout_s: float | None = None,
     ) -> None:
+        if settings.security != "off" and security is None:
+            raise ConfigError(
+                f"zenoh.security = {settings.security!r}: this session needs its certificate "
+                "(team.security.session_security)"
+            )
         self.team = team
         self.settings = settings
         self.stats = BusStats()
         self.wake: threading.Event | Wake = wake or Wake()
         self._declared: list[Any] = []
         self._closed = False
-        self.session = zenoh.open(zenoh_config(settings, listen=listen, connect=connect))
+        conf = zenoh_config(
+            settings,
+            listen=listen,
+            connect=connect,
+            security=security,
+            connect_timeout_s=connect_timeout_s,
+        )
+        try:
+            self.session = zenoh.open(conf)
+        except Exception as exc:
+            if connect_timeout_s is None or not connect:
+                raise
+            raise UnreachableError(connect, security, exc) from None
         self._shm: Any = None
         self._shm_policy: Any = None
         if settings.shared_memory:

@@ -92,6 +92,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser("prepare", help="prepare what runs need once per machine (WordNet for nltk)")
 
+    certs = sub.add_parser(
+        "certs", help="a team CA and one certificate per agent and tool, for zenoh.security=mtls"
+    )
+    certs.add_argument("dir", nargs="?", help="where to write them (default: zenoh.certs_dir)")
+    _add_config_args(certs)
+    certs.add_argument(
+        "--new-ca", action="store_true", help="replace the CA (re-issues every certificate)"
+    )
+
     bench = sub.add_parser("bench", help="benchmarks")
     bench_sub = bench.add_subparsers(dest="bench", required=True)
     bus = bench_sub.add_parser("bus", help="typed bus against raw zenoh, between two processes")
@@ -149,11 +158,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         format="%(levelname)s %(name)s: %(message)s",
         stream=sys.stderr,
     )
+    from team.bus import UnreachableError
+
     try:
         return _dispatch(args)
     except ConfigError as exc:
         print(f"team: configuration error: {exc}", file=sys.stderr)
         return 2
+    except UnreachableError as exc:
+        print(f"team {args.command}: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         return 130
 
@@ -213,6 +227,8 @@ def _dispatch(args: argparse.Namespace) -> int:
         return run_teleop(args)
     if args.command == "prepare":
         return cmd_prepare()
+    if args.command == "certs":
+        return cmd_certs(_load(args), args.dir, new_ca=args.new_ca)
     if args.command == "bench":
         from team import bench
 
@@ -265,10 +281,40 @@ def cmd_prepare() -> int:
     return 0
 
 
-def _client_bus(team: TeamConfig, connect: tuple[str, ...] | None) -> Any:
-    from team.bus import Bus
+# How long a tool waits for the team's endpoint to let it in before it says so.
+TOOL_CONNECT_TIMEOUT_S = 5.0
 
-    return Bus(team.team, team.zenoh, connect=connect or team.zenoh.agent_connect)
+
+def cmd_certs(team: TeamConfig, directory: str | None, *, new_ca: bool) -> int:
+    from pathlib import Path
+
+    from team.security import make_certificates, member_names
+
+    target = Path(directory or team.zenoh.certs_dir)
+    report = make_certificates(target, member_names(team), team=team.team, new_ca=new_ca)
+    ca = "a new team CA" if report.ca_created else "the team CA kept"
+    print(f"{target}: {ca}; issued {', '.join(report.issued) or 'none'}", end="")
+    print(f"; kept {', '.join(report.kept)}" if report.kept else "")
+    print(
+        "keys are owner-only; copy ca.pem and a member's NAME.pem and NAME.key to its host, "
+        'then run with --set zenoh.security="mtls"'
+    )
+    return 0
+
+
+def _client_bus(team: TeamConfig, connect: tuple[str, ...] | None) -> Any:
+    """The tools' session (status, echo): the `cli` certificate under mtls."""
+    from team.access import CLI
+    from team.bus import Bus
+    from team.security import session_security
+
+    return Bus(
+        team.team,
+        team.zenoh,
+        connect=connect or team.zenoh.agent_connect,
+        security=session_security(team, CLI),
+        connect_timeout_s=TOOL_CONNECT_TIMEOUT_S,
+    )
 
 
 def cmd_status(team: TeamConfig, connect: tuple[str, ...] | None, *, as_json: bool) -> int:

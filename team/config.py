@@ -55,10 +55,21 @@ class ZenohConfig:
     # Each process's shared-memory pool: 7 frames of 640x480 in flight. Larger pools
     # measured slower here (more pages to keep warm).
     shm_pool_mb: int = 16
+    # "mtls": every session on tls/ links, both ends show a certificate of the team's CA,
+    # and access rules from the key-space table apply (DESIGN §10). Off for `make up`.
+    security: Literal["off", "mtls"] = "off"
+    # Where `team certs` writes the CA and the members' certificates (relative: to the
+    # working directory), and where sessions look for them under mtls.
+    certs_dir: str = "certs"
 
     def __post_init__(self) -> None:
         for endpoint in (*self.listen, *self.connect, *self.agent_listen):
             check_endpoint(endpoint)
+            if self.security == "mtls" and endpoint.partition("/")[0] not in ("tcp", "tls"):
+                raise ValueError(
+                    f'endpoint {endpoint!r}: under security = "mtls" every link is TLS '
+                    "over TCP: use tls/host:port (tcp/ is taken as tls/)"
+                )
         if not 1 <= self.shm_pool_mb <= 4096:
             raise ValueError("shm_pool_mb must be within 1..4096")
 

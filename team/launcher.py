@@ -27,10 +27,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
-from team import codec, keys
+from team import access, codec, keys
 from team.bus import Bus
-from team.config import AgentSpec, TeamConfig
+from team.config import AgentSpec, ConfigError, TeamConfig
 from team.messages import AgentStatus, DangerWarning, RoiProposal, WarningLevel
+from team.security import session_security
 
 TAIL_LINES = 20
 _PR_SET_PDEATHSIG = 1
@@ -256,7 +257,14 @@ class Launcher:
             for sig in (signal.SIGINT, signal.SIGTERM)
         }
         try:
-            bus = Bus(self.team.team, self.team.zenoh, listen=self.team.zenoh.listen)
+            security = session_security(self.team, access.LAUNCHER)
+        except ConfigError as exc:
+            self.say(f"[team] {exc}")
+            return 2
+        try:
+            bus = Bus(
+                self.team.team, self.team.zenoh, listen=self.team.zenoh.listen, security=security
+            )
         except Exception as exc:
             endpoints = ", ".join(self.team.zenoh.listen)
             self.say(f"[team] cannot listen on {endpoints}: {exc}")

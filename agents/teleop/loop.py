@@ -24,6 +24,7 @@ from team.bus import Bus
 from team.config import TeamConfig
 from team.launcher import LEVEL_COLOURS, RESET
 from team.messages import AgentStatus, DangerWarning, WarningLevel, WorkerState
+from team.security import session_security
 
 # The status line is redrawn at most this often (the command loop runs faster).
 STATUS_PERIOD_S = 0.1
@@ -44,7 +45,9 @@ def teleop(
         sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
     }
     try:
-        bus = Bus(team.team, team.zenoh, connect=connect)
+        bus = Bus(
+            team.team, team.zenoh, connect=connect, security=session_security(team, config.name)
+        )
     except Exception as exc:
         print(f"team teleop: cannot open the bus to {', '.join(connect)}: {exc}", file=sys.stderr)
         return 2
