@@ -161,16 +161,13 @@ def _build_certificate(
 
 def _signed_by(cert_path: Path, ca_cert: Any) -> bool:
     from cryptography import x509
+    from cryptography.exceptions import InvalidSignature
 
     try:
         cert = x509.load_pem_x509_certificate(cert_path.read_bytes())
         cert.verify_directly_issued_by(ca_cert)
-    except (OSError, ValueError, TypeError):
+    except (OSError, ValueError, TypeError, InvalidSignature):
         return False
-    except Exception as exc:  # cryptography's InvalidSignature
-        if type(exc).__name__ == "InvalidSignature":
-            return False
-        raise
     return True
 
 
@@ -354,6 +351,7 @@ def grants(
             g.add("ingress", ["declare_subscriber"], [team_keys])
             g.add("egress", ["put"], [team_keys])
             g.deny[("egress", "put")] |= table_keys - receives
+            g.deny[("ingress", "declare_subscriber")] |= table_keys - receives
         else:
             g.add("ingress", ["declare_subscriber"], receives)
             g.add("egress", ["put"], receives)
@@ -420,6 +418,11 @@ def session_security(team: TeamConfig, name: str) -> SessionSecurity | None:
     """
     if team.zenoh.security == "off":
         return None
+    known = {m.name for m in members(team)}
+    if name not in known:
+        raise ConfigError(
+            f"{name!r} is no member of team {team.team!r} (members: {', '.join(sorted(known))})"
+        )
     directory = Path(team.zenoh.certs_dir)
     cert, key = certificate_paths(directory, name)
     ca = directory / CA_CERT
@@ -429,11 +432,6 @@ def session_security(team: TeamConfig, name: str) -> SessionSecurity | None:
                 f'zenoh.security = "mtls" but {path} is missing: make the team\'s '
                 f"certificates with `team certs {directory}` (key zenoh.certs_dir)"
             )
-    known = {m.name for m in members(team)}
-    if name not in known:
-        raise ConfigError(
-            f"{name!r} is no member of team {team.team!r} (members: {', '.join(sorted(known))})"
-        )
     return SessionSecurity(name, ca, cert, key, access_control(team))
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -15,7 +16,8 @@ from pathlib import Path
 import zenoh
 
 from team.bus import zenoh_config
-from team.config import ZenohConfig
+from team.config import TeamConfig, ZenohConfig, load_team_config
+from team.security import make_certificates, member_names, session_security
 
 
 class TeamProcess:
@@ -111,7 +113,7 @@ def start_team(
 
 
 def team_status(
-    config: Path, endpoint: str, env: dict[str, str], cwd: Path
+    config: Path, endpoint: str, env: dict[str, str], cwd: Path, *extra: str
 ) -> dict[str, dict[str, object]]:
     proc = subprocess.run(
         [
@@ -124,6 +126,7 @@ def team_status(
             "--connect",
             endpoint,
             "--json",
+            *extra,
         ],
         capture_output=True,
         text=True,
@@ -139,6 +142,26 @@ def team_status(
 def plain_session(endpoint: str) -> zenoh.Session:
     """A plain zenoh-python session, as an outside tool would open one."""
     return zenoh.open(zenoh_config(ZenohConfig(shared_memory=False), connect=(endpoint,)))
+
+
+def mtls_overrides(certs_dir: Path) -> list[str]:
+    """`--set` arguments that turn mutual TLS on with the certificates in `certs_dir`."""
+    return ["--set", 'zenoh.security="mtls"', "--set", f'zenoh.certs_dir="{certs_dir}"']
+
+
+def make_team_certs(config: Path, certs_dir: Path) -> TeamConfig:
+    """Certificates for every member of `config` in `certs_dir`; the team under mtls."""
+    team = load_team_config(config, mtls_overrides(certs_dir)[1::2])
+    make_certificates(certs_dir, member_names(team), team=team.team)
+    return team
+
+
+def member_session(team: TeamConfig, name: str, endpoint: str) -> zenoh.Session:
+    """A zenoh-python session with member `name`'s certificate, as its tool would open."""
+    settings = dataclasses.replace(team.zenoh, shared_memory=False)
+    return zenoh.open(
+        zenoh_config(settings, connect=(endpoint,), security=session_security(team, name))
+    )
 
 
 def pid_alive(pid: int) -> bool:
