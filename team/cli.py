@@ -134,7 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _extension_commands() -> dict[str, tuple[str, list[str]]]:
-    from team import tasks
+    from lab import entries as tasks
 
     return {
         "train": ("train a model from simulator renders", sorted(tasks.TRAINERS)),
@@ -214,21 +214,21 @@ def _dispatch(args: argparse.Namespace) -> int:
     if args.command == "prepare":
         return cmd_prepare()
     if args.command == "bench":
-        from team import bench
+        from lab.bench import bus as bench
 
         if args.bench == "wide":
-            from agents.perception import bench as perception_bench
+            from lab.bench import wide as perception_bench
 
             result = perception_bench.run(args.objects, args.width, args.frames)
             times = {n: result[str(n)]["median_ms"] for n in args.objects}  # type: ignore[index]
             if 5 in times and 50 in times:
                 result["ratio_50_over_5"] = round(times[50] / times[5], 2)
         elif args.bench == "local":
-            from agents.local_view import bench as local_bench
+            from lab.bench import local as local_bench
 
             result = dict(local_bench.bench(repeat=args.repeat))
         elif args.bench == "sim":
-            from agents.worker_sim import bench as sim_bench
+            from lab.bench import sim as sim_bench
 
             result = dict(sim_bench.bench(repeat=args.repeat))
         elif args.bench == "e2e":
@@ -240,7 +240,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         print(json.dumps(result, indent=None if args.json else 2))
         return 0
     if args.command in ("train", "eval"):
-        from team import tasks
+        from lab import entries as tasks
 
         table = tasks.TRAINERS if args.command == "train" else tasks.EVALUATIONS
         result = table[args.what](args)

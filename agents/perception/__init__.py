@@ -2,5 +2,5 @@
 
 Importable without Zenoh (numpy, OpenCV, SciPy, torch only); it never reads the
 simulator's ground truth at run time. Training and evaluation live in
-`agents.perception.training` and render their labelled data in the simulator.
+`lab.train.perception` and render their labelled data in the simulator.
 """

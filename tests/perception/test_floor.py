@@ -12,7 +12,7 @@ from agents.perception.floor import (
     fit_plane_ransac,
 )
 from agents.perception.geometry import backproject, look_at
-from agents.perception.synthetic import SyntheticBox, render_boxes, wide_camera
+from lab.synthetic import SyntheticBox, render_boxes, wide_camera
 
 
 def _scene(n_boxes: int = 12) -> list[SyntheticBox]:

@@ -15,7 +15,7 @@ from agents.perception.pipeline import (
     refine_robot_box,
     validate_frame,
 )
-from agents.perception.synthetic import SyntheticBox, render_boxes, wide_camera
+from lab.synthetic import SyntheticBox, render_boxes, wide_camera
 
 NAMES = ["pipe", "crate"]
 

@@ -22,7 +22,7 @@ from agents.perception.detector import (
     RobotDetectorNet,
 )
 from agents.perception.pipeline import FrameRejected, WidePerception, validate_frame
-from agents.perception.synthetic import SyntheticBox, render_boxes, wide_camera
+from lab.synthetic import SyntheticBox, render_boxes, wide_camera
 
 
 @dataclass(frozen=True)

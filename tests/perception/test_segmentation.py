@@ -1,7 +1,7 @@
 """Segmentation and 3-D measurement on analytic frames with exact ground truth.
 
 Rendered-frame checks against the simulator's segmentation live in
-test_rendered.py; these frames are ray-cast boxes (agents.perception.synthetic).
+test_rendered.py; these frames are ray-cast boxes (lab.synthetic).
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from agents.perception.floor import FloorModel
 from agents.perception.geometry import backproject
 from agents.perception.measure import measure_object
 from agents.perception.segmentation import segment_objects
-from agents.perception.synthetic import SyntheticBox, SyntheticFrame, render_boxes, wide_camera
+from lab.synthetic import SyntheticBox, SyntheticFrame, render_boxes, wide_camera
 
 
 def _run(frame: SyntheticFrame) -> tuple[list[int], list[tuple[float, float, float]], list]:

@@ -1,6 +1,6 @@
 """The shipped networks and the pipeline on the simulator's renders, against its ground truth.
 
-Scenes come from agents.worker_sim.dataset with seeds neither training nor the
+Scenes come from lab.dataset with seeds neither training nor the
 held-out evaluation uses. Floors here are well below the DESIGN §9 targets
 (which `team eval` checks on bigger sets); they catch a broken model or
 pipeline, not a slightly worse one.
@@ -15,8 +15,8 @@ import pytest
 from scipy.optimize import linear_sum_assignment
 
 from agents.perception.pipeline import WidePerception
-from agents.perception.training import eval_classifier, eval_detector, render_scenes
 from agents.perception.weights import DEFAULT_MODEL_DIR
+from lab.train.perception import eval_classifier, eval_detector, render_scenes
 
 SEED = 424_242
 
@@ -72,7 +72,7 @@ def test_shipped_detector_beats_a_floor() -> None:
 
 @pytest.mark.slow
 def test_tracking_keeps_the_carried_pipe_and_positions_in_transportation() -> None:
-    from agents.perception.tracking_eval import eval_transport
+    from lab.eval.tracking import eval_transport
 
     # DESIGN §9: <= 5 cm median position error; the carried object keeps its id
     # through >= 90 % of the transportation frames

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from agents.worker_sim.catalog import LEARNED_CLASSES, UNLEARNED_CLASSES
-from agents.worker_sim.dataset import render_dataset
+from lab.dataset import render_dataset
 
 
 def test_scenes_are_labelled_consistently() -> None:

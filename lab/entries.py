@@ -24,16 +24,16 @@ def _lazy(path: str) -> Task:
 
 
 TRAINERS: dict[str, Task] = {
-    "classifier": _lazy("agents.perception.tasks:train_classifier_task"),
-    "detector": _lazy("agents.perception.tasks:train_detector_task"),
-    "open-set": _lazy("agents.perception.tasks:refit_open_set_task"),
-    "situation": _lazy("agents.evaluation.situation:train_situation"),
+    "classifier": _lazy("lab.perception:train_classifier_task"),
+    "detector": _lazy("lab.perception:train_detector_task"),
+    "open-set": _lazy("lab.perception:refit_open_set_task"),
+    "situation": _lazy("lab.eval.situation:train_situation"),
 }
 EVALUATIONS: dict[str, Task] = {
-    "classifier": _lazy("agents.perception.tasks:eval_classifier_task"),
-    "detector": _lazy("agents.perception.tasks:eval_detector_task"),
-    "tracking": _lazy("agents.perception.tasks:eval_tracking_task"),
-    "situation": _lazy("agents.evaluation.situation:eval_situation"),
-    "roi": _lazy("agents.evaluation.roi:eval_roi"),
-    "viewpoint": _lazy("agents.local_view.evaluation:eval_viewpoint"),
+    "classifier": _lazy("lab.perception:eval_classifier_task"),
+    "detector": _lazy("lab.perception:eval_detector_task"),
+    "tracking": _lazy("lab.perception:eval_tracking_task"),
+    "situation": _lazy("lab.eval.situation:eval_situation"),
+    "roi": _lazy("lab.eval.roi:eval_roi"),
+    "viewpoint": _lazy("lab.eval.viewpoint:eval_viewpoint"),
 }

@@ -1,4 +1,4 @@
-"""Simulator timings on this machine: `python -m agents.worker_sim.bench` prints one JSON object.
+"""Simulator timings on this machine: `python -m lab.bench.sim` prints one JSON object.
 
 Renders the transportation site (both cameras) at 320x240 and 640x480, and times a
 control tick (physics) and a ground-truth message. Medians over `--repeat` runs, ms.

@@ -1,6 +1,6 @@
 """`team train` smoke runs: a tiny data set, one epoch, to a temporary folder.
 
-The scenes are analytic (agents.perception.synthetic) so the smoke run needs
+The scenes are analytic (lab.synthetic) so the smoke run needs
 no simulator; test_rendered.py covers the simulator's renders.
 """
 
@@ -14,8 +14,8 @@ import pytest
 
 from agents.perception.classifier import INTERNAL_CLASSES, ObjectClassifier
 from agents.perception.detector import RobotDetector
-from agents.perception.synthetic import synthetic_scenes
-from agents.perception.training import (
+from lab.synthetic import synthetic_scenes
+from lab.train.perception import (
     eval_classifier,
     eval_detector,
     refit_logit_density,

@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from agents.local_view.config import LocalViewConfig
 from agents.local_view.motion import MotionController, Obstacle
 from agents.local_view.viewpoint import Scene, ViewpointSelector, objects_ahead
-from agents.worker_sim.bench import times_ms
+from lab.bench.sim import times_ms
 
 #: Sim seconds at which each scenario's scene is taken.
 INSTANTS_S = (2.0, 5.0, 8.0)
@@ -26,10 +26,10 @@ INSTANTS_S = (2.0, 5.0, 8.0)
 def scenes(scenario: str, config: LocalViewConfig) -> list[Scene]:
     """The scene of `scenario` (first evaluation episode) at each of INSTANTS_S that has a
     reference ROI."""
-    from agents.local_view.evaluation import EVAL_FIRST_EPISODE, truth_scene
     from agents.worker_sim.operator import ScriptedOperator
     from agents.worker_sim.scenario import load_scenario, resolve
     from agents.worker_sim.site import Site
+    from lab.eval.viewpoint import EVAL_FIRST_EPISODE, truth_scene
 
     spec = load_scenario(scenario)
     layout = resolve(spec, EVAL_FIRST_EPISODE)

@@ -12,9 +12,9 @@ from typing import Any
 
 import pytest
 
-from agents.evaluation import EpisodeRun, pipeline_factory
 from agents.situation import SituationConfig
 from agents.wide_view.config import WideViewConfig
+from lab.episodes import EpisodeRun, pipeline_factory
 from team.messages import RgbdFrame
 
 

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import pytest
 
-from agents.evaluation import associate, roi_agreement, subset_key
-from agents.evaluation.roi import FACTOR_SUBSETS, roi_disagreements
-from agents.evaluation.seeds import EVAL, HELD_OUT, TRAIN, episodes
-from agents.evaluation.situation import (
+from agents.situation import Level, ObjectDocument, Situation, build_sentence
+from agents.situation.series import GestaltSample
+from lab.eval.roi import FACTOR_SUBSETS, roi_agreement, roi_disagreements, subset_key
+from lab.eval.situation import (
     EpisodeDocuments,
     EpisodeSituation,
     FrameDocs,
@@ -20,8 +20,8 @@ from agents.evaluation.situation import (
     setting_off_at,
     summarise,
 )
-from agents.situation import Level, ObjectDocument, Situation, build_sentence
-from agents.situation.series import GestaltSample
+from lab.match import associate
+from lab.seeds import EVAL, HELD_OUT, TRAIN, episodes
 from team.messages import SimTruth
 
 T, A, C = Situation.TRANSPORTATION, Situation.AVOIDANCE, Situation.COLLISION

@@ -1,6 +1,6 @@
 """Training and evaluation of the classifier and the robot detector on simulator renders.
 
-Data comes from `agents.worker_sim.dataset.render_dataset` (labels from the
+Data comes from `lab.dataset.render_dataset` (labels from the
 simulator's segmentation, which the monitors never see at run time). The
 classifier learns from the pieces *our own* segmentation cuts out (so training
 sees what run time sees), each labelled by the ground-truth instance that
@@ -117,7 +117,7 @@ def render_scenes(
     cameras: tuple[str, ...] = ("wide",),
 ) -> Iterator[LabelledScene]:
     """Labelled renders from the simulator (imported here: only training needs it)."""
-    dataset = importlib.import_module("agents.worker_sim.dataset")
+    dataset = importlib.import_module("lab.dataset")
     yield from dataset.render_dataset(
         n_scenes,
         seed,
@@ -422,7 +422,7 @@ def train_classifier(
             "parameters": sum(p.numel() for p in net.parameters()),
         },
         "data": {
-            "source": "agents.worker_sim.dataset.render_dataset",
+            "source": "lab.dataset.render_dataset",
             "n_scenes": n_scenes_seen,
             "wide_scenes": n_scenes if scenes is None else None,
             "local_scenes": local_scenes if scenes is None else None,
@@ -946,7 +946,7 @@ def train_detector(
         "score_threshold": 0.5,
         "nms_iou": 0.4,
         "data": {
-            "source": "agents.worker_sim.dataset.render_dataset",
+            "source": "lab.dataset.render_dataset",
             "n_scenes": n,
             "seed": seed,
             "images_train": int(len(tr)),

@@ -955,7 +955,7 @@ def evaluate(settings: EvalSettings) -> dict[str, Any]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """`python -m agents.local_view.evaluation`: the same evaluation with the knobs exposed,
+    """`python -m lab.eval.viewpoint`: the same evaluation with the knobs exposed,
     for studying the viewpoint (the ROI's source, episodes, length, judging rate)."""
 
     from agents.worker_sim.scenario import SCENARIOS

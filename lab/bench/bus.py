@@ -12,7 +12,7 @@ loopback (the reference of issue #2's frame targets), in
 fresh processes per repetition; the report gives the median over repetitions
 of each percentile. Throughput is a burst of samples sent back to back.
 
-The receiver runs as a separate process (`python -m team.bench receive ...`)
+The receiver runs as a separate process (`python -m lab.bench.bus receive ...`)
 with its own session.
 """
 
@@ -141,7 +141,7 @@ def _run_pair(case: str, samples: int, shared_memory: bool) -> dict[str, Any]:
     burst = min(samples, FRAME_BURST) if case.startswith("rgbd") else samples
     spaced = WARMUP + samples
     receiver = subprocess.Popen(
-        [sys.executable, "-m", "team.bench", "receive", case, endpoint]
+        [sys.executable, "-m", "lab.bench.bus", "receive", case, endpoint]
         + ["--n", str(spaced + burst), "--timeout", "120"]
         + ([] if shared_memory else ["--no-shm"]),
         stdout=subprocess.PIPE,
@@ -303,7 +303,7 @@ def bench_bus(*, samples: int = 300, shared_memory: bool = True, repeat: int = 3
 
 
 def _main() -> None:
-    parser = argparse.ArgumentParser(prog="python -m team.bench")
+    parser = argparse.ArgumentParser(prog="python -m lab.bench.bus")
     sub = parser.add_subparsers(dest="cmd", required=True)
     rec = sub.add_parser("receive")
     rec.add_argument("case", choices=CASES)

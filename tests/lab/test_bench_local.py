@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from agents.local_view.bench import INSTANTS_S, bench, scenes
 from agents.local_view.config import LocalViewConfig
+from lab.bench.local import INSTANTS_S, bench, scenes
 
 
 def test_the_scenes_are_the_reference_roi_of_the_scenario() -> None:

@@ -1,8 +1,8 @@
 """Timing of the wide-view perception pipeline on one core (DESIGN §9: 640x480, 20 objects).
 
-`python -m agents.perception.bench [--objects 5 20 50] [--width 640]` prints one
+`python -m lab.bench.wide [--objects 5 20 50] [--width 640]` prints one
 JSON object: per object count, the median and p90 of a whole `step` and of each
-section, in ms. Frames are analytic (agents.perception.synthetic) so the object
+section, in ms. Frames are analytic (lab.synthetic) so the object
 count is exact; the networks are the shipped ones when present, else untrained
 ones of the same shape (the cost is the same).
 """
@@ -28,8 +28,8 @@ from agents.perception.detector import (
     RobotDetectorNet,
 )
 from agents.perception.pipeline import WidePerception
-from agents.perception.synthetic import SyntheticBox, render_boxes, wide_camera
 from agents.perception.weights import WeightsError
+from lab.synthetic import SyntheticBox, render_boxes, wide_camera
 
 
 @dataclass(frozen=True)
@@ -102,7 +102,7 @@ def run(counts: list[int], width: int, frames: int) -> dict[str, object]:
 
 def run_sim(n_scenes: int, width: int, repeats: int) -> dict[str, object]:
     """The same on simulator renders (noisy depth, multi-part objects) of the dataset."""
-    from agents.perception.training import render_scenes
+    from lab.train.perception import render_scenes
 
     torch.set_num_threads(1)
     clf, det, which = _networks()

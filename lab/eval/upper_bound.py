@@ -12,7 +12,7 @@ whole, knowing the whole episode in advance. It is an upper bound: the base turn
 accelerates at once, and the grid's diagonal steps are a little longer than the speed
 allows.
 
-    python -m agents.local_view.reachable [--scenario NAME] [--episodes N] [--speed M/S]
+    python -m lab.eval.upper_bound [--scenario NAME] [--episodes N] [--speed M/S]
 
 prints one JSON object: {"reachable_frac", "anywhere_frac", "samples", "episodes": {...}}.
 A sample takes about 10 s of rendering (some 450 cells); an episode of 18 s about 6 min.
@@ -32,8 +32,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agents.local_view.config import LocalViewConfig
-from agents.local_view.evaluation import EVAL_FIRST_EPISODE
 from agents.local_view.visibility import VisibilityParams, why_not_visible
+from lab.eval.viewpoint import EVAL_FIRST_EPISODE
 
 #: Cells nearer the ROI's centroid than this do not fit it in the image (m).
 NEAREST_M = 0.8

@@ -48,8 +48,8 @@ def eval_tracking(
 
     from agents.worker_sim import robots as rb
     from agents.worker_sim.camera import CameraModel
-    from agents.worker_sim.dataset import random_layout
     from agents.worker_sim.site import WIDE, CameraConfig, Site, SiteConfig
+    from lab.dataset import random_layout
     from team.messages import WorkerCommand
 
     torch.set_num_threads(1)

@@ -27,14 +27,14 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from agents.evaluation import seeds
-from agents.evaluation.association import WIDE, associate_tracks, visible_objects
-from agents.evaluation.episodes import EpisodeRun, EpisodeStats, pipeline_factory, wide_view_config
-from agents.evaluation.pool import DEFAULT_WORKERS, run_jobs, stdout_to_stderr
 from agents.relations import FACTORS, UNKNOWN, Factor
 from agents.wide_view.config import WideViewConfig
 from agents.wide_view.pipeline import WideViewPipeline
 from agents.worker_sim.scenario import SCENARIOS
+from lab import seeds
+from lab.episodes import EpisodeRun, EpisodeStats, pipeline_factory, wide_view_config
+from lab.match import WIDE, associate_tracks, visible_objects
+from lab.pool import DEFAULT_WORKERS, run_jobs, stdout_to_stderr
 from team.messages import NameProbability, RgbdFrame, RobotTrack, SimTruth, TrackedObject
 
 #: Every non-empty subset of the four factors, in FACTORS order within and by size.

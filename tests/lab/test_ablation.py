@@ -92,8 +92,8 @@ def test_relate_with_all_factors_is_what_process_published_and_steps_nothing() -
 
 
 def test_the_relations_fed_ground_truth_score_against_the_reference() -> None:
-    from agents.evaluation.roi import _truth_inputs_agreement
     from agents.situation import Situation
+    from lab.eval.roi import _truth_inputs_agreement
     from team.messages import SimTruth, TruthObject
 
     def truth(t: float, reference: list[int]) -> SimTruth:

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from agents.local_view.config import LocalViewConfig
-from agents.local_view.evaluation import (
+from lab.eval.viewpoint import (
     EvalSettings,
     corner_poses,
     evaluate,
@@ -92,7 +92,7 @@ def test_the_published_roi_is_judged_as_the_true_objects_its_members_stand_on() 
     from types import SimpleNamespace
     from typing import Any, cast
 
-    from agents.local_view.evaluation import published_bodies
+    from lab.eval.viewpoint import published_bodies
 
     def member(x: float, y: float) -> Any:
         return SimpleNamespace(position=(x, y, 0.1))
@@ -121,7 +121,7 @@ def test_the_published_roi_is_judged_as_the_true_objects_its_members_stand_on() 
 
 
 def test_a_start_inside_the_safety_distance_counts_from_when_the_base_is_clear() -> None:
-    from agents.local_view.evaluation import ClearanceMeter
+    from lab.eval.viewpoint import ClearanceMeter
 
     # The scenario starts the base 5 cm into an object; it backs out (0.0, 0.2), stands
     # clear (0.35), and later comes to 0.31 m: the least clearance is 0.31, and the start
@@ -157,8 +157,8 @@ def _camera_frame() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
 
 
 def test_miss_causes_name_why_a_member_was_not_seen() -> None:
-    from agents.local_view.evaluation import miss_cause
     from agents.local_view.visibility import VisibilityParams
+    from lab.eval.viewpoint import miss_cause
 
     K, T, seg, depth = _camera_frame()
     params = VisibilityParams()
@@ -204,7 +204,7 @@ def test_ceiling_poses_avoid_the_side_a_wall_hides() -> None:
     from types import SimpleNamespace
     from typing import cast
 
-    from agents.local_view.evaluation import ceiling_poses
+    from lab.eval.viewpoint import ceiling_poses
 
     def thing(oid: int, xy: tuple[float, float], size: tuple[float, float, float]) -> Any:
         return SimpleNamespace(

@@ -48,10 +48,6 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from agents.evaluation import seeds
-from agents.evaluation.association import associate_tracks
-from agents.evaluation.episodes import EpisodeRun, EpisodeStats, pipeline_factory, wide_view_config
-from agents.evaluation.pool import DEFAULT_WORKERS, run_jobs, stdout_to_stderr
 from agents.situation import (
     SITUATIONS,
     FrameAssessment,
@@ -72,6 +68,10 @@ from agents.situation.sentence import APPROACH_SLOW, ROBOT_MOVING, ROBOT_STANDIN
 from agents.wide_view.config import WideViewConfig
 from agents.wide_view.pipeline import resolve_model_dir
 from agents.worker_sim.scenario import load_scenario
+from lab import seeds
+from lab.episodes import EpisodeRun, EpisodeStats, pipeline_factory, wide_view_config
+from lab.match import associate_tracks
+from lab.pool import DEFAULT_WORKERS, run_jobs, stdout_to_stderr
 
 #: The single-situation scenarios; each one's label is its own `scenario.situation`
 #: (peg_in_hole is a transportation when its file says so).
@@ -440,7 +440,7 @@ def train_situation(args: argparse.Namespace) -> dict[str, Any]:
     card_data.update(
         {
             "source": "scripted simulator episodes through the wide view's pipeline "
-            "(agents.evaluation.situation)",
+            "(lab.eval.situation)",
             "near_robot_m": NEAR_ROBOT_M,
             "labelled_documents": len(labelled),
             "labelled_documents_per_situation": {

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from agents.local_view.config import LocalViewConfig
-from agents.local_view.reachable import (
+from lab.eval.upper_bound import (
     VisibilityGrid,
     anywhere_share,
     best_path_share,

@@ -32,7 +32,7 @@ def _quick(args: argparse.Namespace) -> bool:
 
 def train_classifier_task(args: argparse.Namespace) -> dict[str, Any]:
     from agents.perception.classifier import LOCAL_NAME
-    from agents.perception.training import train_classifier
+    from lab.train.perception import train_classifier
 
     quick, out, seed = _quick(args), _out(args), _seed(args, 0)
     size = {"n_scenes": 8, "epochs": 1, "eval_scenes": 3} if quick else {}
@@ -51,7 +51,7 @@ def refit_open_set_task(args: argparse.Namespace) -> dict[str, Any]:
     """`team train open-set`: both classifiers' logit densities, on their own training
     renders, without training the networks again (`team train classifier` fits them too)."""
     from agents.perception.classifier import LOCAL_NAME
-    from agents.perception.training import refit_logit_density
+    from lab.train.perception import refit_logit_density
 
     out = _out(args)
     cards = {name: refit_logit_density(out, name) for name in ("classifier", LOCAL_NAME)}
@@ -59,7 +59,7 @@ def refit_open_set_task(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def train_detector_task(args: argparse.Namespace) -> dict[str, Any]:
-    from agents.perception.training import train_detector
+    from lab.train.perception import train_detector
 
     quick, out, seed = _quick(args), _out(args), _seed(args, 0)
     size = {"n_scenes": 8, "epochs": 1, "eval_scenes": 3, "batch_size": 4} if quick else {}
@@ -68,14 +68,14 @@ def train_detector_task(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def eval_classifier_task(args: argparse.Namespace) -> dict[str, Any]:
-    from agents.perception.training import EVAL_SEED, eval_classifier
+    from lab.train.perception import EVAL_SEED, eval_classifier
 
     n = 10 if _quick(args) else 150
     return eval_classifier(_out(args), n_scenes=n, seed=_seed(args, EVAL_SEED))
 
 
 def eval_detector_task(args: argparse.Namespace) -> dict[str, Any]:
-    from agents.perception.training import EVAL_SEED, eval_detector
+    from lab.train.perception import EVAL_SEED, eval_detector
 
     n = 10 if _quick(args) else 200
     return eval_detector(_out(args), n_scenes=n, seed=_seed(args, EVAL_SEED))
@@ -83,7 +83,7 @@ def eval_detector_task(args: argparse.Namespace) -> dict[str, Any]:
 
 def eval_tracking_task(args: argparse.Namespace) -> dict[str, Any]:
     """The transportation scenario (position error, the carried object's id)."""
-    from agents.perception.tracking_eval import eval_transport
+    from lab.eval.tracking import eval_transport
 
     episodes = (0,) if _quick(args) else (0, 1)
     limit = 20.0 if _quick(args) else None
