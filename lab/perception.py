@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.perception.weights import DEFAULT_MODEL_DIR
+from lab import seeds
 
 
 def _out(args: argparse.Namespace) -> Path:
@@ -21,9 +22,29 @@ def _out(args: argparse.Namespace) -> Path:
     return Path(out) if out else DEFAULT_MODEL_DIR
 
 
-def _seed(args: argparse.Namespace, default: int) -> int:
+def _offset(args: argparse.Namespace) -> int | None:
     seed = getattr(args, "seed", None)
-    return default if seed is None else int(seed)
+    return None if seed is None else int(seed)
+
+
+def plan_train(args: argparse.Namespace) -> dict[str, list[int]]:
+    """The render seeds of a training: the wide and local scenes (train range), its own
+    held-out check (tune range)."""
+    return {"train": seeds.TRAIN.episodes(2, _offset(args)), "tune": [seeds.TUNE.seed(_offset(args))]}
+
+
+def plan_refit(args: argparse.Namespace) -> dict[str, list[int]]:
+    """The refit renders the cards' own training seeds again (train range) and checks on the
+    tune range."""
+    return {"train": seeds.TRAIN.episodes(2), "tune": [seeds.TUNE.seed(_offset(args))]}
+
+
+def plan_eval(args: argparse.Namespace) -> dict[str, list[int]]:
+    return {"eval": [seeds.EVAL.seed(_offset(args))]}
+
+
+def plan_tracking(args: argparse.Namespace) -> dict[str, list[int]]:
+    return {"eval": seeds.EVAL.episodes(1 if _quick(args) else 2, _offset(args))}
 
 
 def _quick(args: argparse.Namespace) -> bool:
@@ -34,12 +55,14 @@ def train_classifier_task(args: argparse.Namespace) -> dict[str, Any]:
     from agents.perception.classifier import LOCAL_NAME
     from lab.train.perception import train_classifier
 
-    quick, out, seed = _quick(args), _out(args), _seed(args, 0)
+    plan = plan_train(args)
+    quick, out, seed, check = _quick(args), _out(args), plan["train"][0], plan["tune"][0]
     size = {"n_scenes": 8, "epochs": 1, "eval_scenes": 3} if quick else {}
-    wide = train_classifier(out, seed=seed, **size)  # type: ignore[arg-type]
+    wide = train_classifier(out, seed=seed, eval_seed=check, **size)  # type: ignore[arg-type]
     local = train_classifier(
         out,
         seed=seed,
+        eval_seed=check,
         name=LOCAL_NAME,
         local_scenes=4 if quick else 300,
         **size,  # type: ignore[arg-type]
@@ -54,37 +77,42 @@ def refit_open_set_task(args: argparse.Namespace) -> dict[str, Any]:
     from lab.train.perception import refit_logit_density
 
     out = _out(args)
-    cards = {name: refit_logit_density(out, name) for name in ("classifier", LOCAL_NAME)}
+    check = plan_refit(args)["tune"][0]
+    cards = {
+        name: refit_logit_density(out, name, eval_seed=check)
+        for name in ("classifier", LOCAL_NAME)
+    }
     return {name: card.get("held_out_eval") for name, card in cards.items()}
 
 
 def train_detector_task(args: argparse.Namespace) -> dict[str, Any]:
     from lab.train.perception import train_detector
 
-    quick, out, seed = _quick(args), _out(args), _seed(args, 0)
+    plan = plan_train(args)
+    quick, out, seed, check = _quick(args), _out(args), plan["train"][0], plan["tune"][0]
     size = {"n_scenes": 8, "epochs": 1, "eval_scenes": 3, "batch_size": 4} if quick else {}
-    card = train_detector(out, seed=seed, **size)  # type: ignore[arg-type]
+    card = train_detector(out, seed=seed, eval_seed=check, **size)  # type: ignore[arg-type]
     return {"detector": card.get("held_out_eval")}
 
 
 def eval_classifier_task(args: argparse.Namespace) -> dict[str, Any]:
-    from lab.train.perception import EVAL_SEED, eval_classifier
+    from lab.train.perception import eval_classifier
 
     n = 10 if _quick(args) else 150
-    return eval_classifier(_out(args), n_scenes=n, seed=_seed(args, EVAL_SEED))
+    return eval_classifier(_out(args), n_scenes=n, seed=plan_eval(args)["eval"][0])
 
 
 def eval_detector_task(args: argparse.Namespace) -> dict[str, Any]:
-    from lab.train.perception import EVAL_SEED, eval_detector
+    from lab.train.perception import eval_detector
 
     n = 10 if _quick(args) else 200
-    return eval_detector(_out(args), n_scenes=n, seed=_seed(args, EVAL_SEED))
+    return eval_detector(_out(args), n_scenes=n, seed=plan_eval(args)["eval"][0])
 
 
 def eval_tracking_task(args: argparse.Namespace) -> dict[str, Any]:
     """The transportation scenario (position error, the carried object's id)."""
     from lab.eval.tracking import eval_transport
 
-    episodes = (0,) if _quick(args) else (0, 1)
+    episodes = tuple(plan_tracking(args)["eval"])
     limit = 20.0 if _quick(args) else None
     return eval_transport(_out(args), episodes=episodes, max_time_s=limit)

@@ -124,13 +124,15 @@ class SimTruth:
     robot_mask_ids: dict[str, int]
     contacts: list[int]  # object ids touching the working robot
     grasped: list[int]  # object ids attached to the gripper
-    reference_roi: list[int]
+    reference_roi: list[int]  # the panel's `task` annotator, the local view's reference
     target_ids: list[int] = field(default_factory=list)
     local_pose: Pose2 = (0.0, 0.0, 0.0)
     episode_done: bool = False
     episode_success: bool = False  # the scenario's end condition was met (not a time-out)
     local_boxes: dict[str, Box2] = field(default_factory=dict)  # camera -> the local robot's box
     local_mask_ids: dict[str, int] = field(default_factory=dict)  # camera -> its segmentation value
+    # DESIGN §8's panel of reference annotators: name (near, task, plan) -> object ids.
+    reference_panel: dict[str, list[int]] = field(default_factory=dict)
 
 
 # --- working robot -----------------------------------------------------------

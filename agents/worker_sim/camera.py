@@ -197,6 +197,22 @@ class _FloorCache:
     rgb: np.ndarray  # (H, W, 3) uint8
 
 
+#: pybullet's link-level segmentation value: body uid + (link index + 1) << LINK_SHIFT.
+LINK_SHIFT = 24
+
+
+def link_segment(body: int, link: int) -> int:
+    """The segmentation value of `link` of `body` in a frame rendered with `links=True`
+    (the base link, -1, keeps the body's own value)."""
+    return body + ((link + 1) << LINK_SHIFT)
+
+
+def segment_body(seg: np.ndarray) -> np.ndarray:
+    """Body-level segmentation from a link-level one (background stays -1)."""
+    out: np.ndarray = np.where(seg >= 0, seg & ((1 << LINK_SHIFT) - 1), seg)
+    return out
+
+
 class Renderer:
     """Renders one camera of one pybullet client; caches the floor for a fixed pose."""
 
@@ -244,7 +260,11 @@ class Renderer:
         world_T_camera: np.ndarray,
         lighting: Lighting,
         rng: np.random.Generator | None,
+        *,
+        links: bool = False,
     ) -> CameraImage:
+        """One frame; with `links` the segmentation tells the links of a body apart
+        (`segment_body` recovers the body), as a judge of what occludes what needs."""
         model = self.model
         _, _, rgba, zbuf, seg = p.getCameraImage(
             model.width,
@@ -257,6 +277,7 @@ class Renderer:
             lightAmbientCoeff=lighting.ambient,
             lightDiffuseCoeff=lighting.diffuse,
             lightSpecularCoeff=lighting.specular,
+            flags=p.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX if links else 0,
             physicsClientId=self.client,
         )
         shape = (model.height, model.width)

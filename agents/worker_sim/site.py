@@ -35,6 +35,8 @@ from agents.worker_sim.camera import (
     FloorTexture,
     Lighting,
     Renderer,
+    link_segment,
+    segment_body,
     wide_camera_pose,
 )
 from agents.worker_sim.catalog import build_learned, is_learned, unlearned_source
@@ -48,11 +50,12 @@ from agents.worker_sim.geometry import (
     yaw_from_quat,
 )
 from agents.worker_sim.layout import Layout, PlacedObject
-from agents.worker_sim.reference_roi import RoiGeometry, reference_roi
+from agents.worker_sim.reference_roi import RoiGeometry, reference_panel
 from team.messages import (
     Box2,
     LocalBaseCommand,
     LocalOdometry,
+    Pose2,
     SimTruth,
     TruthObject,
     WorkerCommand,
@@ -189,6 +192,9 @@ class Site:
         self.renderers = {
             name: Renderer(c, cam.model, floor) for name, cam in self.config.cameras.items()
         }
+        # The judges' camera (`render_from`): the local camera's model, wherever it is asked.
+        judge_model = self.config.cameras.get(LOCAL) or next(iter(self.config.cameras.values()))
+        self._judge_renderer = Renderer(c, judge_model.model, floor)
         self._last_seg: dict[str, np.ndarray] = {}
         # cameras out of phase by a fraction of a period: their renders fall on different ticks
         self._next_frame = {
@@ -624,12 +630,57 @@ class Site:
             return rb.local_camera_pose((float(x), float(y), float(yaw)))
         raise KeyError(f"no camera {name!r}")
 
-    def render(self, name: str, lighting: Lighting | None = None) -> CameraImage:
+    def render(
+        self, name: str, lighting: Lighting | None = None, *, links: bool = False
+    ) -> CameraImage:
+        """Camera `name`'s frame now (with its depth noise); `links`: a link-level
+        segmentation for judges (the ground truth keeps the body-level one)."""
         image = self.renderers[name].render(
-            name, self.time, self.camera_pose(name), lighting or self.config.lighting, self._rng
+            name,
+            self.time,
+            self.camera_pose(name),
+            lighting or self.config.lighting,
+            self._rng,
+            links=links,
         )
-        self._last_seg[name] = image.seg
+        self._last_seg[name] = segment_body(image.seg) if links else image.seg
         return image
+
+    def render_from(self, base_pose: Pose2, name: str = "judge") -> CameraImage:
+        """What the local robot's camera would see with its base at `base_pose` now: a judge's
+        view (no depth noise, link-level segmentation), with the local robot itself out of
+        the way. The site is left as it was; the ground truth's masks are not touched."""
+        renderer = self._judge_renderer
+        hidden = self.local_uid >= 0
+        if hidden:
+            p.resetBasePositionAndOrientation(
+                self.local_uid, [100.0, 100.0, 0.0], [0, 0, 0, 1], physicsClientId=self.client
+            )
+        try:
+            return renderer.render(
+                name,
+                self.time,
+                rb.local_camera_pose(base_pose),
+                self.config.lighting,
+                None,
+                links=True,
+            )
+        finally:
+            if hidden:
+                x, y, yaw = self.local.pose
+                p.resetBasePositionAndOrientation(
+                    self.local_uid,
+                    [x, y, 0.0],
+                    list(quat_from_yaw(yaw)),
+                    physicsClientId=self.client,
+                )
+
+    def finger_segments(self) -> tuple[int, ...]:
+        """The link-level segmentation values of the gripper's fingers (`render(links=True)`):
+        the only parts of the robot that may cross what it holds without hiding it."""
+        return tuple(
+            link_segment(self.robot_uid, self._joint[name]) for name in ("finger_a", "finger_b")
+        )
 
     def worker_state(self) -> WorkerState:
         w = self.worker
@@ -712,12 +763,14 @@ class Site:
         pose = (float(w.pose[0]), float(w.pose[1]), float(w.pose[2]))
         targets = self.target_ids()
         grasped = self.grasped()
-        roi = reference_roi(
+        task = self.layout.task
+        panel = reference_panel(
             objects,
             pose,
             (float(w.velocity[0]), float(w.velocity[2])),
             arm_point=tuple(float(v) for v in self.grasp_point()),
-            target_ids=targets,
+            target_id=self.layout.object_id(task.target) if task.target else None,
+            destination_id=self.layout.object_id(task.destination) if task.destination else None,
             grasped_ids=grasped,
             geometry=self.roi_geometry,
         )
@@ -734,8 +787,9 @@ class Site:
             robot_mask_ids=dict.fromkeys(self._last_seg, self.robot_uid),
             contacts=self.contacts(),
             grasped=grasped,
-            reference_roi=roi,
+            reference_roi=panel["task"],  # what the local view is judged on (DESIGN §8)
             target_ids=targets,
+            reference_panel=panel,
             local_pose=(float(lp[0]), float(lp[1]), float(lp[2])),
             episode_done=self.judge.done,
             episode_success=self.judge.success,

@@ -230,6 +230,16 @@ def _truth_inputs_agreement(
     return roi_agreement(members, ids, {i: i for i in ids}, truth.reference_roi, visible)
 
 
+def plan_eval(args: argparse.Namespace, purpose: seeds.SeedRange = seeds.EVAL) -> dict[str, list[int]]:
+    """Scenario -> the episodes `team eval roi` plays (eval range; `team tune` the tune range)."""
+    scenario = getattr(args, "scenario", None)
+    names = [scenario] if scenario else list(SCENARIOS)
+    count = getattr(args, "episodes", None) or (
+        QUICK_EPISODES if getattr(args, "quick", False) else EPISODES_PER_SCENARIO
+    )
+    return {name: purpose.episodes(count, getattr(args, "seed", None)) for name in names}
+
+
 def eval_roi(args: argparse.Namespace) -> dict[str, Any]:
     """`team eval roi`: P overall, per scenario, and per factor subset, on fresh episodes."""
     quick = bool(getattr(args, "quick", False))
@@ -241,10 +251,9 @@ def eval_roi(args: argparse.Namespace) -> dict[str, Any]:
         from dataclasses import replace
 
         config = replace(config, model_dir=str(args.out))
-    episodes = seeds.episodes(seeds.EVAL, count, getattr(args, "seed", None))
     jobs = [
         RoiJob(name, e, config, QUICK_TIME_LIMIT_S if quick else None)
-        for name in names
+        for name, episodes in plan_eval(args).items()
         for e in episodes
     ]
     started = time.perf_counter()

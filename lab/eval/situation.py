@@ -366,11 +366,10 @@ def _train_episode_counts(
     return counts
 
 
-def train_situation(args: argparse.Namespace) -> dict[str, Any]:
-    """`team train situation`: documents from scripted episodes, LDA, held-out score, save."""
+def _train_jobs(args: argparse.Namespace) -> tuple[list[DocumentJob], list[DocumentJob]]:
+    """The training episodes (train range) and the held-out check's (tune range)."""
     quick = bool(getattr(args, "quick", False))
     seed = int(getattr(args, "seed", None) or 0)
-    out_dir = resolve_model_dir(getattr(args, "out", None) or DEFAULT_OUT)
     names = [args.scenario] if getattr(args, "scenario", None) else list(SITUATION_SCENARIOS)
     situations = _scenario_situations(names)
     missing = [s.value for s in SITUATIONS if s not in situations.values()]
@@ -388,15 +387,31 @@ def train_situation(args: argparse.Namespace) -> dict[str, Any]:
     jobs = [
         DocumentJob(name, e, config, situation_config, time_limit_s=limit)
         for name, count in train_counts.items()
-        for e in seeds.episodes(seeds.TRAIN, count, seed)
+        for e in seeds.TRAIN.episodes(count, seed)
     ]
     held_out_jobs = [
         DocumentJob(
             name, e, config, situation_config, stride=1, max_distance_m=None, time_limit_s=limit
         )
         for name in situations
-        for e in seeds.episodes(seeds.HELD_OUT, held_out_count, seed)
+        for e in seeds.TUNE.episodes(held_out_count, seed)
     ]
+    return jobs, held_out_jobs
+
+
+def plan_train(args: argparse.Namespace) -> dict[str, list[int]]:
+    jobs, held_out_jobs = _train_jobs(args)
+    return {"train": [j.episode for j in jobs], "tune": [j.episode for j in held_out_jobs]}
+
+
+def train_situation(args: argparse.Namespace) -> dict[str, Any]:
+    """`team train situation`: documents from scripted episodes, LDA, held-out score, save."""
+    quick = bool(getattr(args, "quick", False))
+    seed = int(getattr(args, "seed", None) or 0)
+    out_dir = resolve_model_dir(getattr(args, "out", None) or DEFAULT_OUT)
+    config = wide_view_config()
+    situation_config = SituationConfig()
+    jobs, held_out_jobs = _train_jobs(args)
     started = time.perf_counter()
     train_runs: list[EpisodeDocuments] = []
     held_out_runs: list[EpisodeDocuments] = []
@@ -407,7 +422,7 @@ def train_situation(args: argparse.Namespace) -> dict[str, Any]:
             workers=DEFAULT_WORKERS,
             desc="train situation",
         ):
-            is_held_out = result.episode >= seeds.HELD_OUT
+            is_held_out = result.episode in seeds.TUNE
             (held_out_runs if is_held_out else train_runs).append(result)
     simulated_s = time.perf_counter() - started
     train_runs.sort(key=lambda r: (r.scenario, r.episode))
@@ -535,6 +550,17 @@ def situation_episode(job: SituationJob) -> EpisodeSituation:
     return result
 
 
+def plan_eval(args: argparse.Namespace, purpose: seeds.SeedRange = seeds.EVAL) -> dict[str, list[int]]:
+    """Scenario -> the episodes `team eval situation` plays (eval range; `team tune` the
+    tune range)."""
+    scenario = getattr(args, "scenario", None)
+    names = [scenario] if scenario else list(SITUATION_SCENARIOS)
+    count = getattr(args, "episodes", None) or (
+        1 if getattr(args, "quick", False) else EVAL_EPISODES_PER_SCENARIO
+    )
+    return {name: purpose.episodes(count, getattr(args, "seed", None)) for name in names}
+
+
 def eval_situation(args: argparse.Namespace) -> dict[str, Any]:
     """`team eval situation`: CR/AP per situation and the warning on fresh episodes."""
     quick = bool(getattr(args, "quick", False))
@@ -550,11 +576,10 @@ def eval_situation(args: argparse.Namespace) -> dict[str, Any]:
             situation_dir = str(path)
         else:
             config = replace(config, model_dir=str(path))
-    count = 1 if quick else EVAL_EPISODES_PER_SCENARIO
     jobs = [
         SituationJob(name, e, config, situation_dir, QUICK_TIME_LIMIT_S if quick else None)
-        for name in names
-        for e in seeds.episodes(seeds.EVAL, count, getattr(args, "seed", None))
+        for name, episodes in plan_eval(args).items()
+        for e in episodes
     ]
     started = time.perf_counter()
     with stdout_to_stderr():

@@ -164,7 +164,7 @@ def _kept(ids: list[int | None]) -> float:
 def eval_transport(
     model_dir: Path = DEFAULT_MODEL_DIR,
     *,
-    episodes: tuple[int, ...] = (0, 1),
+    episodes: tuple[int, ...] = (seeds.EVAL.first,),
     scenario: str = "transportation",
     max_time_s: float | None = None,
     progress: bool = True,

@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agents.local_view.config import LocalViewConfig
-from agents.local_view.visibility import VisibilityParams, why_not_visible
+from lab.judge import VisibilityParams, why_not_visible
 from lab.eval.viewpoint import EVAL_FIRST_EPISODE
 
 #: Cells nearer the ROI's centroid than this do not fit it in the image (m).

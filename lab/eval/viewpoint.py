@@ -51,7 +51,7 @@ from agents.local_view.viewpoint import (
     roi_centroid,
     score_poses,
 )
-from agents.local_view.visibility import (
+from lab.judge import (
     VisibilityParams,
     centred,
     jerk_rms,

@@ -72,10 +72,10 @@ from agents.perception.pipeline import (
     validate_frame,
 )
 from agents.perception.weights import WeightsError, load_card, save_model
+from lab import seeds
 
-# Held-out renders use a seed training never uses; `eval_scenes` > 0 in train_* scores
-# the new model on such a render and records it in the model card.
-EVAL_SEED = 1_000_003
+# A training's own check (`eval_scenes` > 0 in train_*) renders a seed of the tune range and
+# records it in the model card; `team eval` renders the eval range (lab.seeds).
 TRAIN_THREADS = 1  # the machine is shared: two threads beside another busy process run slower
 
 
@@ -338,7 +338,7 @@ def train_classifier(
     target_learned_rejected: float = 0.08,
     outlier_classes: tuple[str, ...] = ("random_object",),
     eval_scenes: int = 150,
-    eval_seed: int = EVAL_SEED,
+    eval_seed: int = seeds.TUNE.seed(),
     scenes: Iterable[LabelledScene] | None = None,
     crops: CropSet | None = None,
     progress: bool = True,
@@ -559,7 +559,7 @@ def refit_logit_density(
     *,
     val_fraction: float = 0.15,
     eval_scenes: int = 150,
-    eval_seed: int = EVAL_SEED,
+    eval_seed: int = seeds.TUNE.seed(),
     progress: bool = True,
 ) -> dict[str, Any]:
     """Fit the LogitDensity of a trained classifier without training it again.
@@ -722,7 +722,7 @@ def eval_classifier(
     model_dir: Path,
     *,
     n_scenes: int = 150,
-    seed: int = EVAL_SEED,
+    seed: int = seeds.EVAL.seed(),
     scenes: Iterable[LabelledScene] | None = None,
     cameras: tuple[str, ...] = ("wide",),
     progress: bool = True,
@@ -893,7 +893,7 @@ def train_detector(
     width: int = 16,
     val_fraction: float = 0.1,
     eval_scenes: int = 200,
-    eval_seed: int = EVAL_SEED,
+    eval_seed: int = seeds.TUNE.seed(),
     scenes: Iterable[LabelledScene] | None = None,
     samples: DetectorSet | None = None,
     progress: bool = True,
@@ -1021,7 +1021,7 @@ def eval_detector(
     model_dir: Path,
     *,
     n_scenes: int = 200,
-    seed: int = EVAL_SEED,
+    seed: int = seeds.EVAL.seed(),
     scenes: Iterable[LabelledScene] | None = None,
     progress: bool = True,
 ) -> dict[str, Any]:

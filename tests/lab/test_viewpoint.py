@@ -157,7 +157,7 @@ def _camera_frame() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
 
 
 def test_miss_causes_name_why_a_member_was_not_seen() -> None:
-    from agents.local_view.visibility import VisibilityParams
+    from lab.judge import VisibilityParams
     from lab.eval.viewpoint import miss_cause
 
     K, T, seg, depth = _camera_frame()

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from agents.local_view.visibility import all_visible, centred, jerk_rms, member_visible
+from lab.judge import all_visible, centred, jerk_rms, member_visible, why_not_visible
 
 
 def frame() -> tuple[np.ndarray, np.ndarray]:
@@ -63,3 +65,37 @@ def test_jerk_rms() -> None:
     assert jerk_rms(np.stack([0.5 * t, t], axis=1), 0.1) < 1e-9
     v = np.stack([t**3, np.zeros_like(t)], axis=1)
     assert abs(jerk_rms(v, 0.1) - np.sqrt(np.mean((6 * t[1:-1]) ** 2))) < 1e-6
+
+
+def test_a_pipe_held_behind_the_cart_is_not_seen_whole_and_in_the_open_it_is() -> None:
+    """Link-level segmentation: only the fingers are spared as occluders of what they hold.
+
+    The robot at the origin faces +x and holds the pipe at the carry point, 0.58 m ahead of
+    the cart's centre. A camera 1.6 m behind it looks past the cart at the pipe; one 1.8 m in
+    front looks at the pipe with nothing between. Sparing the whole robot (one multibody), as
+    the judge once did, calls both seen whole.
+    """
+    from agents.worker_sim import robots as rb
+    from agents.worker_sim.camera import segment_body
+    from agents.worker_sim.scenario import load_scenario, resolve
+    from agents.worker_sim.site import Site
+
+    layout = resolve(load_scenario("transportation"), 0)
+    with Site(layout) as site:
+        site.set_worker((0.0, 0.0, 0.0), rb.arm_inverse(rb.CARRY_POINT, 0.0) or rb.stow_pose())
+        pipe = site.objects[layout.object_id("pipe") - 1]
+        site.place_in_gripper(pipe.id)
+        fingers = site.finger_segments()
+        behind = site.render_from((-1.6, 0.0, 0.0))
+        in_front = site.render_from((1.8, 0.0, math.pi))
+        assert (behind.seg == pipe.uid).sum() > 100  # it is in view, only not whole
+        assert why_not_visible(behind.seg, behind.depth, pipe.uid, not_occluders=fingers) == (
+            "occluded"
+        )
+        assert (
+            why_not_visible(in_front.seg, in_front.depth, pipe.uid, not_occluders=fingers) is None
+        )
+        whole_robot_spared = why_not_visible(
+            segment_body(behind.seg), behind.depth, pipe.uid, not_occluders=(site.robot_uid,)
+        )
+        assert whole_robot_spared is None  # what the old judge saw: the reason for this test
