@@ -1,35 +1,106 @@
-"""Scripted simulator episodes run in-process through the wide view's own pipeline.
+"""The one episode loop: a scenario episode through the agents' own code, as the team runs it.
 
-One episode: the scenario's site (agents.worker_sim.Site, headless pybullet, no real-time
-pacing), driven by the scenario's scripted operator at the control rate; the wide camera
-rendered at its configured rate; each render turned into the RgbdFrame the simulator agent
-publishes and handed to a WideViewPipeline (built by `build_pipeline`, as the wide-view
-agent builds it). Each frame yields a FrameRecord: the ground truth of that instant beside
-what the pipeline made of the frame.
+`TeamSetup` reads the team file (config/team.toml, or `--config`, with `--set` overrides) as
+`team up` gives it to its agents: the simulator's site (cameras, their rates and depth noise,
+control rate), the wide view's settings (tool names, warning validity, model directory) and
+the local view's (its tick rate among them). `EpisodeRun` plays one episode on the simulator
+library (headless, as fast as it goes) with the scenario's scripted operator, hands each wide
+frame to the wide view's pipeline (`build_pipeline`, as its agent builds it) and, when asked,
+runs a `LocalViewCore` at its configured rate on the latest local frame, odometry and wide
+outputs, its commands driving the simulated base. It yields one `Tick` per control step with
+the agents' own outputs beside the ground truth; judges `observe(tick)` and give `result()`.
 
-What must stay true: the pipeline sees the frame and nothing else. The ground truth
-(SimTruth, the segmentation) goes only into the record, for scoring.
+What must stay true: the agents see what they would see on the bus and nothing else. The
+ground truth (SimTruth, the segmentation, `Tick.site` for judges' renders) goes only to
+judges — the one exception, `proposal="reference"`, is asked for by name and reported so.
 """
 
 from __future__ import annotations
 
+import contextlib
 import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TypeVar
+from typing import TYPE_CHECKING, Literal, TypeVar
 
 from agents.situation import FrameAssessment, ObjectDocument, SituationConfig, SituationModel
 from agents.wide_view.config import WideViewConfig
 from agents.wide_view.pipeline import WideViewOutput, WideViewPipeline, build_pipeline
-from agents.worker_sim.camera import rgbd_frame
+from agents.worker_sim.camera import CameraImage, rgbd_frame
 from agents.worker_sim.operator import ScriptedOperator
 from agents.worker_sim.scenario import ScenarioSpec, load_scenario, resolve
-from agents.worker_sim.site import WIDE, Site, SiteConfig
-from team.messages import RgbdFrame, SimTruth
+from agents.worker_sim.site import LOCAL, WIDE, Site, SiteConfig
+from team.messages import LocalOdometry, RgbdFrame, RoiProposal, SimTruth, WideObjects
+
+if TYPE_CHECKING:
+    from agents.local_view.config import LocalViewConfig
+    from agents.local_view.core import LocalViewCore, TickOutput
 
 PipelineFactory = Callable[[], WideViewPipeline]
 SettingsT = TypeVar("SettingsT")
+ProposalSource = Literal["wide", "reference"]
+
+
+@dataclass(frozen=True, slots=True)
+class TeamSetup:
+    """The team file's site, settings and rates, as `team up` hands them to its agents."""
+
+    site: SiteConfig
+    wide: WideViewConfig
+    local: LocalViewConfig
+    source: str  # the team file it came from
+
+    @classmethod
+    def load(cls, team_file: str | Path | None = None, overrides: Sequence[str] = ()) -> TeamSetup:
+        from agents.local_view.config import LocalViewConfig
+        from agents.worker_sim.agent import site_config
+        from agents.worker_sim.config import WorkerSimConfig
+        from team.config import load_team_config
+
+        team = load_team_config(team_file, list(overrides))
+
+        def settings(kind: str, cls: type[SettingsT]) -> SettingsT:
+            for spec in team.agents.values():
+                if spec.kind == kind and isinstance(spec.settings, cls):
+                    return spec.settings
+            return cls()
+
+        return cls(
+            site=site_config(settings("worker_sim", WorkerSimConfig)),
+            wide=settings("wide_view", WideViewConfig),
+            local=settings("local_view", LocalViewConfig),
+            source=str(team.source),
+        )
+
+
+def team_setup(args: object = None) -> TeamSetup:
+    """The setup of a CLI run: its `--config FILE` and `--set KEY=VALUE` (if it has them)."""
+    return TeamSetup.load(getattr(args, "config", None), getattr(args, "set", None) or ())
+
+
+def wide_view_config(team_file: str | Path | None = None) -> WideViewConfig:
+    """The wide view's settings as `team up` gives them to its agent."""
+    return TeamSetup.load(team_file).wide
+
+
+def default_site_config(team_file: str | Path | None = None) -> SiteConfig:
+    """The site as the simulator agent builds it: cameras (size, rate, depth noise), rates."""
+    return TeamSetup.load(team_file).site
+
+
+def pipeline_factory(
+    config: WideViewConfig | None = None,
+    situation: SituationModel | SituationConfig | None = None,
+) -> PipelineFactory:
+    """A fresh pipeline per episode (its tracks, latch and situations start empty), built
+    by `build_pipeline` as the wide-view agent builds its one; see there for `situation`."""
+    cfg = config if config is not None else wide_view_config()
+
+    def make() -> WideViewPipeline:
+        return build_pipeline(cfg, situation=situation)
+
+    return make
 
 
 @dataclass(frozen=True, slots=True)
@@ -49,6 +120,24 @@ class FrameRecord:
     process_ms: float  # wall time of pipeline.process
 
 
+@dataclass(frozen=True, slots=True)
+class Tick:
+    """One control step of an episode: what the agents made of it beside the ground truth."""
+
+    scenario: str
+    episode: int
+    step: int  # control steps since the start, from 1
+    time: float  # sim seconds
+    motion_started: float | None  # sim time the working robot first moved, else None
+    truth: SimTruth | None  # at steps on which a camera rendered
+    wide: FrameRecord | None  # the wide view's frame of this step, if one was due
+    local_image: CameraImage | None  # the local camera's render (link-level masks), if due
+    local_tick: TickOutput | None  # the local view's output, if it ticked this step
+    local: LocalViewCore | None  # its state, for judges (last merge, selection, switches)
+    odometry: LocalOdometry
+    site: Site  # judges only: render_from, finger_segments, the simulator's state
+
+
 @dataclass(slots=True)
 class EpisodeStats:
     scenario: str
@@ -59,9 +148,11 @@ class EpisodeStats:
     wall_s: float = 0.0
     render_s: float = 0.0  # rendering and ground truth
     process_s: float = 0.0  # the wide view's pipeline
+    local_s: float = 0.0  # the local view's perception and ticks
     done: bool = False  # the scenario's end condition or its time limit ended it
     success: bool = False
     operator_failed: str = ""
+    motion_started: float | None = None  # sim time the working robot first moved
     first_contact: dict[int, float] = field(default_factory=dict)  # object id -> sim time
 
     def as_dict(self) -> dict[str, object]:
@@ -74,119 +165,186 @@ class EpisodeStats:
             "wall_s": round(self.wall_s, 3),
             "render_s": round(self.render_s, 3),
             "process_s": round(self.process_s, 3),
+            "local_s": round(self.local_s, 3),
             "success": self.success,
             "operator_failed": self.operator_failed,
         }
 
 
-def team_settings(
-    kind: str, cls: type[SettingsT], team_file: str | Path | None = None
-) -> SettingsT:
-    """The settings of the team file's first agent of `kind` (config/team.toml), else the
-    kind's defaults: an evaluation runs each agent's code with the settings `team up` would."""
-    from team.config import load_team_config
-
-    team = load_team_config(team_file)
-    for spec in team.agents.values():
-        if spec.kind == kind and isinstance(spec.settings, cls):
-            return spec.settings
-    return cls()
-
-
-def default_site_config(team_file: str | Path | None = None) -> SiteConfig:
-    """The site as the simulator agent builds it: cameras (size, rate, depth noise), rates."""
-    from agents.worker_sim.agent import site_config
-    from agents.worker_sim.config import WorkerSimConfig
-
-    return site_config(team_settings("worker_sim", WorkerSimConfig, team_file))
-
-
-def wide_view_config(team_file: str | Path | None = None) -> WideViewConfig:
-    """The wide view's settings as `team up` gives them to its agent."""
-    return team_settings("wide_view", WideViewConfig, team_file)
-
-
-def pipeline_factory(
-    config: WideViewConfig | None = None,
-    situation: SituationModel | SituationConfig | None = None,
-) -> PipelineFactory:
-    """A fresh pipeline per episode (its tracks, latch and situations start empty), built
-    by `build_pipeline` as the wide-view agent builds its one; see there for `situation`."""
-    cfg = config if config is not None else wide_view_config()
-
-    def make() -> WideViewPipeline:
-        return build_pipeline(cfg, situation=situation)
-
-    return make
+#: The working robot counts as moving above this planar speed (m/s) or turn rate (rad/s).
+MOTION_SPEED = 0.02
+MOTION_TURN = 0.05
 
 
 class EpisodeRun:
-    """One scripted episode; iterate it for its FrameRecords, then read `stats`.
+    """One scripted episode; iterate it for its Ticks (or `frames()` for the wide view's
+    FrameRecords alone), then read `stats`.
 
-    The episode ends at the scenario's end condition, its time limit, or `time_limit_s`
-    (sim seconds) if that is shorter. Frames stream: nothing is kept here.
+    wide: the wide view's pipeline (None: no wide view). local: a LocalViewCore to run at the
+    team file's local rate (None: no local view). proposal: where the local view's ROI
+    proposal comes from, the wide view's pipeline or, only when asked, the simulator's
+    reference ROI. The episode ends at the scenario's end condition, its time limit, or
+    `time_limit_s` (sim seconds) if that is shorter. Nothing is kept between ticks.
     """
 
     def __init__(
         self,
         scenario: str | ScenarioSpec,
         episode: int,
-        pipeline: WideViewPipeline,
+        wide: WideViewPipeline | None = None,
         *,
-        site_config: SiteConfig | None = None,
+        setup: TeamSetup | None = None,
+        local: LocalViewCore | None = None,
+        proposal: ProposalSource = "wide",
         time_limit_s: float | None = None,
     ) -> None:
         self.spec = scenario if isinstance(scenario, ScenarioSpec) else load_scenario(scenario)
         self.episode = episode
-        self.pipeline = pipeline
-        self.site_config = site_config or default_site_config()
+        self.pipeline = wide
+        self.setup = setup or TeamSetup.load()
+        self.local = local
+        self.proposal = proposal
+        if local is not None and proposal == "wide" and wide is None:
+            raise ValueError("a local view fed by the wide view needs the wide view's pipeline")
         limit = self.spec.task.time_limit_s
         self.time_limit_s = limit if time_limit_s is None else min(limit, time_limit_s)
         self.stats = EpisodeStats(self.spec.name, episode)
+        self._at_end: list[Callable[[Site], None]] = []
 
-    def __iter__(self) -> Iterator[FrameRecord]:
-        spec, stats = self.spec, self.stats
+    def at_end(self, finish: Callable[[Site], None]) -> None:
+        """Call `finish(site)` when the episode has ended, before the site closes (a judge
+        that renders the episode's instants again, as the upper bound does)."""
+        self._at_end.append(finish)
+
+    def frames(self) -> Iterator[FrameRecord]:
+        for tick in self:
+            if tick.wide is not None:
+                yield tick.wide
+
+    def __iter__(self) -> Iterator[Tick]:
+        spec, stats, core = self.spec, self.stats, self.local
         layout = resolve(spec, self.episode)
         started = time.perf_counter()
-        camera = self.site_config.cameras[WIDE].model
-        with Site(layout, self.site_config, episode=self.episode) as site:
+        site_config = self.setup.site
+        wide_model = site_config.cameras[WIDE].model
+        with Site(layout, site_config, episode=self.episode) as site:
             operator = ScriptedOperator(spec, layout, site.config.control_hz, site.config.worker)
-            seq = 0  # the simulator agent numbers a camera's frames from 1
+            seq = {WIDE: 0, LOCAL: 0}  # the simulator agent numbers a camera's frames from 1
             # Half a tick of slack: sim time is a rounded sum of ticks and drifts below k/rate.
             end = self.time_limit_s - 0.5 / site.config.control_hz
+            local_period = 1.0 / self.setup.local.rate_hz
+            next_local = 0.0
+            # The latest of each input since the local view's last tick (its inboxes hold the
+            # newest only, DESIGN §2).
+            inbox_objects: WideObjects | None = None
+            inbox_proposal: RoiProposal | None = None
+            inbox_frame: RgbdFrame | None = None
             while not site.judge.done and site.time < end:
                 site.apply_worker_command(operator.command(site.worker_state(), time.time()))
                 site.step()
+                now = site.time
                 for object_id in site.contacts():  # every tick: a brief touch counts too
-                    stats.first_contact.setdefault(object_id, site.time)
-                if WIDE not in site.due_cameras():
-                    continue
+                    stats.first_contact.setdefault(object_id, now)
+                if stats.motion_started is None and _moving(site):
+                    stats.motion_started = now
+                odometry = site.local_odometry()
+                due = site.due_cameras()
                 t0 = time.perf_counter()
-                image = site.render(WIDE)
-                truth = site.truth()
-                self.pipeline.on_teammate(site.local_odometry())  # as the agent hears it
-                seq += 1
-                frame = rgbd_frame(image, seq, camera, sent_wall=time.time())
-                t1 = time.perf_counter()
-                record = self._process(frame, truth, stats.frames)
-                stats.render_s += t1 - t0
-                stats.process_s += record.process_ms / 1e3
-                stats.frames += 1
-                stats.rejected += bool(record.rejected)
-                yield record
+                images: dict[str, CameraImage] = {}
+                if WIDE in due:
+                    images[WIDE] = site.render(WIDE)
+                if LOCAL in due and core is not None:
+                    images[LOCAL] = site.render(LOCAL, links=True)
+                truth = site.truth() if images else None  # after the renders: their masks
+                stats.render_s += time.perf_counter() - t0
+                record = None
+                if WIDE in images and truth is not None:
+                    seq[WIDE] += 1
+                    frame = rgbd_frame(images[WIDE], seq[WIDE], wide_model, sent_wall=time.time())
+                    if self.pipeline is not None:
+                        self.pipeline.on_teammate(odometry)  # as the agent hears it
+                        record = self._process(frame, truth, stats.frames)
+                        stats.process_s += record.process_ms / 1e3
+                        stats.frames += 1
+                        stats.rejected += bool(record.rejected)
+                        if record.output is not None and self.proposal == "wide":
+                            inbox_objects = record.output.objects
+                            if record.output.roi is not None:
+                                inbox_proposal = record.output.roi
+                    if self.proposal == "reference":
+                        from lab.reference import reference_proposal
+
+                        inbox_proposal, inbox_objects = reference_proposal(truth, seq[WIDE])
+                local_image = images.get(LOCAL)
+                if local_image is not None:
+                    seq[LOCAL] += 1
+                    inbox_frame = rgbd_frame(
+                        local_image, seq[LOCAL], site.renderers[LOCAL].model, sent_wall=now
+                    )
+                local_tick = None
+                if core is not None and now + 1e-9 >= next_local:
+                    next_local = max(next_local + local_period, now + 0.5 * local_period)
+                    t1 = time.perf_counter()
+                    local_tick = self._tick_local(
+                        core, now, odometry, inbox_proposal, inbox_objects, inbox_frame
+                    )
+                    inbox_proposal = inbox_objects = inbox_frame = None
+                    stats.local_s += time.perf_counter() - t1
+                    if local_tick.command is not None:
+                        site.apply_local_command(local_tick.command)
+                yield Tick(
+                    scenario=spec.name,
+                    episode=self.episode,
+                    step=site.step_count,
+                    time=now,
+                    motion_started=stats.motion_started,
+                    truth=truth,
+                    wide=record,
+                    local_image=local_image,
+                    local_tick=local_tick,
+                    local=core,
+                    odometry=odometry,
+                    site=site,
+                )
+            for finish in self._at_end:
+                finish(site)
             stats.sim_s = site.time
             stats.done = site.judge.done or site.time >= end
             stats.success = site.judge.success
             stats.operator_failed = operator.failed
         stats.wall_s = time.perf_counter() - started
 
+    @staticmethod
+    def _tick_local(
+        core: LocalViewCore,
+        now: float,
+        odometry: LocalOdometry,
+        proposal: RoiProposal | None,
+        objects: WideObjects | None,
+        frame: RgbdFrame | None,
+    ) -> TickOutput:
+        """One step of the local view's agent loop: observe (odometry, proposal, wide
+        objects, frame, in the agent's order), then think."""
+        from agents.perception.pipeline import FrameRejected
+
+        core.on_odometry(odometry)
+        if proposal is not None:
+            core.on_proposal(proposal, now)
+        if objects is not None:
+            core.on_wide_objects(objects, now)
+        if frame is not None:
+            with contextlib.suppress(FrameRejected):  # the agent drops such a frame
+                core.on_frame(frame, now)
+        return core.tick(now)
+
     def _process(self, frame: RgbdFrame, truth: SimTruth, index: int) -> FrameRecord:
         from agents.perception.pipeline import FrameRejected
 
         pipeline = self.pipeline
+        assert pipeline is not None
         t0 = time.perf_counter()
         try:
-            output: WideViewOutput | None = pipeline.process(frame, time.time())
+            output: WideViewOutput | None = pipeline.process(frame, frame.stamp)
             rejected = ""
         except FrameRejected as exc:  # the agent drops such a frame and counts it
             output, rejected = None, str(exc) or "rejected"
@@ -204,6 +362,11 @@ class EpisodeRun:
             assessment=pipeline.last_assessment if fresh else None,
             process_ms=ms,
         )
+
+
+def _moving(site: Site) -> bool:
+    v = site.worker.velocity
+    return abs(float(v[0])) > MOTION_SPEED or abs(float(v[2])) > MOTION_TURN
 
 
 def contact_time(stats: EpisodeStats, object_id: int | None = None) -> float | None:

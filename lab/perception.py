@@ -30,7 +30,10 @@ def _offset(args: argparse.Namespace) -> int | None:
 def plan_train(args: argparse.Namespace) -> dict[str, list[int]]:
     """The render seeds of a training: the wide and local scenes (train range), its own
     held-out check (tune range)."""
-    return {"train": seeds.TRAIN.episodes(2, _offset(args)), "tune": [seeds.TUNE.seed(_offset(args))]}
+    return {
+        "train": seeds.TRAIN.episodes(2, _offset(args)),
+        "tune": [seeds.TUNE.seed(_offset(args))],
+    }
 
 
 def plan_refit(args: argparse.Namespace) -> dict[str, list[int]]:
@@ -79,8 +82,7 @@ def refit_open_set_task(args: argparse.Namespace) -> dict[str, Any]:
     out = _out(args)
     check = plan_refit(args)["tune"][0]
     cards = {
-        name: refit_logit_density(out, name, eval_seed=check)
-        for name in ("classifier", LOCAL_NAME)
+        name: refit_logit_density(out, name, eval_seed=check) for name in ("classifier", LOCAL_NAME)
     }
     return {name: card.get("held_out_eval") for name, card in cards.items()}
 

@@ -54,3 +54,9 @@ RANGES: Final = (TRAIN, TUNE, EVAL)
 def range_of(number: int) -> SeedRange | None:
     """The range an episode or render seed belongs to, or None (outside the policy)."""
     return next((r for r in RANGES if number in r), None)
+
+
+def evaluation_range(args: object) -> SeedRange:
+    """The range an evaluation draws from: the eval range, or the tune range when it runs
+    as `team tune` (a parameter search must never see the episodes `team eval` reports)."""
+    return TUNE if getattr(args, "purpose", "eval") == "tune" else EVAL

@@ -1,4 +1,4 @@
-"""The `team` command: up, run, status, echo, bench, train, eval.
+"""The `team` command: up, run, status, echo, bench, train, tune, eval.
 
 Argument parsing lives here and nowhere else; each subcommand calls an
 importable function. Faults a person can fix (a bad config, an endpoint that
@@ -125,20 +125,30 @@ def build_parser() -> argparse.ArgumentParser:
             continue
         cmd = sub.add_parser(name, help=help_text)
         cmd.add_argument("what", choices=choices)
+        _add_config_args(cmd)
         cmd.add_argument("--json", action="store_true", help="print one JSON object")
         cmd.add_argument("--out", help="output directory (train) or model directory (eval)")
-        cmd.add_argument("--seed", type=int)
+        cmd.add_argument("--seed", type=int, help="start this many episodes into the range")
+        cmd.add_argument("--episodes", type=int, help="episodes per scenario")
         cmd.add_argument("--scenario")
         cmd.add_argument("--quick", action="store_true", help="a small run, for smoke tests")
+        cmd.add_argument(
+            "--roi",
+            choices=("wide", "reference"),
+            help="viewpoint: the local view's proposal (reference: the simulator's, by name)",
+        )
+        cmd.add_argument("--no-bound", action="store_true", help="viewpoint: skip the bound")
+        cmd.add_argument("--report", metavar="FILE.md", help="all: write the README's table")
     return parser
 
 
 def _extension_commands() -> dict[str, tuple[str, list[str]]]:
-    from lab import entries as tasks
+    from lab import entries
 
     return {
-        "train": ("train a model from simulator renders", sorted(tasks.TRAINERS)),
-        "eval": ("evaluate on fresh simulator episodes", sorted(tasks.EVALUATIONS)),
+        "train": ("train a model from simulator renders", sorted(entries.TRAINERS)),
+        "tune": ("an evaluation on the tune range, for parameter searches", sorted(entries.TUNERS)),
+        "eval": ("evaluate on fresh simulator episodes", sorted(entries.EVALUATIONS)),
     }
 
 
@@ -213,37 +223,15 @@ def _dispatch(args: argparse.Namespace) -> int:
         return run_teleop(args)
     if args.command == "prepare":
         return cmd_prepare()
-    if args.command == "bench":
-        from lab.bench import bus as bench
+    if args.command in ("train", "tune", "eval", "bench"):
+        from lab import entries
 
-        if args.bench == "wide":
-            from lab.bench import wide as perception_bench
-
-            result = perception_bench.run(args.objects, args.width, args.frames)
-            times = {n: result[str(n)]["median_ms"] for n in args.objects}  # type: ignore[index]
-            if 5 in times and 50 in times:
-                result["ratio_50_over_5"] = round(times[50] / times[5], 2)
-        elif args.bench == "local":
-            from lab.bench import local as local_bench
-
-            result = dict(local_bench.bench(repeat=args.repeat))
-        elif args.bench == "sim":
-            from lab.bench import sim as sim_bench
-
-            result = dict(sim_bench.bench(repeat=args.repeat))
-        elif args.bench == "e2e":
-            result = bench.bench_e2e(
-                duration_s=args.duration, warmup_s=args.warmup, config=args.config
-            )
-        else:
-            result = bench.bench_bus(samples=args.samples, shared_memory=not args.no_shm)
-        print(json.dumps(result, indent=None if args.json else 2))
-        return 0
-    if args.command in ("train", "eval"):
-        from lab import entries as tasks
-
-        table = tasks.TRAINERS if args.command == "train" else tasks.EVALUATIONS
-        result = table[args.what](args)
+        what = args.bench if args.command == "bench" else args.what
+        try:
+            result = entries.run(args.command, what, args)
+        except entries.EntryError as exc:
+            print(exc, file=sys.stderr)
+            return 2
         if result is not None:
             print(json.dumps(result, indent=None if args.json else 2, default=float))
         return 0

@@ -675,6 +675,17 @@ class Site:
                     physicsClientId=self.client,
                 )
 
+    def save_state(self) -> int:
+        """A snapshot of every body's pose now, for a judge to render this instant again
+        later (`restore_state`); the Python-side state (time, drivers) is not in it."""
+        state: int = p.saveState(physicsClientId=self.client)
+        return state
+
+    def restore_state(self, state: int) -> None:
+        """Put every body back where `save_state` found it (for renders after the fact:
+        the episode does not go on from here)."""
+        p.restoreState(stateId=state, physicsClientId=self.client)
+
     def finger_segments(self) -> tuple[int, ...]:
         """The link-level segmentation values of the gripper's fingers (`render(links=True)`):
         the only parts of the robot that may cross what it holds without hiding it."""

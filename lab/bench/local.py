@@ -17,24 +17,25 @@ from collections.abc import Sequence
 from agents.local_view.config import LocalViewConfig
 from agents.local_view.motion import MotionController, Obstacle
 from agents.local_view.viewpoint import Scene, ViewpointSelector, objects_ahead
+from lab import seeds
 from lab.bench.sim import times_ms
 
 #: Sim seconds at which each scenario's scene is taken.
 INSTANTS_S = (2.0, 5.0, 8.0)
 
 
-def scenes(scenario: str, config: LocalViewConfig) -> list[Scene]:
-    """The scene of `scenario` (first evaluation episode) at each of INSTANTS_S that has a
+def scenes(scenario: str, config: LocalViewConfig, episode: int = seeds.EVAL.first) -> list[Scene]:
+    """The scene of `scenario` (an evaluation episode) at each of INSTANTS_S that has a
     reference ROI."""
     from agents.worker_sim.operator import ScriptedOperator
     from agents.worker_sim.scenario import load_scenario, resolve
     from agents.worker_sim.site import Site
-    from lab.eval.viewpoint import EVAL_FIRST_EPISODE, truth_scene
+    from lab.reference import truth_scene
 
     spec = load_scenario(scenario)
-    layout = resolve(spec, EVAL_FIRST_EPISODE)
+    layout = resolve(spec, episode)
     out = []
-    with Site(layout, episode=EVAL_FIRST_EPISODE) as site:
+    with Site(layout, episode=episode) as site:
         operator = ScriptedOperator(spec, layout, site.config.control_hz)
         for instant in INSTANTS_S:
             while site.time < instant and not site.judge.done:
@@ -51,7 +52,9 @@ def scenes(scenario: str, config: LocalViewConfig) -> list[Scene]:
 
 
 def bench(
-    repeat: int = 20, scenarios: Sequence[str] = ("transportation", "peg_in_hole", "unlearned")
+    repeat: int = 20,
+    scenarios: Sequence[str] = ("transportation", "peg_in_hole", "unlearned"),
+    episode: int = seeds.EVAL.first,
 ) -> dict[str, float]:
     config = LocalViewConfig()
     choice: list[float] = []
@@ -59,7 +62,7 @@ def bench(
     members = watched = n = 0
     base = (2.0, -1.5, 2.4)
     for scenario in scenarios:
-        for scene in scenes(scenario, config):
+        for scene in scenes(scenario, config, episode):
             n += 1
             members += len(scene.members)
             watched += len(scene.watch)

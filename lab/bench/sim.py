@@ -16,6 +16,7 @@ from collections.abc import Callable
 from agents.worker_sim.camera import CameraModel
 from agents.worker_sim.scenario import load_scenario, resolve
 from agents.worker_sim.site import LOCAL, WIDE, CameraConfig, Site, SiteConfig
+from lab import seeds
 from team.messages import WorkerCommand
 
 
@@ -34,8 +35,10 @@ def _median_ms(fn: Callable[[], object], repeat: int) -> float:
     return round(statistics.median(times_ms(fn, repeat)), 2)
 
 
-def bench(repeat: int = 30, scenario: str = "transportation") -> dict[str, float]:
-    layout = resolve(load_scenario(scenario))
+def bench(
+    repeat: int = 30, scenario: str = "transportation", episode: int = seeds.EVAL.first
+) -> dict[str, float]:
+    layout = resolve(load_scenario(scenario), episode)
     out: dict[str, float] = {}
     for w, h in ((320, 240), (640, 480)):
         model = CameraModel(w, h, depth_noise=1.0)

@@ -32,7 +32,7 @@ from agents.wide_view.config import WideViewConfig
 from agents.wide_view.pipeline import WideViewPipeline
 from agents.worker_sim.scenario import SCENARIOS
 from lab import seeds
-from lab.episodes import EpisodeRun, EpisodeStats, pipeline_factory, wide_view_config
+from lab.episodes import EpisodeRun, EpisodeStats, TeamSetup, pipeline_factory, team_setup
 from lab.match import WIDE, associate_tracks, visible_objects
 from lab.pool import DEFAULT_WORKERS, run_jobs, stdout_to_stderr
 from team.messages import NameProbability, RgbdFrame, RobotTrack, SimTruth, TrackedObject
@@ -130,6 +130,7 @@ class RoiJob:
     config: WideViewConfig
     time_limit_s: float | None = None
     ablation: bool = True
+    setup: TeamSetup | None = None  # None: the default team file
 
 
 @dataclass(slots=True)
@@ -152,14 +153,16 @@ def roi_episode(job: RoiJob) -> RoiEpisode:
 
     # The ROI needs no situation model; the sentences are built all the same.
     pipeline = pipeline_factory(job.config, situation=SituationConfig())()
-    run = EpisodeRun(job.scenario, job.episode, pipeline, time_limit_s=job.time_limit_s)
+    run = EpisodeRun(
+        job.scenario, job.episode, pipeline, setup=job.setup, time_limit_s=job.time_limit_s
+    )
     result = RoiEpisode(job.scenario, job.episode)
     subsets = FACTOR_SUBSETS if job.ablation else ()
     for key in map(subset_key, subsets):
         result.subsets[key] = Agreement()
     # its own latch, following the true objects
     on_truth = pipeline_factory(job.config, situation=SituationConfig())()
-    for record in run:
+    for record in run.frames():
         result.frames += 1
         truth = record.truth
         visible = visible_objects(truth)
@@ -230,13 +233,16 @@ def _truth_inputs_agreement(
     return roi_agreement(members, ids, {i: i for i in ids}, truth.reference_roi, visible)
 
 
-def plan_eval(args: argparse.Namespace, purpose: seeds.SeedRange = seeds.EVAL) -> dict[str, list[int]]:
+def plan_eval(
+    args: argparse.Namespace, purpose: seeds.SeedRange = seeds.EVAL
+) -> dict[str, list[int]]:
     """Scenario -> the episodes `team eval roi` plays (eval range; `team tune` the tune range)."""
     scenario = getattr(args, "scenario", None)
     names = [scenario] if scenario else list(SCENARIOS)
     count = getattr(args, "episodes", None) or (
         QUICK_EPISODES if getattr(args, "quick", False) else EPISODES_PER_SCENARIO
     )
+    purpose = seeds.evaluation_range(args)
     return {name: purpose.episodes(count, getattr(args, "seed", None)) for name in names}
 
 
@@ -245,14 +251,14 @@ def eval_roi(args: argparse.Namespace) -> dict[str, Any]:
     quick = bool(getattr(args, "quick", False))
     scenario = getattr(args, "scenario", None)
     names = [scenario] if scenario else list(SCENARIOS)
-    count = QUICK_EPISODES if quick else EPISODES_PER_SCENARIO
-    config = wide_view_config()
+    setup = team_setup(args)
+    config = setup.wide
     if getattr(args, "out", None):
         from dataclasses import replace
 
         config = replace(config, model_dir=str(args.out))
     jobs = [
-        RoiJob(name, e, config, QUICK_TIME_LIMIT_S if quick else None)
+        RoiJob(name, e, config, QUICK_TIME_LIMIT_S if quick else None, setup=setup)
         for name, episodes in plan_eval(args).items()
         for e in episodes
     ]

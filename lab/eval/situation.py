@@ -69,7 +69,7 @@ from agents.wide_view.config import WideViewConfig
 from agents.wide_view.pipeline import resolve_model_dir
 from agents.worker_sim.scenario import load_scenario
 from lab import seeds
-from lab.episodes import EpisodeRun, EpisodeStats, pipeline_factory, wide_view_config
+from lab.episodes import EpisodeRun, EpisodeStats, TeamSetup, pipeline_factory, team_setup
 from lab.match import associate_tracks
 from lab.pool import DEFAULT_WORKERS, run_jobs, stdout_to_stderr
 
@@ -131,6 +131,7 @@ class DocumentJob:
     stride: int = DOCUMENT_STRIDE  # keep every stride-th frame
     max_distance_m: float | None = NEAR_ROBOT_M  # None keeps every object
     time_limit_s: float | None = None
+    setup: TeamSetup | None = None  # None: the default team file
 
 
 def _target_id(scenario: str) -> int | None:
@@ -144,7 +145,9 @@ def _target_id(scenario: str) -> int | None:
 def collect_documents(job: DocumentJob) -> EpisodeDocuments:
     """Run one episode through a pipeline without a situation model; keep its documents."""
     pipeline = pipeline_factory(job.config, situation=job.situation_config)()
-    run = EpisodeRun(job.scenario, job.episode, pipeline, time_limit_s=job.time_limit_s)
+    run = EpisodeRun(
+        job.scenario, job.episode, pipeline, setup=job.setup, time_limit_s=job.time_limit_s
+    )
     result = EpisodeDocuments(
         scenario=run.spec.name,
         episode=job.episode,
@@ -152,7 +155,7 @@ def collect_documents(job: DocumentJob) -> EpisodeDocuments:
         target_id=_target_id(job.scenario),
         first_contact={},
     )
-    for record in run:
+    for record in run.frames():
         if record.index % job.stride or not record.documents or record.output is None:
             continue
         association = associate_tracks(record.output.objects.objects, record.truth)
@@ -375,7 +378,8 @@ def _train_jobs(args: argparse.Namespace) -> tuple[list[DocumentJob], list[Docum
     missing = [s.value for s in SITUATIONS if s not in situations.values()]
     if missing:
         raise SystemExit(f"team train situation: no scenario for {', '.join(missing)}")
-    config = wide_view_config()
+    setup = team_setup(args)
+    config = setup.wide
     situation_config = SituationConfig()
     limit = QUICK_TIME_LIMIT_S if quick else None
     train_counts = (
@@ -385,13 +389,20 @@ def _train_jobs(args: argparse.Namespace) -> tuple[list[DocumentJob], list[Docum
     )
     held_out_count = 1 if quick else HELD_OUT_EPISODES_PER_SCENARIO
     jobs = [
-        DocumentJob(name, e, config, situation_config, time_limit_s=limit)
+        DocumentJob(name, e, config, situation_config, time_limit_s=limit, setup=setup)
         for name, count in train_counts.items()
         for e in seeds.TRAIN.episodes(count, seed)
     ]
     held_out_jobs = [
         DocumentJob(
-            name, e, config, situation_config, stride=1, max_distance_m=None, time_limit_s=limit
+            name,
+            e,
+            config,
+            situation_config,
+            stride=1,
+            max_distance_m=None,
+            time_limit_s=limit,
+            setup=setup,
         )
         for name in situations
         for e in seeds.TUNE.episodes(held_out_count, seed)
@@ -409,7 +420,8 @@ def train_situation(args: argparse.Namespace) -> dict[str, Any]:
     quick = bool(getattr(args, "quick", False))
     seed = int(getattr(args, "seed", None) or 0)
     out_dir = resolve_model_dir(getattr(args, "out", None) or DEFAULT_OUT)
-    config = wide_view_config()
+    setup = team_setup(args)
+    config = setup.wide
     situation_config = SituationConfig()
     jobs, held_out_jobs = _train_jobs(args)
     started = time.perf_counter()
@@ -525,17 +537,20 @@ class SituationJob:
     config: WideViewConfig
     situation_dir: str | None = None  # None: <model_dir>/situation, as the wide view loads it
     time_limit_s: float | None = None
+    setup: TeamSetup | None = None  # None: the default team file
 
 
 def situation_episode(job: SituationJob) -> EpisodeSituation:
     """One fresh episode through the wide view's pipeline with its situation model."""
     situation = SituationModel.load(job.situation_dir) if job.situation_dir else None
     pipeline = pipeline_factory(job.config, situation=situation)()
-    run = EpisodeRun(job.scenario, job.episode, pipeline, time_limit_s=job.time_limit_s)
+    run = EpisodeRun(
+        job.scenario, job.episode, pipeline, setup=job.setup, time_limit_s=job.time_limit_s
+    )
     result = EpisodeSituation(
         run.spec.name, job.episode, run.spec.situation, _target_id(job.scenario), {}
     )
-    for record in run:
+    for record in run.frames():
         out = record.output
         warning = out.warning if out is not None else None
         level = warning.level if warning is not None else Level.STALE
@@ -550,7 +565,9 @@ def situation_episode(job: SituationJob) -> EpisodeSituation:
     return result
 
 
-def plan_eval(args: argparse.Namespace, purpose: seeds.SeedRange = seeds.EVAL) -> dict[str, list[int]]:
+def plan_eval(
+    args: argparse.Namespace, purpose: seeds.SeedRange = seeds.EVAL
+) -> dict[str, list[int]]:
     """Scenario -> the episodes `team eval situation` plays (eval range; `team tune` the
     tune range)."""
     scenario = getattr(args, "scenario", None)
@@ -558,6 +575,7 @@ def plan_eval(args: argparse.Namespace, purpose: seeds.SeedRange = seeds.EVAL) -
     count = getattr(args, "episodes", None) or (
         1 if getattr(args, "quick", False) else EVAL_EPISODES_PER_SCENARIO
     )
+    purpose = seeds.evaluation_range(args)
     return {name: purpose.episodes(count, getattr(args, "seed", None)) for name in names}
 
 
@@ -566,7 +584,8 @@ def eval_situation(args: argparse.Namespace) -> dict[str, Any]:
     quick = bool(getattr(args, "quick", False))
     scenario = getattr(args, "scenario", None)
     names = [scenario] if scenario else list(SITUATION_SCENARIOS)
-    config = wide_view_config()
+    setup = team_setup(args)
+    config = setup.wide
     situation_dir: str | None = None
     out = getattr(args, "out", None)
     if out:
@@ -577,7 +596,7 @@ def eval_situation(args: argparse.Namespace) -> dict[str, Any]:
         else:
             config = replace(config, model_dir=str(path))
     jobs = [
-        SituationJob(name, e, config, situation_dir, QUICK_TIME_LIMIT_S if quick else None)
+        SituationJob(name, e, config, situation_dir, QUICK_TIME_LIMIT_S if quick else None, setup)
         for name, episodes in plan_eval(args).items()
         for e in episodes
     ]

@@ -29,6 +29,7 @@ from tqdm import tqdm
 
 from agents.perception.pipeline import FrameRejected, WidePerception
 from agents.perception.weights import DEFAULT_MODEL_DIR
+from lab import seeds
 
 GATE_M = 0.3
 MIN_VISIBLE_PX = 40  # a sliver at the image edge is not a fair target

@@ -1,228 +1,261 @@
-"""The best a base of the local robot's speed could do, with foresight: a ceiling for #7.
+"""A true upper bound on what a base of the local view's speed and acceleration could see.
 
-`team eval viewpoint --ceiling` asks whether some pose sees the whole reference ROI at each
-instant, wherever that pose is. Here the base must also get there: the scenario runs with
-its scripted operator (the local robot parked off the site, so that it hides nothing), and
-every `period_s` the local camera is rendered from every cell of a floor grid (facing the
-reference ROI's centroid, clear of objects and the working robot by the safety distance,
-the centroid within the depth range) and judged as the evaluation judges it. The best path
-through the grid, starting at the scenario's start pose and moving at most `speed` ×
-`period_s` per sample, then says what share of the samples any controller could have seen
-whole, knowing the whole episode in advance. It is an upper bound: the base turns and
-accelerates at once, and the grid's diagonal steps are a little longer than the speed
-allows.
+Every `period_s` of an episode the judge samples the instant: the `task` annotator's ROI,
+the free floor, and a snapshot of the site (`Site.save_state`). The base may stand on any
+cell of a floor grid over the local view's site (config.site) and face any of several
+headings. Its motion is *relaxed*, never tightened, so that no path a real base could drive
+is left out:
 
-    python -m lab.eval.upper_bound [--scenario NAME] [--episodes N] [--speed M/S]
+- between two samples dt apart it moves at most `max_speed * dt` plus the grid's rounding
+  at both ends (a cell's diagonal), in any direction (omni base, turning at once);
+- from rest at the start pose it is, at time t, no farther than a base accelerating at
+  `max_acceleration` up to `max_speed` gets (plus the rounding);
+- a cell is free when a base standing within half a diagonal of it could clear every
+  object's and the working robot's footprint (real footprints, no safety distance).
 
-prints one JSON object: {"reachable_frac", "anywhere_frac", "samples", "episodes": {...}}.
-A sample takes about 10 s of rendering (some 450 cells); an episode of 18 s about 6 min.
+Which cells see the whole ROI is found lazily: a cell that passes the necessary conditions
+(every member's centre within the camera's depth range and all of them within one field
+of view) counts as seeing it until it is rendered (`Site.render_from` on the restored
+snapshot, the judge of lab.judge). The best path through the grid by dynamic programming
+then renders only the samples it relies on, until it relies on none unrendered: the best
+share over the grid's poses, with the motion relaxed — an upper bound for any base of that
+speed and acceleration on those poses, however it is controlled and knowing the future.
+If the render budget runs out first the unrendered cells keep counting as seen: the bound
+stays a bound, only looser (`exact` false).
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
-import sys
-import time
-from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from agents.local_view.config import LocalViewConfig
-from lab.judge import VisibilityParams, why_not_visible
-from lab.eval.viewpoint import EVAL_FIRST_EPISODE
+from lab.judge import VisibilityParams, roi_misses
 
-#: Cells nearer the ROI's centroid than this do not fit it in the image (m).
-NEAREST_M = 0.8
+if TYPE_CHECKING:
+    from agents.local_view.config import LocalViewConfig
+    from agents.worker_sim.site import Site
+    from lab.episodes import Tick
 
-
-@dataclass(frozen=True, slots=True)
-class VisibilityGrid:
-    """Per sample, which cells see the whole reference ROI and which the base may stand on."""
-
-    cells: NDArray[np.float64]  # (N, 2) x, y
-    start: tuple[float, float]  # the local robot's start position
-    times: list[float]  # sample instants (s); samples without a reference ROI are left out
-    seen: list[NDArray[np.bool_]]  # per sample (N,)
-    free: list[NDArray[np.bool_]]  # per sample (N,)
+#: Headings tried at a cell, relative to the bearing of the ROI's centroid (rad).
+HEADING_OFFSETS = (0.0, -0.25, 0.25, -0.5, 0.5)
+#: Slack on the necessary conditions: depth range (m) and field of view (rad).
+RANGE_SLACK_M = 0.5
+FOV_SLACK_RAD = 0.1
 
 
-def best_path_share(grid: VisibilityGrid, step_m: float) -> float:
-    """The share of the samples seen whole along the best path from the start cell, moving
-    at most step_m before each sample (the first too) and only over free cells (dynamic
-    programming)."""
-    if not grid.times:
-        return 0.0
-    cells = grid.cells
-    reach = np.linalg.norm(cells[:, None, :] - cells[None, :, :], axis=2) <= step_m + 1e-9
-    here = int(np.argmin(np.linalg.norm(cells - np.asarray(grid.start), axis=1)))
+@dataclass(slots=True)
+class BoundSample:
+    time: float
+    state: int  # Site.save_state
+    members: tuple[int, ...]
+    held: frozenset[int]
+    fingers: tuple[int, ...]
+    first_s: bool
+    free: NDArray[np.bool_]  # (N,)
+    candidate: NDArray[np.bool_]  # (N,) may see the whole ROI
+    yaws: NDArray[np.float64]  # (N, H) headings to try
+    known: dict[int, bool] = field(default_factory=dict)  # cell -> rendered verdict
+
+
+def accelerating_reach(t: float, speed: float, acceleration: float) -> float:
+    """How far a base starting at rest gets in t seconds at most (trapezoidal profile)."""
+    if acceleration <= 0:
+        return speed * t
+    t_full = speed / acceleration
+    if t <= t_full:
+        return 0.5 * acceleration * t * t
+    return speed * t - 0.5 * speed * t_full
+
+
+def best_path(
+    cells: NDArray[np.float64],
+    start: tuple[float, float],
+    times: list[float],
+    values: list[NDArray[np.float64]],
+    free: list[NDArray[np.bool_]],
+    speed: float,
+    acceleration: float,
+    slack_m: float,
+) -> tuple[float, list[int]]:
+    """The most samples seen along any path through the cells (sum of `values` along it)
+    and the path itself (a cell per sample), under the relaxed motion of the module doc."""
+    if not times:
+        return 0.0, []
+    distance = np.linalg.norm(cells[:, None, :] - cells[None, :, :], axis=2)
+    from_start = np.linalg.norm(cells - np.asarray(start), axis=1)
     best = np.full(len(cells), -np.inf)
-    best[here] = 0.0
-    for seen, free in zip(grid.seen, grid.free, strict=True):
-        came = np.where(reach, best[None, :], -np.inf).max(axis=1)
-        nxt = np.where(free, came + seen, -np.inf)
-        # A base that starts inside the safety distance may still leave it.
-        best = nxt if np.isfinite(nxt).any() else came + seen
-    return float(best.max()) / len(grid.times)
+    came: list[NDArray[np.int64]] = []
+    previous_t = 0.0
+    for k, t in enumerate(times):
+        allowed = from_start <= accelerating_reach(t, speed, acceleration) + slack_m + 1e-6
+        if free[k][allowed].any():
+            allowed &= free[k]
+        if k == 0:
+            score = np.where(allowed, values[k], -np.inf)
+            came.append(np.full(len(cells), -1, dtype=np.int64))
+        else:
+            step = speed * (t - previous_t) + 2 * slack_m + 1e-6
+            options = np.where(distance <= step, best[None, :], -np.inf)  # (to, from)
+            origin = np.argmax(options, axis=1)
+            reached = options[np.arange(len(cells)), origin]
+            score = np.where(allowed & np.isfinite(reached), reached + values[k], -np.inf)
+            came.append(origin.astype(np.int64))
+        best = score
+        previous_t = t
+    end = int(np.argmax(best))
+    total = float(best[end])
+    path = [end]
+    for k in range(len(times) - 1, 0, -1):
+        path.append(int(came[k][path[-1]]))
+    path.reverse()
+    return total, path
 
 
-def anywhere_share(grid: VisibilityGrid) -> float:
-    """The share of the samples that some free cell sees whole (no travel needed)."""
-    if not grid.times:
-        return 0.0
-    return sum(bool((s & f).any()) for s, f in zip(grid.seen, grid.free, strict=True)) / len(
-        grid.times
-    )
+class UpperBoundJudge:
+    """Observes an episode's ticks, then (`finish`, before the site closes) finds the bound."""
 
+    def __init__(
+        self,
+        config: LocalViewConfig,
+        *,
+        period_s: float = 0.5,
+        cell_m: float = 0.2,
+        max_renders: int = 4000,
+        visibility: VisibilityParams | None = None,
+    ) -> None:
+        self.config = config
+        self.period_s = period_s
+        self.cell_m = cell_m
+        self.max_renders = max_renders
+        self.visibility = visibility or VisibilityParams()
+        x0, y0, x1, y1 = config.site
+        inset = config.footprint_radius
+        xs = np.arange(x0 + inset, x1 - inset + 1e-9, cell_m)
+        ys = np.arange(y0 + inset, y1 - inset + 1e-9, cell_m)
+        self.cells = np.array([(x, y) for x in xs for y in ys], dtype=np.float64)
+        self.slack_m = cell_m * math.sqrt(2) / 2  # from any point to its nearest cell
+        self.samples: list[BoundSample] = []
+        self.start: tuple[float, float] | None = None
+        self.next_sample = 0.0
+        self.renders = 0
+        self.exact = True
+        self.seen: list[bool] = []
 
-def sample_grid(
-    scenario: str,
-    episode: int,
-    *,
-    period_s: float = 0.5,
-    cell_m: float = 0.2,
-    max_seconds: float | None = None,
-    config: LocalViewConfig | None = None,
-) -> VisibilityGrid:
-    """Run one episode and judge the local camera from every grid cell at each sample.
+    def observe(self, tick: Tick) -> None:
+        from lab.eval.viewpoint import judged_frame
 
-    The floor, the base's footprint and its safety distance are the local view's (config)."""
-    import pybullet as p
-
-    from agents.worker_sim import robots as rb
-    from agents.worker_sim.camera import Renderer
-    from agents.worker_sim.operator import ScriptedOperator
-    from agents.worker_sim.scenario import load_scenario, resolve
-    from agents.worker_sim.site import LOCAL, Site
-
-    spec = load_scenario(scenario)
-    layout = resolve(spec, episode)
-    c = config or LocalViewConfig()
-    x0, y0, x1, y1 = c.site
-    inset = c.footprint_radius
-    keep = c.footprint_radius + c.safety_distance_m
-    xs = np.arange(x0 + inset, x1 - inset + 1e-9, cell_m)
-    ys = np.arange(y0 + inset, y1 - inset + 1e-9, cell_m)
-    cells = np.array([(x, y) for x in xs for y in ys], dtype=np.float64)
-    judge = VisibilityParams()
-    limit = (
-        spec.task.time_limit_s if max_seconds is None else min(max_seconds, spec.task.time_limit_s)
-    )
-    times: list[float] = []
-    seen_all: list[NDArray[np.bool_]] = []
-    free_all: list[NDArray[np.bool_]] = []
-    with Site(layout, episode=episode) as site:
-        start = (float(site.local.pose[0]), float(site.local.pose[1]))
-        operator = ScriptedOperator(spec, layout, site.config.control_hz)
-        local = site.renderers[LOCAL]
-        renderer = Renderer(site.client, local.model, local.floor)
-        lo, hi = local.model.min_range, local.model.max_range
-        uid_of = {o.id: o.uid for o in site.objects}
-        next_sample = 0.0
-        while not site.judge.done and site.time < limit:
-            site.apply_worker_command(operator.command(site.worker_state()))
-            site.step()
-            # Parked off the site, the local robot hides nothing (as for the baselines).
-            p.resetBasePositionAndOrientation(
-                site.local_uid, [100.0, 100.0, 0.0], [0, 0, 0, 1], physicsClientId=site.client
+        if self.start is None:
+            self.start = (tick.odometry.pose[0], tick.odometry.pose[1])
+        if tick.time + 1e-9 < self.next_sample:
+            return
+        frame = judged_frame(tick)
+        if frame is None:
+            return
+        self.next_sample = tick.time + self.period_s
+        site = tick.site
+        camera = site.renderers["local"].model
+        by_uid = {o.uid: o for o in site.objects}
+        position = {o.id: o.position for o in frame.truth.objects}
+        centres = np.array([position[by_uid[b].id][:2] for b in frame.members])
+        free = self._free(site)
+        offsets = centres[None, :, :] - self.cells[:, None, :]  # (N, M, 2)
+        ranges = np.linalg.norm(offsets, axis=2)
+        in_range = (ranges >= camera.min_range - RANGE_SLACK_M) & (
+            ranges <= camera.max_range + RANGE_SLACK_M
+        )
+        bearings = np.arctan2(offsets[..., 1], offsets[..., 0])
+        centroid = centres.mean(axis=0)
+        towards = np.arctan2(centroid[1] - self.cells[:, 1], centroid[0] - self.cells[:, 0])
+        spread = np.abs(np.angle(np.exp(1j * (bearings - towards[:, None])))).max(axis=1)
+        fits = (
+            2 * spread
+            <= math.radians(camera.hfov_deg) + 2 * max(map(abs, HEADING_OFFSETS)) + FOV_SLACK_RAD
+        )
+        candidate = free & in_range.all(axis=1) & fits
+        yaws = towards[:, None] + np.asarray(HEADING_OFFSETS)[None, :]
+        self.samples.append(
+            BoundSample(
+                tick.time,
+                site.save_state(),
+                frame.members,
+                frame.held,
+                frame.fingers,
+                frame.first_s,
+                free,
+                candidate,
+                yaws,
             )
-            if site.time + 1e-9 < next_sample:
-                continue
-            next_sample += period_s
-            truth = site.truth()
-            roi = [o for o in truth.objects if o.id in truth.reference_roi and o.id in uid_of]
-            if not roi:
-                continue
-            held = {uid_of[i] for i in truth.grasped if i in uid_of}
-            centroid = np.mean([o.position[:2] for o in roi], axis=0)
-            free = np.ones(len(cells), dtype=bool)
-            for o in truth.objects:
-                reach = 0.5 * math.hypot(o.size[0], o.size[1]) + keep
-                free &= np.linalg.norm(cells - np.asarray(o.position[:2]), axis=1) > reach
-            robot_reach = c.robot_body_radius + keep
-            free &= np.linalg.norm(cells - np.asarray(truth.robot_pose[:2]), axis=1) > robot_reach
-            distance = np.linalg.norm(cells - centroid, axis=1)
-            seen = np.zeros(len(cells), dtype=bool)
-            for k in np.nonzero(free & (distance >= max(NEAREST_M, lo)) & (distance <= hi))[0]:
-                x, y = (float(v) for v in cells[k])
-                yaw = math.atan2(centroid[1] - y, centroid[0] - x)
-                image = renderer.render(
-                    "reachable",
-                    site.time,
-                    rb.local_camera_pose((x, y, yaw)),
-                    site.config.lighting,
-                    None,
-                )
-                seen[k] = all(
-                    why_not_visible(
-                        image.seg,
-                        image.depth,
-                        uid_of[o.id],
-                        judge,
-                        not_occluders=(site.robot_uid,) if uid_of[o.id] in held else (),
-                    )
-                    is None
-                    for o in roi
-                )
-            times.append(site.time)
-            seen_all.append(seen)
-            free_all.append(free)
-    return VisibilityGrid(cells, start, times, seen_all, free_all)
+        )
 
+    def _free(self, site: Site) -> NDArray[np.bool_]:
+        """Cells a base could stand within half a diagonal of without touching anything."""
+        from agents.worker_sim.geometry import footprint
+        from lab.judge import point_polygon_distance, robot_polygon
 
-def main(argv: Sequence[str] | None = None) -> int:
-    from agents.worker_sim.scenario import SCENARIOS
+        polygons = [robot_polygon(site.worker.pose, site.grasp_point())]
+        for obj in site.objects:
+            T = site.object_pose(obj)
+            yaw = math.atan2(T[1, 0], T[0, 0])
+            centre = (float(T[0, 3]), float(T[1, 3]))
+            polygons.append(footprint(centre, yaw, obj.size[0], obj.size[1]))
+        radius = self.config.footprint_radius
+        gaps = np.array(
+            [min(point_polygon_distance(c, poly) for poly in polygons) for c in self.cells]
+        )
+        return gaps - radius >= -self.slack_m
 
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
-    parser.add_argument("--scenario", action="append", choices=sorted(SCENARIOS))
-    parser.add_argument("--episodes", type=int, default=1)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--speed", type=float, default=0.4, help="the base's cruise (m/s)")
-    parser.add_argument("--period", type=float, default=0.5, help="between samples (s)")
-    parser.add_argument("--cell", type=float, default=0.2, help="grid spacing (m)")
-    parser.add_argument("--seconds", type=float, help="cut each episode at this sim time")
-    args = parser.parse_args(argv)
-    if not (args.speed > 0 and args.period > 0 and args.cell > 0 and args.episodes >= 1):
-        parser.error("--speed, --period, --cell and --episodes must be positive")
-    episodes: dict[str, dict[str, float]] = {}
-    reached = anywhere = samples = 0.0
-    for scenario in args.scenario or SCENARIOS:
-        for k in range(args.episodes):
-            episode = EVAL_FIRST_EPISODE + args.seed + k
-            t0 = time.monotonic()
-            grid = sample_grid(
-                scenario, episode, period_s=args.period, cell_m=args.cell, max_seconds=args.seconds
+    def _render(self, site: Site, sample: BoundSample, cell: int) -> bool:
+        site.restore_state(sample.state)
+        x, y = (float(v) for v in self.cells[cell])
+        for yaw in sample.yaws[cell]:
+            self.renders += 1
+            image = site.render_from((x, y, float(yaw)))
+            misses = roi_misses(
+                image.seg, image.depth, sample.members, sample.held, sample.fingers, self.visibility
             )
-            n = len(grid.times)
-            share = best_path_share(grid, args.speed * args.period)
-            somewhere = anywhere_share(grid)
-            episodes[f"{scenario}/{episode}"] = {
-                "samples": n,
-                "reachable_frac": round(share, 3),
-                "anywhere_frac": round(somewhere, 3),
-            }
-            reached += share * n
-            anywhere += somewhere * n
-            samples += n
-            print(
-                f"reachable: {scenario}/{episode}: {n} samples, reachable {share:.2f}, "
-                f"anywhere {somewhere:.2f} ({time.monotonic() - t0:.0f} s)",
-                file=sys.stderr,
-                flush=True,
+            if not misses:
+                return True
+        return False
+
+    def finish(self, site: Site) -> None:
+        """The lazy search of the module doc, on the snapshots taken while observing."""
+        if not self.samples or self.start is None:
+            return
+        speed, acceleration = self.config.max_speed, self.config.max_acceleration
+        times = [s.time for s in self.samples]
+        free = [s.free for s in self.samples]
+        while True:
+            values = []
+            for s in self.samples:
+                v = s.candidate.astype(np.float64)
+                for cell, verdict in s.known.items():
+                    v[cell] = float(verdict)
+                values.append(v)
+            _, path = best_path(
+                self.cells, self.start, times, values, free, speed, acceleration, self.slack_m
             )
-    result = {
-        "reachable_frac": round(reached / samples, 3) if samples else 0.0,
-        "anywhere_frac": round(anywhere / samples, 3) if samples else 0.0,
-        "samples": int(samples),
-        "speed_mps": args.speed,
-        "episodes": episodes,
-    }
-    print(json.dumps(result))
-    return 0
+            unknown = [
+                (s, cell)
+                for s, cell in zip(self.samples, path, strict=True)
+                if s.candidate[cell] and cell not in s.known
+            ]
+            if not unknown:
+                break
+            if self.renders >= self.max_renders:
+                self.exact = False
+                break
+            for s, cell in unknown:
+                s.known[cell] = self._render(site, s, cell)
+        self.seen = [bool(values[k][cell] > 0.5) for k, cell in enumerate(path)]
 
+    def result(self) -> Any:
+        from lab.eval.viewpoint import Share
 
-if __name__ == "__main__":
-    raise SystemExit(main())
+        share = Share()
+        for sample, seen in zip(self.samples, self.seen, strict=False):
+            share.add(sample.first_s, seen)
+        return share

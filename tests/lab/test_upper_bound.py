@@ -1,88 +1,77 @@
-"""The motion-limited ceiling: the best path through a hand-made grid, and a short real run."""
+"""The upper bound's path search on hand-made grids where the best path is known."""
 
 from __future__ import annotations
 
-import math
+import itertools
 
 import numpy as np
 import pytest
 
-from agents.local_view.config import LocalViewConfig
-from lab.eval.upper_bound import (
-    VisibilityGrid,
-    anywhere_share,
-    best_path_share,
-    sample_grid,
-)
+from lab.eval.upper_bound import accelerating_reach, best_path
 
 
-def line_grid(
-    samples: int, seen_at: int, blocked: int | None = None, cells: int = 4
-) -> VisibilityGrid:
-    """Cells 1 m apart on a line, the base at the first; only cell `seen_at` sees the ROI."""
-    seen = np.zeros(cells, dtype=bool)
-    seen[seen_at] = True
-    free = np.ones(cells, dtype=bool)
-    if blocked is not None:
-        free[blocked] = False
-    return VisibilityGrid(
-        cells=np.array([(float(i), 0.0) for i in range(cells)]),
-        start=(0.0, 0.0),
-        times=[0.5 * k for k in range(samples)],
-        seen=[seen.copy() for _ in range(samples)],
-        free=[free.copy() for _ in range(samples)],
-    )
+def line(n: int) -> np.ndarray:
+    return np.array([(float(i), 0.0) for i in range(n)])
 
 
-def test_the_best_path_pays_for_the_way_to_the_one_cell_that_sees() -> None:
-    grid = line_grid(samples=5, seen_at=3)
-    # One cell per sample: at the far cell from the third sample on (3 of 5).
-    assert best_path_share(grid, step_m=1.0) == pytest.approx(0.6)
-    # Twice as fast: there from the second (4 of 5).
-    assert best_path_share(grid, step_m=2.0) == pytest.approx(0.8)
-    # Too slow to leave the start cell: nothing.
-    assert best_path_share(grid, step_m=0.5) == 0.0
-    # The way is blocked: the base never gets there, though some cell always sees.
-    blocked = line_grid(samples=5, seen_at=3, blocked=2)
-    assert best_path_share(blocked, step_m=1.0) == 0.0
-    assert anywhere_share(blocked) == 1.0
+def rows(n: int, seen_at: list[int | None]) -> list[np.ndarray]:
+    out = []
+    for at in seen_at:
+        row = np.zeros(n)
+        if at is not None:
+            row[at] = 1.0
+        out.append(row)
+    return out
 
 
-def test_the_best_path_follows_a_view_that_moves() -> None:
-    # The one cell that sees is the start for two samples, then walks off: 2, 4, 5.
-    cells = 6
-    seen = []
-    for at in (0, 0, 2, 4, 5):
-        row = np.zeros(cells, dtype=bool)
-        row[at] = True
-        seen.append(row)
-    grid = VisibilityGrid(
-        cells=np.array([(float(i), 0.0) for i in range(cells)]),
-        start=(0.0, 0.0),
-        times=[0.5 * k for k in range(5)],
-        seen=seen,
-        free=[np.ones(cells, dtype=bool) for _ in range(5)],
-    )
-    # Two cells per sample keeps up with it: all five. At one, the base either stays for
-    # the first two or leaves early to catch it further on (two as well).
-    assert best_path_share(grid, step_m=2.0) == pytest.approx(1.0)
-    assert best_path_share(grid, step_m=1.0) == pytest.approx(0.4)
+def test_a_base_that_must_drive_there_first_sees_only_once_it_arrived() -> None:
+    # Cells 1 m apart; only cell 3 sees, at samples 0.5 s apart from t = 0.5 s. At 2 m/s and
+    # no acceleration limit the base covers 1 m per sample: cell 1, 2, 3 -> seen at the
+    # third and fourth samples (2 of 4); the bound must be exactly that (no grid slack).
+    cells, times = line(4), [0.5, 1.0, 1.5, 2.0]
+    free = [np.ones(4, dtype=bool)] * 4
+    total, path = best_path(cells, (0.0, 0.0), times, rows(4, [3] * 4), free, 2.0, 1e9, 0.0)
+    assert total == 2.0 and path[2:] == [3, 3]
+    # Accelerating at 1 m/s² from rest it is at most 1.125 m out at 1.5 s and 2 m at 2 s:
+    # cell 2 (which at full speed it would reach by 1 s, seen 3 of 4) only at the last.
+    assert accelerating_reach(1.5, 2.0, 1.0) == pytest.approx(1.125)
+    assert accelerating_reach(2.0, 2.0, 1.0) == pytest.approx(2.0)
+    total, _ = best_path(cells, (0.0, 0.0), times, rows(4, [2] * 4), free, 2.0, 1e9, 0.0)
+    assert total == 3.0
+    total, _ = best_path(cells, (0.0, 0.0), times, rows(4, [2] * 4), free, 2.0, 1.0, 0.0)
+    assert total == 1.0
+    # A cell in the way that nobody may stand on: the base cannot pass (1 m per sample).
+    blocked = [np.array([True, True, False, True])] * 4
+    total, _ = best_path(cells, (0.0, 0.0), times, rows(4, [3] * 4), blocked, 2.0, 1e9, 0.0)
+    assert total == 0.0
 
 
-def test_a_short_real_run_judges_free_cells_round_the_reference_roi() -> None:
-    config = LocalViewConfig()
-    grid = sample_grid("collision", 900, period_s=0.5, cell_m=0.6, max_seconds=0.9)
-    assert len(grid.times) == 2 and len(grid.seen) == len(grid.free) == 2
-    assert grid.start == pytest.approx((0.9, -1.2), abs=0.1)
-    x0, y0, x1, y1 = config.site
-    assert np.all((grid.cells[:, 0] >= x0) & (grid.cells[:, 0] <= x1))
-    assert np.all((grid.cells[:, 1] >= y0) & (grid.cells[:, 1] <= y1))
-    for seen, free in zip(grid.seen, grid.free, strict=True):
-        assert seen.any(), "some cell of the floor sees the crate and the bucket"
-        assert not (seen & ~free).any(), "only cells the base may stand on are judged"
-        assert not free.all(), "cells on the objects and the robot are not free"
-    # The crate (0.45, -0.3) is an obstacle: no free cell lies on it.
-    crate = np.linalg.norm(grid.cells - np.array([0.45, -0.3]), axis=1)
-    assert not grid.free[0][crate < config.footprint_radius + config.safety_distance_m].any()
-    assert 0.0 <= best_path_share(grid, 0.2) <= anywhere_share(grid) <= 1.0
-    assert math.isclose(anywhere_share(grid), 1.0)
+def test_the_bound_is_never_below_the_best_feasible_path() -> None:
+    # Small random grids: every path a base of 1 m/s and 2 m/s² could drive between five
+    # cells (exact motion, enumerated), against the relaxed search over the same cells.
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        cells = rng.uniform(-1.5, 1.5, size=(5, 2))
+        start = (float(cells[0, 0]), float(cells[0, 1]))
+        times = [0.5, 1.0, 1.5, 2.0]
+        values = [(rng.random(5) < 0.4).astype(float) for _ in times]
+        free = [rng.random(5) < 0.9 for _ in times]
+        free = [f | (np.arange(5) == 0) for f in free]
+        speed, acceleration = 1.0, 2.0
+        best = 0.0
+        for path in itertools.product(range(5), repeat=len(times)):
+            feasible = True
+            previous, previous_t = np.asarray(start), 0.0
+            for k, (cell, t) in enumerate(zip(path, times, strict=True)):
+                here = cells[cell]
+                if not free[k][cell]:
+                    feasible = False
+                if np.linalg.norm(here - start) > accelerating_reach(t, speed, acceleration):
+                    feasible = False
+                if np.linalg.norm(here - previous) > speed * (t - previous_t):
+                    feasible = False
+                previous, previous_t = here, t
+            if feasible:
+                best = max(best, sum(values[k][c] for k, c in enumerate(path)))
+        bound, _ = best_path(cells, start, times, values, free, speed, acceleration, 0.1)
+        assert bound >= best

@@ -157,8 +157,8 @@ def _camera_frame() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
 
 
 def test_miss_causes_name_why_a_member_was_not_seen() -> None:
-    from lab.judge import VisibilityParams
     from lab.eval.viewpoint import miss_cause
+    from lab.judge import VisibilityParams
 
     K, T, seg, depth = _camera_frame()
     params = VisibilityParams()
