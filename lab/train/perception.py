@@ -1,6 +1,6 @@
 """Training and evaluation of the classifier and the robot detector on simulator renders.
 
-Data comes from `agents.worker_sim.dataset.render_dataset` (labels from the
+Data comes from `lab.dataset.render_dataset` (labels from the
 simulator's segmentation, which the monitors never see at run time). The
 classifier learns from the pieces *our own* segmentation cuts out (so training
 sees what run time sees), each labelled by the ground-truth instance that
@@ -72,10 +72,10 @@ from agents.perception.pipeline import (
     validate_frame,
 )
 from agents.perception.weights import WeightsError, load_card, save_model
+from lab import seeds
 
-# Held-out renders use a seed training never uses; `eval_scenes` > 0 in train_* scores
-# the new model on such a render and records it in the model card.
-EVAL_SEED = 1_000_003
+# A training's own check (`eval_scenes` > 0 in train_*) renders a seed of the tune range and
+# records it in the model card; `team eval` renders the eval range (lab.seeds).
 TRAIN_THREADS = 1  # the machine is shared: two threads beside another busy process run slower
 
 
@@ -117,7 +117,7 @@ def render_scenes(
     cameras: tuple[str, ...] = ("wide",),
 ) -> Iterator[LabelledScene]:
     """Labelled renders from the simulator (imported here: only training needs it)."""
-    dataset = importlib.import_module("agents.worker_sim.dataset")
+    dataset = importlib.import_module("lab.dataset")
     yield from dataset.render_dataset(
         n_scenes,
         seed,
@@ -338,7 +338,7 @@ def train_classifier(
     target_learned_rejected: float = 0.08,
     outlier_classes: tuple[str, ...] = ("random_object",),
     eval_scenes: int = 150,
-    eval_seed: int = EVAL_SEED,
+    eval_seed: int = seeds.TUNE.seed(),
     scenes: Iterable[LabelledScene] | None = None,
     crops: CropSet | None = None,
     progress: bool = True,
@@ -422,7 +422,7 @@ def train_classifier(
             "parameters": sum(p.numel() for p in net.parameters()),
         },
         "data": {
-            "source": "agents.worker_sim.dataset.render_dataset",
+            "source": "lab.dataset.render_dataset",
             "n_scenes": n_scenes_seen,
             "wide_scenes": n_scenes if scenes is None else None,
             "local_scenes": local_scenes if scenes is None else None,
@@ -559,7 +559,7 @@ def refit_logit_density(
     *,
     val_fraction: float = 0.15,
     eval_scenes: int = 150,
-    eval_seed: int = EVAL_SEED,
+    eval_seed: int = seeds.TUNE.seed(),
     progress: bool = True,
 ) -> dict[str, Any]:
     """Fit the LogitDensity of a trained classifier without training it again.
@@ -722,7 +722,7 @@ def eval_classifier(
     model_dir: Path,
     *,
     n_scenes: int = 150,
-    seed: int = EVAL_SEED,
+    seed: int = seeds.EVAL.seed(),
     scenes: Iterable[LabelledScene] | None = None,
     cameras: tuple[str, ...] = ("wide",),
     progress: bool = True,
@@ -893,7 +893,7 @@ def train_detector(
     width: int = 16,
     val_fraction: float = 0.1,
     eval_scenes: int = 200,
-    eval_seed: int = EVAL_SEED,
+    eval_seed: int = seeds.TUNE.seed(),
     scenes: Iterable[LabelledScene] | None = None,
     samples: DetectorSet | None = None,
     progress: bool = True,
@@ -946,7 +946,7 @@ def train_detector(
         "score_threshold": 0.5,
         "nms_iou": 0.4,
         "data": {
-            "source": "agents.worker_sim.dataset.render_dataset",
+            "source": "lab.dataset.render_dataset",
             "n_scenes": n,
             "seed": seed,
             "images_train": int(len(tr)),
@@ -1021,7 +1021,7 @@ def eval_detector(
     model_dir: Path,
     *,
     n_scenes: int = 200,
-    seed: int = EVAL_SEED,
+    seed: int = seeds.EVAL.seed(),
     scenes: Iterable[LabelledScene] | None = None,
     progress: bool = True,
 ) -> dict[str, Any]:

@@ -29,6 +29,7 @@ from tqdm import tqdm
 
 from agents.perception.pipeline import FrameRejected, WidePerception
 from agents.perception.weights import DEFAULT_MODEL_DIR
+from lab import seeds
 
 GATE_M = 0.3
 MIN_VISIBLE_PX = 40  # a sliver at the image edge is not a fair target
@@ -48,8 +49,8 @@ def eval_tracking(
 
     from agents.worker_sim import robots as rb
     from agents.worker_sim.camera import CameraModel
-    from agents.worker_sim.dataset import random_layout
     from agents.worker_sim.site import WIDE, CameraConfig, Site, SiteConfig
+    from lab.dataset import random_layout
     from team.messages import WorkerCommand
 
     torch.set_num_threads(1)
@@ -164,7 +165,7 @@ def _kept(ids: list[int | None]) -> float:
 def eval_transport(
     model_dir: Path = DEFAULT_MODEL_DIR,
     *,
-    episodes: tuple[int, ...] = (0, 1),
+    episodes: tuple[int, ...] = (seeds.EVAL.first,),
     scenario: str = "transportation",
     max_time_s: float | None = None,
     progress: bool = True,
