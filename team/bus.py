@@ -413,6 +413,17 @@ class Bus:
         self._declared.append(pub)
         return pub
 
+    def subscribe_queued(self, key_expr: str, capacity: int) -> Any:
+        """Samples on `key_expr` queued by Zenoh itself: no Python callback, so Zenoh's
+        thread never waits for the GIL and the link keeps draining while this process is
+        busy (a recorder must not make publishers that drop under congestion drop its
+        samples). Take them with `try_recv()` (None when empty); when `capacity` samples
+        wait, Zenoh waits too. Never block in `recv()` on another thread: undeclaring
+        under it aborts the process."""
+        sub = self.session.declare_subscriber(key_expr, zenoh.handlers.FifoChannel(capacity))
+        self._declared.append(sub)
+        return sub
+
     def subscribe_raw(self, key_expr: str, callback: Callable[[zenoh.Sample], None]) -> Any:
         sub = self.session.declare_subscriber(key_expr, callback)
         self._declared.append(sub)

@@ -1,12 +1,14 @@
 """The bus recorder: the team's keys, as they travel, into an MCAP file.
 
 `BusRecorder` is an agent (so `team up --record-bus` supervises it and `team status`
-shows its rates); `team record` runs the same agent alone. Its Zenoh callback only
-stamps the sample with the receive time and queues the payload; the loop validates
-each sample with the codec (what does not decode is counted, named in one line per
-key and not written), tracks the simulator's episode, and writes. Payloads are
-written as they travelled, so a replay puts the very same bytes on the bus; frames
-are re-encoded as JPEG / 16-bit depth only when `compress_frames` asks for it.
+shows its rates); `team record` runs the same agent alone. Zenoh queues the samples
+itself (no Python callback: its thread never waits for this process's GIL, so
+publishers that drop under congestion do not drop samples because the recorder is
+busy); a thread takes them, stamps the receive time and queues the payload; the loop
+validates each sample with the codec (what does not decode is counted, named in one
+line per key and not written), tracks the simulator's episode, and writes. Payloads
+are written as they travelled, so a replay puts the very same bytes on the bus;
+frames are re-encoded as JPEG / 16-bit depth only when `compress_frames` asks for it.
 """
 
 from __future__ import annotations
@@ -28,6 +30,10 @@ from team.recording.mcap_file import COMPRESSIONS, RecordingWriter
 
 RECORDER_KIND = "recorder"
 DEFAULT_RECORDER_NAME = "bus_recorder"
+# Samples Zenoh queues for the recorder before it makes the link wait.
+QUEUE_SAMPLES = 4096
+# How long the reading thread sleeps when every queue is empty: the receive time's grain.
+READ_POLL_S = 0.001
 # Keys under the team's prefix that are never samples of the key space.
 _NOT_RECORDED = ("agents/",)
 
@@ -158,14 +164,34 @@ class BusRecorder(Agent[RecorderConfig]):
         self._max_backlog = int(cfg.max_backlog_mb * 1024 * 1024)
         self.dropped_backlog = 0
         self._next_flush = time.monotonic() + cfg.flush_period_s
-        for expr in cfg.keys or ("**",):
-            full = expr if expr.startswith("team/") else f"{prefix}/{expr}"
-            self.bus.subscribe_raw(full, self._on_sample)
+        subscriptions = [
+            self.bus.subscribe_queued(
+                expr if expr.startswith("team/") else f"{prefix}/{expr}", QUEUE_SAMPLES
+            )
+            for expr in cfg.keys or ("**",)
+        ]
+        self._stop_reading = threading.Event()
+        self._reader = threading.Thread(
+            target=self._read, args=(subscriptions,), name="recorder-read", daemon=True
+        )
+        self._reader.start()
         print(f"recorder: recording {', '.join(cfg.keys) or 'every key'} to {target}", flush=True)
 
-    def _on_sample(self, sample: zenoh.Sample) -> None:
-        # Thin: stamp, copy out, queue (DESIGN §2). Decoding happens on the loop.
-        receive_ns = time.time_ns()
+    def _read(self, subscriptions: list[Any]) -> None:
+        """Take samples from Zenoh's queues as they come; stamp and queue them for the loop."""
+        while not self._stop_reading.is_set():
+            idle = True
+            for sub in subscriptions:
+                sample = sub.try_recv()
+                while sample is not None:
+                    idle = False
+                    self._on_sample(sample, time.time_ns())
+                    sample = sub.try_recv()
+            if idle:
+                time.sleep(READ_POLL_S)
+
+    def _on_sample(self, sample: zenoh.Sample, receive_ns: int) -> None:
+        # Thin: copy out and queue (DESIGN §2). Decoding happens on the loop.
         if sample.kind != zenoh.SampleKind.PUT:
             return
         key = str(sample.key_expr)
@@ -215,6 +241,8 @@ class BusRecorder(Agent[RecorderConfig]):
         writer: RecordingWriter | None = getattr(self, "writer", None)
         if writer is None:
             return
+        self._stop_reading.set()
+        self._reader.join(timeout=1.0)
         self.step()  # what is still queued
         writer.close()
         total = sum(self.samples.counts.values())

@@ -367,23 +367,24 @@ def test_lockstep_replay_waits_for_every_answer_of_a_slow_wide_view(
             answers.append(msg.frame_seq)
 
     team = load_team_config(REPLAY_TEAM)
-    wide = TeamProcess(
-        ["slow_wide", "--config", str(REPLAY_TEAM), "--connect", endpoint],
-        child_env,
-        tmp_path,
-        command="run",
-    )
-    replay_args = [str(path), "--config", str(REPLAY_TEAM), "--listen", endpoint]
-    replay_args += ["--keys", "cam/wide/rgbd", "--lockstep", "wide/objects", "--rate", "2"]
-    replay = TeamProcess(replay_args, child_env, tmp_path, command="replay")
-    try:
-        with Bus(team.team, team.zenoh, connect=(endpoint,)) as bus:
-            bus.subscribe(keys.WIDE_OBJECTS, mode="fifo", on_message=on_answer)
+    # This session listens first: its subscription is there before any frame is replayed.
+    with Bus(team.team, team.zenoh, listen=(endpoint,)) as bus:
+        bus.subscribe(keys.WIDE_OBJECTS, mode="fifo", on_message=on_answer)
+        wide = TeamProcess(
+            ["slow_wide", "--config", str(REPLAY_TEAM), "--connect", endpoint],
+            child_env,
+            tmp_path,
+            command="run",
+        )
+        replay_args = [str(path), "--config", str(REPLAY_TEAM), "--connect", endpoint]
+        replay_args += ["--keys", "cam/wide/rgbd", "--lockstep", "wide/objects", "--rate", "2"]
+        replay = TeamProcess(replay_args, child_env, tmp_path, command="replay")
+        try:
             assert finished(replay, 120) == 0, replay.output()
             time.sleep(0.3)
-    finally:
-        wide.stop()
-        replay.stop()
+        finally:
+            wide.stop()
+            replay.stop()
     with lock:
         got = list(answers)
     assert got == list(range(1, 41)), got
