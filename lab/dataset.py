@@ -290,8 +290,12 @@ def render_dataset(
     include_unlearned: bool = True,
     cameras: Sequence[str] = (WIDE,),
     depth_noise: float = 1.0,
+    robot_free_every: int = 0,
 ) -> Iterator[LabelledScene]:
-    """`n_scenes` random sites, each rendered by every camera in `cameras` (one scene each)."""
+    """`n_scenes` random sites, each rendered by every camera in `cameras` (one scene each).
+
+    robot_free_every: every n-th site (0: none) is rendered with the working robot driven
+    off the site, so that a detector is also scored where there is no robot to find."""
     rng = np.random.default_rng(seed)
     model = CameraModel(width=width, height=height, depth_noise=depth_noise)
     config = SiteConfig(cameras={WIDE: CameraConfig(model), LOCAL: CameraConfig(model)})
@@ -311,6 +315,8 @@ def render_dataset(
                 site.set_worker(layout.robot_start, arm)
                 site.place_in_gripper(obj.id)
                 carried_uid = obj.uid
+            if robot_free_every and index % robot_free_every == robot_free_every - 1:
+                site.set_worker((50.0, 50.0, 0.0))  # off the site, its load with it
             # let stacked debris pieces and tipping shapes come to rest before the picture
             for _ in range(6):
                 site.step()

@@ -1,12 +1,14 @@
-"""`team eval roi`: agreement of the wide view's ROI with the reference ROI (DESIGN §9).
+"""`team eval roi`: the wide view's ROI against the reference panel (DESIGN §8, §9).
 
-P = over all frames, (objects both call in + objects both call out) / all objects seen.
-The reference ROI comes from ground truth (agents.worker_sim.reference_roi); the wide
-view's from its pipeline, its tracks tied to ground-truth objects by `associate`.
-"Seen" in a frame: every object the wide camera shows, every object a track stands for,
-and every track that stands for no object (spurious: the reference leaves it out, so it
-agrees only when the ROI does too). A frame in which the wide view found no robot has
-an empty ROI: its objects count as called out.
+P per annotator is the paper's Eq. 15 over the true objects the wide camera sees (>= 20
+pixels) in each frame: (objects both call in + objects both call out) / objects seen, summed
+over frames. The system calls an object in when a member of its ROI is the track that stands
+for it (lab.match); a true object the system missed (no track) is out for the system. False
+tracks are not objects of Eq. 15: a ROI member that stands for no true object is counted
+apart, as false ROI members per frame. A frame in which the wide view found no robot (or
+perception rejected it) has an empty ROI. The headline `P` is the mean of the panel's three
+P values (`near`, `task`, `plan`); every annotator's comes from ground truth alone
+(agents.worker_sim.reference_roi).
 
 `P_truth_inputs` scores the same relations and ROI rule fed the ground truth (true
 objects, names, velocities and robot) instead of perception: the method's own ceiling
@@ -14,7 +16,8 @@ against this reference, which no perception work can lift.
 
 The ablation (DESIGN §9, the paper's factor study) scores the same frames with each of the
 15 non-empty subsets of the four factors: perception and the common-fate latch run once
-per frame, the relations and the Otsu split once per subset (`WideViewPipeline.relate`).
+per frame, the relations and the Otsu split once per subset (`WideViewPipeline.relate`);
+each subset's P is the panel's mean, as the headline.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from typing import Any
 from agents.relations import FACTORS, UNKNOWN, Factor
 from agents.wide_view.config import WideViewConfig
 from agents.wide_view.pipeline import WideViewPipeline
+from agents.worker_sim.reference_roi import ANNOTATORS
 from agents.worker_sim.scenario import SCENARIOS
 from lab import seeds
 from lab.episodes import EpisodeRun, EpisodeStats, TeamSetup, pipeline_factory, team_setup
@@ -56,48 +60,43 @@ def subset_key(factors: Iterable[Factor]) -> str:
 
 def roi_agreement(
     members: Iterable[int],
-    tracks: Iterable[int],
     association: Mapping[int, int],
     reference: Iterable[int],
     visible: Iterable[int],
-) -> tuple[int, int]:
-    """(agreeing, seen) objects of one frame; P sums both over frames.
+) -> tuple[int, int, int]:
+    """(agreeing objects, objects seen, false members) of one frame, Eq. 15; P sums the
+    first two over frames.
 
-    members: track ids in the wide view's ROI; tracks: all its track ids this frame;
-    association: track id -> object id; reference: object ids in the reference ROI;
-    visible: object ids the wide camera shows.
+    members: track ids in the wide view's ROI; association: track id -> the true object it
+    stands for; reference: one annotator's object ids; visible: the true objects the wide
+    camera shows. A member that stands for no object is a false member, outside Eq. 15.
     """
-    track_ids = set(tracks)
     roi = set(members)
-    if not roi <= track_ids:
-        raise ValueError(f"ROI members {sorted(roi - track_ids)} are not tracks of the frame")
     in_reference = set(reference)
     called_in = {association[t] for t in roi if t in association}
-    objects = set(visible) | {association[t] for t in track_ids if t in association}
+    objects = set(visible)
     agree = sum(1 for o in objects if (o in in_reference) == (o in called_in))
-    spurious = [t for t in track_ids if t not in association]
-    agree += sum(1 for t in spurious if t not in roi)
-    return agree, len(objects) + len(spurious)
+    false_members = sum(1 for t in roi if t not in association)
+    return agree, len(objects), false_members
 
 
 def roi_disagreements(
     members: Iterable[int],
-    tracks: Iterable[int],
     association: Mapping[int, int],
     truth: SimTruth,
     visible: Iterable[int],
 ) -> Counter[str]:
-    """Why a frame's ROI differs from the reference, object by object (for the report):
+    """Why a frame's ROI differs from the `task` annotator's, object by object (stderr):
     missed_<role> (the reference has it, the wide view not; role target, carried, other),
     extra (the wide view has an object the reference does not), spurious_in (a track of
     nothing in the ROI), untracked_<role> (the reference has it, no track stands for it)."""
     roi = set(members)
-    tracked = {association[t] for t in tracks if t in association}
+    tracked = set(association.values())
     called_in = {association[t] for t in roi if t in association}
-    reference = set(truth.reference_roi)
+    reference = set(panel_of(truth)["task"])
     targets, grasped = set(truth.target_ids), set(truth.grasped)
     out: Counter[str] = Counter()
-    for o in (set(visible) | tracked) & reference - called_in:
+    for o in set(visible) & reference - called_in:
         role = "carried" if o in grasped else "target" if o in targets else "other"
         out[f"{'missed' if o in tracked else 'untracked'}_{role}"] += 1
     out["extra"] += len(called_in - reference)
@@ -110,7 +109,7 @@ class Agreement:
     agree: int = 0
     seen: int = 0
 
-    def add(self, counts: tuple[int, int]) -> None:
+    def add(self, counts: tuple[int, int, int]) -> None:
         self.agree += counts[0]
         self.seen += counts[1]
 
@@ -121,6 +120,55 @@ class Agreement:
     @property
     def P(self) -> float | None:  # noqa: N802 - DESIGN §9's symbol
         return self.agree / self.seen if self.seen else None
+
+
+@dataclass(slots=True)
+class PanelAgreement:
+    """Eq. 15 against each annotator of the panel, and the false ROI members."""
+
+    by_annotator: dict[str, Agreement] = field(
+        default_factory=lambda: {a: Agreement() for a in ANNOTATORS}
+    )
+    false_members: int = 0
+    frames: int = 0
+
+    def add(
+        self,
+        members: Iterable[int],
+        association: Mapping[int, int],
+        truth: SimTruth,
+        visible: Iterable[int],
+    ) -> None:
+        members, visible = list(members), set(visible)
+        false_members = 0
+        for name, agreement in self.by_annotator.items():
+            counts = roi_agreement(members, association, panel_of(truth)[name], visible)
+            agreement.add(counts)
+            false_members = counts[2]
+        self.false_members += false_members
+        self.frames += 1
+
+    def merge(self, other: PanelAgreement) -> None:
+        for name, agreement in self.by_annotator.items():
+            agreement.merge(other.by_annotator[name])
+        self.false_members += other.false_members
+        self.frames += other.frames
+
+    @property
+    def P(self) -> float | None:  # noqa: N802 - DESIGN §8's headline: the panel's mean
+        values = [a.P for a in self.by_annotator.values()]
+        known = [v for v in values if v is not None]
+        return sum(known) / len(known) if known and len(known) == len(values) else None
+
+    def P_by_annotator(self) -> dict[str, float | None]:  # noqa: N802
+        return {name: a.P for name, a in self.by_annotator.items()}
+
+
+def panel_of(truth: SimTruth) -> dict[str, list[int]]:
+    """The panel of a frame; a truth without one (an old recording) has `task` only."""
+    if truth.reference_panel:
+        return truth.reference_panel
+    return dict.fromkeys(ANNOTATORS, list(truth.reference_roi))
 
 
 @dataclass(frozen=True, slots=True)
@@ -137,13 +185,13 @@ class RoiJob:
 class RoiEpisode:
     scenario: str
     episode: int
-    full: Agreement = field(default_factory=Agreement)
-    subsets: dict[str, Agreement] = field(default_factory=dict)
+    full: PanelAgreement = field(default_factory=PanelAgreement)
+    subsets: dict[str, PanelAgreement] = field(default_factory=dict)
     frames: int = 0
     frames_without_roi: int = 0
     disagreements: Counter[str] = field(default_factory=Counter)
     # The same relations and ROI rule fed the ground truth instead of perception.
-    truth_inputs: Agreement = field(default_factory=Agreement)
+    truth_inputs: PanelAgreement = field(default_factory=PanelAgreement)
     stats: EpisodeStats | None = None
 
 
@@ -159,53 +207,44 @@ def roi_episode(job: RoiJob) -> RoiEpisode:
     result = RoiEpisode(job.scenario, job.episode)
     subsets = FACTOR_SUBSETS if job.ablation else ()
     for key in map(subset_key, subsets):
-        result.subsets[key] = Agreement()
+        result.subsets[key] = PanelAgreement()
     # its own latch, following the true objects
     on_truth = pipeline_factory(job.config, situation=SituationConfig())()
     for record in run.frames():
         result.frames += 1
         truth = record.truth
         visible = visible_objects(truth)
-        reference = truth.reference_roi
-        result.truth_inputs.add(_truth_inputs_agreement(on_truth, record.frame, truth, visible))
-        if record.output is None:  # rejected frame: the wide view publishes nothing
-            result.frames_without_roi += 1
-            counts = roi_agreement((), (), {}, reference, visible)
-            result.full.add(counts)
-            for agreement in result.subsets.values():
-                agreement.add(counts)
-            continue
+        _truth_inputs_agreement(on_truth, record.frame, truth, visible, result.truth_inputs)
         out = record.output
-        tracks = [o for o in out.objects.objects if o.source != "local"]
-        track_ids = [o.id for o in tracks]
+        tracks = [o for o in out.objects.objects if o.source != "local"] if out else []
         association = associate_tracks(tracks, truth)
-        robot = out.objects.robot
-        if out.roi is None or robot is None:
+        robot = out.objects.robot if out else None
+        if out is None or out.roi is None or robot is None:
+            # rejected, or no robot in view: the wide view publishes no ROI
             result.frames_without_roi += 1
-            counts = roi_agreement((), track_ids, association, reference, visible)
-            result.full.add(counts)
+            result.full.add((), association, truth, visible)
             for agreement in result.subsets.values():
-                agreement.add(counts)
+                agreement.add((), association, truth, visible)
             continue
         members = [m.id for m in out.roi.members]
-        result.full.add(roi_agreement(members, track_ids, association, reference, visible))
-        result.disagreements.update(
-            roi_disagreements(members, track_ids, association, truth, visible)
-        )
+        result.full.add(members, association, truth, visible)
+        result.disagreements.update(roi_disagreements(members, association, truth, visible))
         for subset in subsets:
             _, roi = pipeline.relate(record.frame, tracks, robot, subset)
             result.subsets[subset_key(subset)].add(
-                roi_agreement(
-                    [m.id for m in roi.members], track_ids, association, reference, visible
-                )
+                [m.id for m in roi.members], association, truth, visible
             )
     result.stats = run.stats
     return result
 
 
 def _truth_inputs_agreement(
-    pipeline: WideViewPipeline, frame: RgbdFrame, truth: SimTruth, visible: set[int]
-) -> tuple[int, int]:
+    pipeline: WideViewPipeline,
+    frame: RgbdFrame,
+    truth: SimTruth,
+    visible: set[int],
+    into: PanelAgreement,
+) -> None:
     """Agreement of the ROI the relations pick from the true objects the camera shows
     (their true class, `unknown` for unlearned ones; true positions and velocities) and
     the true robot: what perfect perception would give, the method's own ceiling."""
@@ -227,10 +266,10 @@ def _truth_inputs_agreement(
     )
     ids = [o.id for o in objects]
     if not ids:
-        return roi_agreement((), (), {}, truth.reference_roi, visible)
+        into.add((), {}, truth, visible)
+        return
     _, roi = pipeline.relate_given(frame, objects, robot)
-    members = [m.id for m in roi.members]
-    return roi_agreement(members, ids, {i: i for i in ids}, truth.reference_roi, visible)
+    into.add([m.id for m in roi.members], {i: i for i in ids}, truth, visible)
 
 
 def plan_eval(
@@ -263,10 +302,10 @@ def eval_roi(args: argparse.Namespace) -> dict[str, Any]:
         for e in episodes
     ]
     started = time.perf_counter()
-    per_scenario: dict[str, Agreement] = {name: Agreement() for name in names}
-    overall = Agreement()
-    truth_inputs = {name: Agreement() for name in names}
-    ablation = {subset_key(s): Agreement() for s in FACTOR_SUBSETS}
+    per_scenario = {name: PanelAgreement() for name in names}
+    overall = PanelAgreement()
+    truth_inputs = PanelAgreement()
+    ablation = {subset_key(s): PanelAgreement() for s in FACTOR_SUBSETS}
     frames = frames_without_roi = 0
     disagreements: Counter[str] = Counter()
     runs: list[EpisodeStats] = []
@@ -274,7 +313,7 @@ def eval_roi(args: argparse.Namespace) -> dict[str, Any]:
         for result in run_jobs(roi_episode, jobs, workers=DEFAULT_WORKERS, desc="eval roi"):
             per_scenario[result.scenario].merge(result.full)
             overall.merge(result.full)
-            truth_inputs[result.scenario].merge(result.truth_inputs)
+            truth_inputs.merge(result.truth_inputs)
             for key, agreement in result.subsets.items():
                 ablation[key].merge(agreement)
             frames += result.frames
@@ -284,29 +323,27 @@ def eval_roi(args: argparse.Namespace) -> dict[str, Any]:
                 runs.append(result.stats)
     return {
         "P": overall.P,
+        "P_by_annotator": overall.P_by_annotator(),
+        "false_members_per_frame": overall.false_members / overall.frames
+        if overall.frames
+        else None,
         "per_scenario": {name: a.P for name, a in per_scenario.items()},
         "ablation": {key: a.P for key, a in ablation.items()},
+        # The paper's own model: its four factors, nothing added (DESIGN §5).
+        "P_paper_model": ablation[subset_key(FACTORS)].P,
         # The relations and ROI rule fed ground truth instead of perception: the part
         # of 1 - P that better perception cannot remove.
-        "P_truth_inputs": _total(truth_inputs.values()).P,
-        "per_scenario_truth_inputs": {name: a.P for name, a in truth_inputs.items()},
+        "P_truth_inputs": truth_inputs.P,
+        "P_truth_inputs_by_annotator": truth_inputs.P_by_annotator(),
         "frames": frames,
         "frames_without_roi": frames_without_roi,
-        "objects_seen": overall.seen,
-        # Object-frames behind 1 - P (see roi_disagreements); spurious tracks left out of
-        # the ROI agree with the reference and are not listed.
+        "objects_seen": overall.by_annotator["task"].seen,
+        # Object-frames behind 1 - P against the task annotator (see roi_disagreements).
         "disagreements": dict(sorted(disagreements.items())),
         "episodes": {name: sorted(r.episode for r in runs if r.scenario == name) for name in names},
         "episode_wall_s_median": _median([r.wall_s for r in runs]),
         "wall_s": round(time.perf_counter() - started, 1),
     }
-
-
-def _total(parts: Iterable[Agreement]) -> Agreement:
-    total = Agreement()
-    for part in parts:
-        total.merge(part)
-    return total
 
 
 def _median(values: list[float]) -> float | None:

@@ -76,6 +76,10 @@ from lab.pool import DEFAULT_WORKERS, run_jobs, stdout_to_stderr
 #: The single-situation scenarios; each one's label is its own `scenario.situation`
 #: (peg_in_hole is a transportation when its file says so).
 SITUATION_SCENARIOS = ("transportation", "avoidance", "collision", "peg_in_hole")
+#: The evaluation adds the site of unlearned obstacles (a collision): DESIGN §9 asks for the
+#: warning on learned and unlearned sites.
+EVAL_SCENARIOS = (*SITUATION_SCENARIOS, "unlearned")
+LEARNED_COLLISION_SITES = ("collision",)
 NEAR_ROBOT_M = 2.0  # the situation package's guidance: objects near the robot
 DOCUMENT_STRIDE = 2  # adjacent frames give near-identical documents
 TRAIN_EPISODES_PER_SITUATION = 20  # DESIGN §6: at least 20 per situation
@@ -275,6 +279,17 @@ class EpisodeSituation:
     first_contact: dict[int, float]
     frames: list[FrameSituation] = field(default_factory=list)
     stats: EpisodeStats | None = None
+    motion_started: float | None = None  # sim time of the working robot's first motion
+
+    def situation_frames(self) -> list[FrameSituation]:
+        """DESIGN §6: the frames from the robot's first motion to the episode's end."""
+        start = self.motion_started
+        return [] if start is None else [f for f in self.frames if f.stamp >= start]
+
+    def standing_frames(self) -> list[FrameSituation]:
+        """The frames before the robot first moved: no situation is shown yet."""
+        start = self.motion_started
+        return list(self.frames) if start is None else [f for f in self.frames if f.stamp < start]
 
     @property
     def contact_stamp(self) -> float | None:
@@ -290,10 +305,24 @@ def _scores(frames: Iterable[tuple[Situation, Mapping[Situation, float]]]) -> di
     }
 
 
+#: A frame the system gave no θ is a miss with θ = 0 (DESIGN §6).
+NO_THETA: Mapping[Situation, float] = dict.fromkeys(SITUATIONS, 0.0)
+
+
 def summarise(episodes: Sequence[EpisodeSituation]) -> dict[str, Any]:
-    """CR/AP per situation and the warning numbers of DESIGN §9."""
-    frames = [(e.situation, f.theta) for e in episodes for f in e.frames if f.theta is not None]
+    """CR/AP per situation over the situation frames (a frame without θ a miss), the share
+    of standing frames that are green, and the warning numbers of DESIGN §9."""
+    frames = [
+        (e.situation, f.theta if f.theta is not None else NO_THETA)
+        for e in episodes
+        for f in e.situation_frames()
+    ]
     out: dict[str, Any] = _scores(frames)
+    standing = [f.level for e in episodes for f in e.standing_frames()]
+    out["standing_green"] = (
+        sum(1 for level in standing if level is Level.GREEN) / len(standing) if standing else None
+    )
+    out["standing_frames"] = len(standing)
     collisions = [e for e in episodes if e.situation is Situation.COLLISION]
     touched = [e for e in collisions if e.contact_stamp is not None]
     leads: list[float | None] = []
@@ -320,7 +349,14 @@ def summarise(episodes: Sequence[EpisodeSituation]) -> dict[str, Any]:
         (e.situation, f.theta_all) for e in episodes for f in e.frames if f.theta_all is not None
     )
     out["frames"] = {s.value: sum(1 for label, _ in frames if label is s) for s in SITUATIONS}
-    out["frames_without_theta"] = sum(1 for e in episodes for f in e.frames if f.theta is None)
+    out["frames_without_theta"] = sum(
+        1 for e in episodes for f in e.situation_frames() if f.theta is None
+    )
+    by_site: dict[str, float | None] = {}
+    for site, names in (("learned", LEARNED_COLLISION_SITES), ("unlearned", ("unlearned",))):
+        site_leads = [lead for e, lead in zip(touched, leads, strict=True) if e.scenario in names]
+        by_site[site] = warned_fraction(site_leads, min_lead_s=MIN_LEAD_S) if site_leads else None
+    out["warning"]["collision_episodes_warned_1s_by_site"] = by_site
     return out
 
 
@@ -344,6 +380,8 @@ def assess_documents(model: SituationModel, episode: EpisodeDocuments) -> Episod
                 assessment.theta,
             )
         )
+    if episode.stats is not None:
+        result.motion_started = episode.stats.motion_started
     return result
 
 
@@ -377,7 +415,9 @@ def _train_jobs(args: argparse.Namespace) -> tuple[list[DocumentJob], list[Docum
     situations = _scenario_situations(names)
     missing = [s.value for s in SITUATIONS if s not in situations.values()]
     if missing:
-        raise SystemExit(f"team train situation: no scenario for {', '.join(missing)}")
+        from lab.entries import EntryError
+
+        raise EntryError(f"team train situation: no scenario for {', '.join(missing)}")
     setup = team_setup(args)
     config = setup.wide
     situation_config = SituationConfig()
@@ -562,6 +602,7 @@ def situation_episode(job: SituationJob) -> EpisodeSituation:
         result.frames.append(FrameSituation(record.frame.stamp, theta, level, assessment.theta))
     result.first_contact = dict(run.stats.first_contact)
     result.stats = run.stats
+    result.motion_started = run.stats.motion_started
     return result
 
 
@@ -571,7 +612,7 @@ def plan_eval(
     """Scenario -> the episodes `team eval situation` plays (eval range; `team tune` the
     tune range)."""
     scenario = getattr(args, "scenario", None)
-    names = [scenario] if scenario else list(SITUATION_SCENARIOS)
+    names = [scenario] if scenario else list(EVAL_SCENARIOS)
     count = getattr(args, "episodes", None) or (
         1 if getattr(args, "quick", False) else EVAL_EPISODES_PER_SCENARIO
     )
@@ -583,7 +624,7 @@ def eval_situation(args: argparse.Namespace) -> dict[str, Any]:
     """`team eval situation`: CR/AP per situation and the warning on fresh episodes."""
     quick = bool(getattr(args, "quick", False))
     scenario = getattr(args, "scenario", None)
-    names = [scenario] if scenario else list(SITUATION_SCENARIOS)
+    names = [scenario] if scenario else list(EVAL_SCENARIOS)
     setup = team_setup(args)
     config = setup.wide
     situation_dir: str | None = None

@@ -76,6 +76,8 @@ from lab import seeds
 
 # A training's own check (`eval_scenes` > 0 in train_*) renders a seed of the tune range and
 # records it in the model card; `team eval` renders the eval range (lab.seeds).
+#: Every n-th detector evaluation image has no robot in it (DESIGN §9).
+ROBOT_FREE_EVERY = 5
 TRAIN_THREADS = 1  # the machine is shared: two threads beside another busy process run slower
 
 
@@ -115,9 +117,14 @@ def render_scenes(
     width: int = 320,
     height: int = 240,
     cameras: tuple[str, ...] = ("wide",),
+    robot_free_every: int = 0,
 ) -> Iterator[LabelledScene]:
-    """Labelled renders from the simulator (imported here: only training needs it)."""
+    """Labelled renders from the simulator (lab.dataset), as the team file's wide camera
+    takes them (its depth noise)."""
     dataset = importlib.import_module("lab.dataset")
+    from lab.episodes import TeamSetup
+
+    noise = TeamSetup.load().site.cameras["wide"].model.depth_noise
     yield from dataset.render_dataset(
         n_scenes,
         seed,
@@ -125,6 +132,8 @@ def render_scenes(
         width=width,
         height=height,
         cameras=cameras,
+        depth_noise=noise,
+        robot_free_every=robot_free_every,
     )
 
 
@@ -745,6 +754,7 @@ def eval_classifier(
     piece_cls: list[Classification] = []
     piece_names: list[str] = []
     missed = 0
+    missed_learned = 0
     n_seen = 0
     for sc in _progress(source, n_scenes, "evaluating classifier", progress):
         n_seen += 1
@@ -774,10 +784,18 @@ def eval_classifier(
                 group_names.append(name)
             elif inst.visible_px * (1.0 / pieces.stride**2) >= 4 * p.min_object_pixels:
                 missed += 1
+                missed_learned += int(inst.learned)
     out = _score(clf, group_cls, group_names)
+    # DESIGN §9: a learned object the segmentation missed is a classifier error (the wide
+    # view names nothing there); the share over segmented objects alone is kept beside.
+    segmented = {k: out[k] for k in ("top1", "top2", "top3")}
+    scale = out["n_learned"] / max(out["n_learned"] + missed_learned, 1)
+    out.update({k: v * scale for k, v in segmented.items()})
     return {
         **out,
+        "segmented_only": segmented,
         "objects_missed": missed,
+        "learned_objects_missed": missed_learned,
         "pieces": _score(clf, piece_cls, piece_names),
         "n_scenes": n_seen,
         "cameras": list(cameras),
@@ -1037,7 +1055,11 @@ def eval_detector(
         perception: WidePerception | None = WidePerception(ObjectClassifier.load(model_dir), det)
     except WeightsError:  # a detector trained alone: only its own boxes can be scored
         perception = None
-    source = render_scenes(n_scenes, seed) if scenes is None else scenes
+    source = (
+        render_scenes(n_scenes, seed, robot_free_every=ROBOT_FREE_EVERY)
+        if scenes is None
+        else scenes
+    )
     raw: list[tuple[list[RobotDetection], NDArray[np.float32]]] = []
     refined: list[tuple[list[RobotDetection], NDArray[np.float32]]] = []
     for k, sc in enumerate(_progress(source, n_scenes, "evaluating detector", progress)):
@@ -1053,14 +1075,21 @@ def eval_detector(
         except FrameRejected:
             refined.append((dets, gt))
             continue
-        if per.robot is not None and dets:
-            dets = [RobotDetection(per.robot.box, dets[0].score), *dets[1:]]
-        refined.append((dets, gt))
+        # What the wide view publishes: its robot's box, or nothing when it has no robot.
+        published = (
+            [RobotDetection(per.robot.box, per.robot.score)]
+            if per.robot is not None
+            else []
+        )
+        refined.append((published, gt))
     min_score = PerceptionParams().robot_min_score  # the pipeline takes its best box above this
     alone = _box_scores(raw, min_score)
     out = _box_scores(refined, min_score) if perception is not None else alone
     return {
         **out,
+        "raw_mean_iou": alone["mean_iou"],
+        "raw_map50": alone["map50"],
+        "robot_free_images": out["n_images"] - out["n_with_robot"],
         "refined_by_pieces": perception is not None,
         "detector_only": alone,
         "n_scenes": len(raw),
@@ -1087,11 +1116,19 @@ def _box_scores(
             tp = has and not matched and box_iou(np.array([d.box]), gt[None])[0, 0] >= 0.5
             matched = matched or bool(tp)
             scored.append((d.score, bool(tp)))
+    false_alarms = sum(
+        1
+        for dets, gt in frames
+        if not np.isfinite(gt).all() and any(d.score >= threshold for d in dets)
+    )
+    n_free = len(frames) - n_gt
     return {
         "mean_iou": float(np.mean(ious)) if ious else None,
         "map50": _average_precision(scored, n_gt),
         "n_images": len(frames),
         "n_with_robot": n_gt,
+        # a robot reported where there is none (its boxes count as false positives in map50)
+        "robot_free_false_alarms": false_alarms / n_free if n_free else None,
     }
 
 

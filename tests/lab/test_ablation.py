@@ -93,7 +93,7 @@ def test_relate_with_all_factors_is_what_process_published_and_steps_nothing() -
 
 def test_the_relations_fed_ground_truth_score_against_the_reference() -> None:
     from agents.situation import Situation
-    from lab.eval.roi import _truth_inputs_agreement
+    from lab.eval.roi import PanelAgreement, _truth_inputs_agreement
     from team.messages import SimTruth, TruthObject
 
     def truth(t: float, reference: list[int]) -> SimTruth:
@@ -122,12 +122,14 @@ def test_the_relations_fed_ground_truth_score_against_the_reference() -> None:
         pipeline = WideViewPipeline(
             Tracks(), None, params=RelationParams(), situation_config=SituationConfig()
         )
-        counts = (0, 0)
+        last = PanelAgreement()
         for seq in range(5):
-            counts = _truth_inputs_agreement(
-                pipeline, frame(seq), truth(seq * DT, reference), {1, 2, 3}
+            last = PanelAgreement()
+            _truth_inputs_agreement(
+                pipeline, frame(seq), truth(seq * DT, reference), {1, 2, 3}, last
             )
-        return counts
+        task = last.by_annotator["task"]
+        return task.agree, task.seen
 
     # The carried object (E = 0.75) and the one straight ahead (0.62) are the ROI, the
     # one abeam (0.16) is not: a reference of exactly that agrees on all three objects.

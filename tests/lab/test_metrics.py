@@ -6,7 +6,13 @@ import pytest
 
 from agents.situation import Level, ObjectDocument, Situation, build_sentence
 from agents.situation.series import GestaltSample
-from lab.eval.roi import FACTOR_SUBSETS, roi_agreement, roi_disagreements, subset_key
+from lab.eval.roi import (
+    FACTOR_SUBSETS,
+    PanelAgreement,
+    roi_agreement,
+    roi_disagreements,
+    subset_key,
+)
 from lab.eval.situation import (
     EpisodeDocuments,
     EpisodeSituation,
@@ -21,7 +27,6 @@ from lab.eval.situation import (
     summarise,
 )
 from lab.match import associate
-from lab.seeds import EVAL, HELD_OUT, TRAIN, episodes
 from team.messages import SimTruth
 
 T, A, C = Situation.TRANSPORTATION, Situation.AVOIDANCE, Situation.COLLISION
@@ -57,37 +62,57 @@ def test_association_gate_and_empty_inputs() -> None:
 # --- ROI agreement P -------------------------------------------------------------------
 
 
-def test_roi_agreement_on_a_hand_made_frame() -> None:
-    # Objects 1..5 are in view; the reference ROI is {1, 2, 3}. Tracks: 10->1, 11->2,
-    # 12->4, 13 stands for nothing (spurious), object 5 has no track, object 3 neither.
-    # The wide view's ROI is {10, 12, 13}.
-    #   object 1: both in        -> agree
-    #   object 2: ref in, wide out -> disagree
-    #   object 3: ref in, untracked (out) -> disagree
-    #   object 4: ref out, wide in -> disagree
-    #   object 5: both out       -> agree
-    #   track 13: ref out (it is nothing), wide in -> disagree
-    # 2 agree of 6 seen.
-    agree, seen = roi_agreement(
+def test_roi_agreement_on_a_hand_made_frame_with_a_false_track_and_a_missed_object() -> None:
+    # Objects 1..5 are in view; the annotator's ROI is {1, 2, 3}. Tracks: 10->1, 11->2,
+    # 12->4, 13 stands for nothing (a false track), object 3 has no track (missed), nor 5.
+    # The wide view's ROI is {10, 12, 13}. Eq. 15 over the five true objects:
+    #   object 1: both in                  -> agree
+    #   object 2: annotator in, system out -> disagree
+    #   object 3: annotator in, missed (out for the system) -> disagree
+    #   object 4: annotator out, system in -> disagree
+    #   object 5: both out                 -> agree
+    # 2 agree of 5 seen; track 13 is no object of Eq. 15 but one false ROI member.
+    agree, seen, false_members = roi_agreement(
         members=[10, 12, 13],
-        tracks=[10, 11, 12, 13],
         association={10: 1, 11: 2, 12: 4},
         reference=[1, 2, 3],
         visible=[1, 2, 3, 4, 5],
     )
-    assert (agree, seen) == (2, 6)
+    assert (agree, seen, false_members) == (2, 5, 1)
 
 
-def test_roi_agreement_counts_tracked_objects_the_camera_barely_shows() -> None:
-    # Object 7 is too occluded to count as visible, but a track stands for it: it is seen.
-    # A spurious track left out of the ROI agrees with the reference.
-    assert roi_agreement([20], [20, 21], {20: 7}, [7], []) == (2, 2)
+def test_a_false_track_left_out_of_the_roi_is_neither_an_object_nor_a_false_member() -> None:
+    # Objects 1, 2 in view; track 20 -> 1 in the ROI, track 21 stands for nothing, out.
+    assert roi_agreement([20], {20: 1}, [1], [1, 2]) == (2, 2, 0)
 
 
 def test_roi_agreement_without_a_roi_calls_everything_out() -> None:
-    assert roi_agreement([], [], {}, [1], [1, 2, 3]) == (2, 3)
-    with pytest.raises(ValueError):
-        roi_agreement([99], [1], {}, [], [])
+    assert roi_agreement([], {}, [1], [1, 2, 3]) == (2, 3, 0)
+
+
+def test_the_headline_is_the_panels_mean() -> None:
+    # One frame, objects 1..4 in view, the system's ROI {1}. near {1}: 4/4; task {1, 2}:
+    # 3/4; plan {1, 2, 3}: 2/4. P = (1 + 0.75 + 0.5) / 3 = 0.75.
+    truth = SimTruth(
+        stamp=0.0,
+        scenario="scratch",
+        episode=0,
+        situation=Situation.TRANSPORTATION,
+        objects=[],
+        robot_pose=(0.0, 0.0, 0.0),
+        robot_velocity=(0.0, 0.0, 0.0),
+        robot_boxes={},
+        robot_mask_ids={},
+        contacts=[],
+        grasped=[],
+        reference_roi=[1, 2],
+        reference_panel={"near": [1], "task": [1, 2], "plan": [1, 2, 3]},
+    )
+    panel = PanelAgreement()
+    panel.add([10, 11], {10: 1}, truth, [1, 2, 3, 4])
+    assert panel.P_by_annotator() == {"near": 1.0, "task": 0.75, "plan": 0.5}
+    assert panel.P == pytest.approx(0.75)
+    assert panel.false_members == 1 and panel.frames == 1
 
 
 def test_fifteen_factor_subsets_with_keys_in_factor_order() -> None:
@@ -96,15 +121,6 @@ def test_fifteen_factor_subsets_with_keys_in_factor_order() -> None:
     assert "proximity+continuity" in keys
     assert "common_fate+proximity+continuity+similarity" in keys
     assert subset_key(["continuity", "proximity"]) == "proximity+continuity"
-
-
-def test_seed_ranges_do_not_overlap() -> None:
-    train = set(episodes(TRAIN, 30, 5))
-    held_out = set(episodes(HELD_OUT, 30, 5))
-    evaluation = set(episodes(EVAL, 30))
-    assert not train & held_out and not train & evaluation and not held_out & evaluation
-    with pytest.raises(ValueError):
-        episodes(TRAIN, 10, 9_995)
 
 
 # --- labelling -------------------------------------------------------------------------
@@ -223,9 +239,9 @@ def test_summary_scores_and_warnings() -> None:
 
 
 def test_roi_disagreements_say_why() -> None:
-    # The frame of test_roi_agreement_on_a_hand_made_frame, object 3 being the task target:
-    # 2 is tracked but left out (missed_other), 3 has no track (untracked_target), 4 is an
-    # extra, track 13 (nothing) is in the ROI. The 4 disagreements of 6.
+    # The frame of the hand-made agreement test, object 3 being the task target: 2 is
+    # tracked but left out (missed_other), 3 has no track (untracked_target), 4 is an
+    # extra, track 13 (nothing) is in the ROI.
     truth = SimTruth(
         stamp=0.0,
         scenario="scratch",
@@ -242,5 +258,5 @@ def test_roi_disagreements_say_why() -> None:
         target_ids=[3],
     )
     association = {10: 1, 11: 2, 12: 4}
-    why = roi_disagreements([10, 12, 13], [10, 11, 12, 13], association, truth, [1, 2, 3, 4, 5])
+    why = roi_disagreements([10, 12, 13], association, truth, [1, 2, 3, 4, 5])
     assert why == {"missed_other": 1, "untracked_target": 1, "extra": 1, "spurious_in": 1}

@@ -1,0 +1,246 @@
+"""`team eval all`: every evaluation and benchmark of DESIGN §9, one JSON object.
+
+Each part runs through its own entry (lab.entries) on the eval range, with the episode
+counts below (sized so that the whole takes well under an hour on the shared 2-core machine;
+`--quick` for a smoke run). A figure of DESIGN §9 the project cannot measure yet is there as
+null with the reason. `--report FILE.md` writes the README's "where the method stands"
+table from the result (`report_table`), and every model card gets the scores measured here
+(`lab.cards`), so that no figure is typed in by hand.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+#: Episodes per scenario (or renders) of each part of a full run.
+SIZES: dict[str, dict[str, Any]] = {
+    "classifier": {},  # its own default (150 scenes)
+    "detector": {},  # 200 scenes, every fifth without the robot
+    "situation": {"episodes": 5},
+    "roi": {"episodes": 2},
+    "viewpoint": {"episodes": 2},
+}
+#: DESIGN §9 figures no code measures yet, and why.
+NOT_BUILT = {
+    "local_views_three_monitors": "several local monitors sharing the ROI (DESIGN §7) are not "
+    "built yet",
+    "manipulation_view": "the task mode and the manipulation view (DESIGN §7) are not built yet",
+    "end_to_end": "`team bench e2e` starts the whole team on the team file's fixed endpoint; "
+    "eval all leaves it out so as not to collide with other teams on this machine",
+}
+
+
+def _parts(args: argparse.Namespace) -> dict[str, argparse.Namespace]:
+    quick = bool(getattr(args, "quick", False))
+    parts = {}
+    for name, size in SIZES.items():
+        part = argparse.Namespace(**vars(args))
+        part.what = name
+        part.report = None
+        for key, value in size.items():
+            if not quick:
+                setattr(part, key, value)
+        parts[name] = part
+    return parts
+
+
+def plan_all(args: argparse.Namespace) -> dict[str, list[int]]:
+    """Every part's episodes and render seeds (all in the eval range)."""
+    from lab import entries
+
+    numbers: set[int] = set()
+    for name, part in _parts(args).items():
+        for values in entries.EVALUATIONS[name].planned(part).values():
+            numbers.update(values)
+    return {"eval": sorted(numbers)}
+
+
+def _log(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
+
+
+def eval_all(args: argparse.Namespace) -> dict[str, Any]:
+    from lab import entries
+
+    started = time.perf_counter()
+    out: dict[str, Any] = {}
+    walls: dict[str, float] = {}
+    for name, part in _parts(args).items():
+        t0 = time.perf_counter()
+        _log(f"eval all: {name} ...")
+        fn: Callable[[argparse.Namespace], Any] = entries.import_object(
+            entries.EVALUATIONS[name].run
+        )
+        out[name] = fn(part)
+        walls[name] = round(time.perf_counter() - t0, 1)
+        _log(f"eval all: {name} done in {walls[name]} s")
+    for name, run in (("bench_wide", entries.bench_wide), ("bench_local", entries.bench_local)):
+        t0 = time.perf_counter()
+        bench_args = argparse.Namespace(
+            objects=[5, 20, 50], width=640, frames=5 if args.quick else 20, repeat=20
+        )
+        out[name] = run(bench_args)
+        walls[name] = round(time.perf_counter() - t0, 1)
+    t0 = time.perf_counter()
+    out["bench_bus"] = entries.bench_bus(
+        argparse.Namespace(samples=50 if args.quick else 300, no_shm=False)
+    )
+    walls["bench_bus"] = round(time.perf_counter() - t0, 1)
+    for name, reason in NOT_BUILT.items():
+        out[name] = {"value": None, "reason": reason}
+    out["wall_s"] = {**walls, "total": round(time.perf_counter() - started, 1)}
+    out["quick"] = bool(args.quick)
+    if not args.quick:
+        from lab import cards
+
+        cards.record(out)
+    if getattr(args, "report", None):
+        Path(args.report).write_text(report_table(out))
+        _log(f"eval all: wrote {args.report}")
+    return out
+
+
+# --- the README's table -------------------------------------------------------------------
+
+
+def _f(value: Any, digits: int = 2) -> str:
+    if value is None:
+        return "—"
+    if isinstance(value, float):
+        return f"{value:.{digits}f}"
+    return str(value)
+
+
+def _get(d: Any, *path: str) -> Any:
+    for key in path:
+        if not isinstance(d, dict) or key not in d:
+            return None
+        d = d[key]
+    return d
+
+
+def report_table(result: dict[str, Any]) -> str:
+    """DESIGN §9's table with the figures of one `team eval all` run (markdown)."""
+    r = result
+    c, d, s, roi, v = (
+        r.get(k) or {} for k in ("classifier", "detector", "situation", "roi", "viewpoint")
+    )
+    situations = ("transportation", "avoidance", "collision")
+    warn = _get(s, "warning") or {}
+    by_site = warn.get("collision_episodes_warned_1s_by_site") or {}
+    local = _get(v, "local") or {}
+    panel = " / ".join(_f(x) for x in (roi.get("P_by_annotator") or {}).values())
+    rows = [
+        (
+            "classifier top-1 / top-3 (missed objects count as errors)",
+            f"{_f(c.get('top1'), 3)} / {_f(c.get('top3'), 3)}",
+            "≥ 0.95 / ≥ 0.99",
+        ),
+        (
+            "unknown objects rejected / learned objects rejected",
+            f"{_f(c.get('unknown_rejected'), 3)} / {_f(c.get('learned_rejected'), 3)}",
+            "≥ 0.80 / ≤ 0.05",
+        ),
+        (
+            "robot detector IoU / mAP@0.5, published box (detector's own box), "
+            f"{_f(d.get('robot_free_images'))} of {_f(d.get('n_images'))} images robot-free",
+            f"{_f(d.get('mean_iou'), 3)} / {_f(d.get('map50'), 3)} "
+            f"({_f(d.get('raw_mean_iou'), 3)} / {_f(d.get('raw_map50'), 3)})",
+            "≥ 0.90 / ≥ 0.95",
+        ),
+        (
+            "ROI agreement P, mean of the panel (near / task / plan); the paper's model",
+            f"{_f(roi.get('P'))} ({panel}); {_f(roi.get('P_paper_model'))}",
+            "mean ≥ 0.90, each ≥ 0.85",
+        ),
+        (
+            "false ROI members per frame; P fed ground truth",
+            f"{_f(roi.get('false_members_per_frame'))}; {_f(roi.get('P_truth_inputs'))}",
+            "—",
+        ),
+        (
+            "situation CR (" + " / ".join(situations) + "), situation frames",
+            " / ".join(_f(_get(s, x, "CR")) for x in situations),
+            "≥ 0.95",
+        ),
+        (
+            "situation AP (" + " / ".join(situations) + ")",
+            " / ".join(_f(_get(s, x, "AP")) for x in situations),
+            "≥ 0.85",
+        ),
+        ("standing frames green", _f(s.get("standing_green")), "≥ 0.95"),
+        (
+            "collision red ≥ 1 s before contact (learned / unlearned site)",
+            f"{_f(by_site.get('learned'))} / {_f(by_site.get('unlearned'))}",
+            "≥ 0.95",
+        ),
+        ("red frames in transport", _f(warn.get("red_frames_in_transport"), 3), "≤ 0.03"),
+        (
+            f"local view: every `task` member seen whole, after the first 3 s "
+            f"(first 3 s) [roi: {v.get('roi_source')}]",
+            f"{_f(local.get('visible_all_frac'))} ({_f(local.get('first_3s_visible_all_frac'))})",
+            "≥ 0.90",
+        ),
+        (
+            "baselines: fixed corners / follow-behind",
+            f"{_f(_get(v, 'fixed_corners', 'visible_all_frac'))} / "
+            f"{_f(_get(v, 'follow_behind', 'visible_all_frac'))}",
+            "below the local view",
+        ),
+        (
+            "upper bound for a base of its speed and acceleration; local view's ratio to it",
+            f"{_f(_get(v, 'upper_bound', 'visible_all_frac'))}; "
+            f"{_f(v.get('local_over_upper_bound'))}",
+            "ratio ≥ 0.95",
+        ),
+        (
+            "ROI the local view published seen whole (phantom members are misses)",
+            _f(_get(v, "published_roi", "visible_all_frac")),
+            "—",
+        ),
+        (
+            "motion: jerk RMS / switches per minute / least clearance",
+            f"{_f(local.get('jerk_rms'))} m/s³ / {_f(local.get('switches_per_min'), 1)} / "
+            f"{_f(local.get('min_clearance_m'), 3)} m",
+            "≤ 1.5 / ≤ 6 / ≥ 0.3",
+        ),
+        (
+            "wide-view pipeline, 640×480, 20 objects, one core; 50 objects over 5",
+            f"{_f(_get(r, 'bench_wide', '20', 'median_ms'), 1)} ms; "
+            f"{_f(_get(r, 'bench_wide', 'ratio_50_over_5'))}×",
+            "≤ 20 ms; ≤ 2×",
+        ),
+        (
+            "bus, typed over raw zenoh (64 B / 4 kB)",
+            _bus(r.get("bench_bus")),
+            "≤ 1.2×",
+        ),
+    ]
+    for name in NOT_BUILT:
+        rows.append((name.replace("_", " "), f"not measured: {_get(r, name, 'reason')}", "—"))
+    lines = [
+        "| what | now | target |",
+        "|---|---|---|",
+        *[f"| {what} | {now} | {target} |" for what, now, target in rows],
+    ]
+    wall = _get(r, "wall_s", "total")
+    footer = (
+        f"\nWritten by `team eval all --json --report` (eval range of lab.seeds; "
+        f"{_f(wall / 60 if wall else None, 0)} min on this machine).\n"
+    )
+    return "\n".join(lines) + "\n" + footer
+
+
+def _bus(bench: Any) -> str:
+    targets = _get(bench, "targets") or {}
+    parts = [
+        f"{key.removesuffix('_p50_ratio').replace('_', ' ')} {_f(t.get('value'))}×"
+        for key, t in targets.items()
+        if key.endswith("_p50_ratio")
+    ]
+    return ", ".join(parts) or "—"
