@@ -111,7 +111,7 @@ def test_the_headline_is_the_panels_mean() -> None:
     panel = PanelAgreement()
     panel.add([10, 11], {10: 1}, truth, [1, 2, 3, 4])
     assert panel.P_by_annotator() == {"near": 1.0, "task": 0.75, "plan": 0.5}
-    assert panel.P == pytest.approx(0.75)
+    assert panel.P is not None and abs(panel.P - 0.75) < 1e-12
     assert panel.false_members == 1 and panel.frames == 1
 
 

@@ -63,10 +63,8 @@ def test_every_entry_stays_in_its_range(command: str, what: str) -> None:
         assert numbers, f"{command} {what} plans nothing"
         for name, values in plan.items():
             by_name = {r.name: r for r in seeds.RANGES}
-            if name in by_name:
-                ranges = [by_name[name]]
-            else:  # scenario -> episodes: the range is the command's own
-                ranges = [by_name[n] for n in allowed]
+            # a range's name, or a scenario's: then the range is the command's own
+            ranges = [by_name[name]] if name in by_name else [by_name[n] for n in allowed]
             for number in values:
                 found = seeds.range_of(number)
                 assert found is not None and found in ranges, (command, what, name, number)
