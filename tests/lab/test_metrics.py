@@ -227,6 +227,8 @@ def test_summary_scores_and_warnings() -> None:
     late.frames = _frames([G, G, G, G, G, R, R], {T: 0.1, A: 0.6, C: 0.3})  # red at 2.5 s
     missed = EpisodeSituation("collision", 2, C, 1, {})  # no contact: left out of the lead
     missed.frames = _frames([G], {T: 0.1, A: 0.6, C: 0.3})
+    for episode in (transport, early, late, missed):
+        episode.motion_started = 0.0  # every frame a situation frame
     out = summarise([transport, early, late, missed])
     assert out["transportation"] == {"CR": 1.0, "AP": pytest.approx(0.8)}
     assert out["collision"]["CR"] == pytest.approx(7 / 15)  # 7 of the 15 collision frames
@@ -260,3 +262,31 @@ def test_roi_disagreements_say_why() -> None:
     association = {10: 1, 11: 2, 12: 4}
     why = roi_disagreements([10, 12, 13], association, truth, [1, 2, 3, 4, 5])
     assert why == {"missed_other": 1, "untracked_target": 1, "extra": 1, "spurious_in": 1}
+
+
+def test_standing_frames_are_scored_apart_and_a_frame_without_theta_is_a_miss() -> None:
+    # A collision episode whose robot first moves at 1.0 s: frames at 0, 0.5 (standing, one
+    # green, one yellow) and 1.0, 1.5, 2.0, 2.5 (situation frames). Of those, 1.5 has no θ:
+    # a miss with θ = 0. CR = 2 hits / 4, AP = (0.7 + 0 + 0.7 + 0.2) / 4 = 0.4.
+    G, Y = Level.GREEN, Level.YELLOW
+    hit = {T: 0.1, A: 0.2, C: 0.7}
+    wrong = {T: 0.2, A: 0.6, C: 0.2}
+    episode = EpisodeSituation("collision", 0, C, 1, {})
+    episode.frames = [
+        FrameSituation(0.0, dict(hit), G),
+        FrameSituation(0.5, dict(hit), Y),
+        FrameSituation(1.0, dict(hit), G),
+        FrameSituation(1.5, None, G),
+        FrameSituation(2.0, dict(hit), G),
+        FrameSituation(2.5, dict(wrong), G),
+    ]
+    episode.motion_started = 1.0
+    out = summarise([episode])
+    assert out["collision"]["CR"] == pytest.approx(0.5)
+    assert out["collision"]["AP"] == pytest.approx(0.4)
+    assert out["standing_green"] == pytest.approx(0.5) and out["standing_frames"] == 2
+    assert out["frames_without_theta"] == 1
+    # A robot that never moves shows no situation: every frame is standing.
+    episode.motion_started = None
+    out = summarise([episode])
+    assert out["collision"] is None and out["standing_frames"] == 6

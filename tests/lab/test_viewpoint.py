@@ -1,23 +1,15 @@
-"""`team eval viewpoint`: the baselines' poses, clearance geometry, and a short real run."""
+"""`team eval viewpoint`: the baselines' poses, the judges' geometry, and a short real run."""
 
 from __future__ import annotations
 
 import argparse
 import math
-from typing import Any
 
 import numpy as np
 import pytest
 
-from agents.local_view.config import LocalViewConfig
-from lab.eval.viewpoint import (
-    EvalSettings,
-    corner_poses,
-    evaluate,
-    follow_pose,
-    point_polygon_distance,
-    settings_from_args,
-)
+from lab.eval.viewpoint import Share, corner_poses, eval_viewpoint, follow_pose, plan_eval
+from lab.judge import point_polygon_distance
 
 
 def test_corner_cameras_face_the_site_centre_from_opposite_corners() -> None:
@@ -39,89 +31,8 @@ def test_point_polygon_distance() -> None:
     assert point_polygon_distance(np.array([2.0, 2.0]), square) == pytest.approx(math.sqrt(2))
 
 
-def test_settings_from_the_cli_arguments() -> None:
-    quick = settings_from_args(argparse.Namespace(scenario="avoidance", quick=True, seed=3))
-    assert quick.scenarios == ("avoidance",) and quick.episodes == 1
-    assert quick.first_episode == 903 and quick.max_seconds == 20.0
-    full = settings_from_args(argparse.Namespace())
-    assert len(full.scenarios) == 5 and full.max_seconds is None
-
-
-def test_a_short_run_gives_the_json_the_cli_prints() -> None:
-    pytest.importorskip("pybullet")
-    settings = EvalSettings(
-        scenarios=("avoidance",),
-        episodes=1,
-        max_seconds=2.0,
-        roi_source="reference",
-        config=LocalViewConfig(rate_hz=30.0, own_perception=False),
-    )
-    result = evaluate(settings)
-    assert set(result) == {"local", "fixed_corners", "follow_behind", "published_roi"}
-    published = result["published_roi"]
-    # On the reference proposal without own perception the local view publishes what it
-    # was sent, so every judged frame has a published ROI to judge too.
-    assert published["frames"] > 0
-    for key in (
-        "local_visible_all_frac",
-        "local_centred_frac",
-        "fixed_corners_visible_all_frac",
-        "follow_behind_visible_all_frac",
-    ):
-        assert 0.0 <= published[key] <= 1.0
-    assert set(result["local"]) == {
-        "visible_all_frac",
-        "centred_frac",
-        "jerk_rms",
-        "switches_per_min",
-        "min_clearance_m",
-    }
-    assert set(result["fixed_corners"]) == set(result["follow_behind"]) == {"visible_all_frac"}
-    for value in (
-        result["local"]["visible_all_frac"],
-        result["local"]["centred_frac"],
-        result["fixed_corners"]["visible_all_frac"],
-        result["follow_behind"]["visible_all_frac"],
-    ):
-        assert 0.0 <= value <= 1.0
-    assert math.isfinite(result["local"]["jerk_rms"]) and result["local"]["jerk_rms"] >= 0.0
-    assert math.isfinite(result["local"]["min_clearance_m"])
-
-
-def test_the_published_roi_is_judged_as_the_true_objects_its_members_stand_on() -> None:
-    from types import SimpleNamespace
-    from typing import Any, cast
-
-    from lab.eval.viewpoint import published_bodies
-
-    def member(x: float, y: float) -> Any:
-        return SimpleNamespace(position=(x, y, 0.1))
-
-    truth = SimpleNamespace(
-        objects=[
-            SimpleNamespace(id=1, position=(0.0, 0.0, 0.1)),
-            SimpleNamespace(id=2, position=(1.0, 0.0, 0.1)),
-            SimpleNamespace(id=3, position=(5.0, 5.0, 0.1)),  # not in the simulation's bodies
-        ]
-    )
-    uid_of = {1: 11, 2: 12}
-    core = SimpleNamespace(
-        last_merge=SimpleNamespace(
-            # Two pieces of object 1, object 2 a little off, a made-up member far from all.
-            members=[member(0.05, 0.0), member(-0.1, 0.1), member(1.2, 0.1), member(3.0, 3.0)]
-        )
-    )
-    assert published_bodies(cast(Any, core), cast(Any, truth), uid_of) == [11, 12]
-    core.last_merge.members = [member(0.0, 0.5)]  # 0.5 m from object 1: none of them
-    assert published_bodies(cast(Any, core), cast(Any, truth), uid_of) == []
-    assert (
-        published_bodies(cast(Any, SimpleNamespace(last_merge=None)), cast(Any, truth), uid_of)
-        == []
-    )
-
-
 def test_a_start_inside_the_safety_distance_counts_from_when_the_base_is_clear() -> None:
-    from lab.eval.viewpoint import ClearanceMeter
+    from lab.judge import ClearanceMeter
 
     # The scenario starts the base 5 cm into an object; it backs out (0.0, 0.2), stands
     # clear (0.35), and later comes to 0.31 m: the least clearance is 0.31, and the start
@@ -157,8 +68,7 @@ def _camera_frame() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
 
 
 def test_miss_causes_name_why_a_member_was_not_seen() -> None:
-    from lab.eval.viewpoint import miss_cause
-    from lab.judge import VisibilityParams
+    from lab.judge import VisibilityParams, miss_cause
 
     K, T, seg, depth = _camera_frame()
     params = VisibilityParams()
@@ -200,66 +110,52 @@ def test_miss_causes_name_why_a_member_was_not_seen() -> None:
     assert cause(speck_seg, depth) == "too_small"
 
 
-def test_ceiling_poses_avoid_the_side_a_wall_hides() -> None:
-    from types import SimpleNamespace
-    from typing import cast
+def test_the_plan_takes_eval_episodes_and_tune_ones_when_tuning() -> None:
+    args = argparse.Namespace(scenario="avoidance", quick=True, seed=3, episodes=None)
+    assert plan_eval(args) == {"avoidance": [20_003]}
+    args.purpose = "tune"
+    assert plan_eval(args) == {"avoidance": [10_003]}
 
-    from lab.eval.viewpoint import ceiling_poses
 
-    def thing(oid: int, xy: tuple[float, float], size: tuple[float, float, float]) -> Any:
-        return SimpleNamespace(
-            id=oid, position=(*xy, 0.5 * size[2]), size=size, velocity=(0.0, 0.0, 0.0)
-        )
+def test_the_first_seconds_are_reported_apart() -> None:
+    share = Share()
+    for first, seen in ((True, False), (True, True), (False, True), (False, True), (False, False)):
+        share.add(first, seen)
+    result = share.result()
+    assert result["first_3s_visible_all_frac"] == 0.5 and result["first_3s_frames"] == 2
+    assert result["visible_all_frac"] == pytest.approx(2 / 3) and result["frames"] == 3
 
-    # A small target at the origin, a wall 0.8 m west of it taller than the camera, the
-    # working robot far off: the promising poses look from anywhere but the west.
-    truth = SimpleNamespace(
-        reference_roi=[1],
-        objects=[thing(1, (0.0, 0.0), (0.1, 0.1, 0.1)), thing(2, (-0.8, 0.0), (0.3, 1.2, 1.5))],
-        robot_pose=(0.0, 2.4, 0.0),
-        robot_velocity=(0.0, 0.0, 0.0),
+
+def test_a_short_run_gives_the_json_the_cli_prints() -> None:
+    args = argparse.Namespace(
+        scenario="avoidance",
+        quick=True,
+        seed=None,
+        episodes=None,
+        roi="reference",
+        set=["agents.local_view.settings.own_perception=false"],
+        config=None,
+        out=None,
     )
-    poses = ceiling_poses(cast(Any, truth), LocalViewConfig(), 12)
-    assert len(poses) == 12
-    for x, y, yaw in poses:
-        assert not (x < -1.0 and abs(y) < 0.5)  # behind the wall
-        assert math.cos(yaw - math.atan2(-y, -x)) > 0.999  # facing the target
-    truth.reference_roi = []
-    assert ceiling_poses(cast(Any, truth), LocalViewConfig(), 12) == []
-
-
-def test_a_run_with_trace_and_ceiling_writes_a_line_per_judged_frame(tmp_path: Any) -> None:
-    import json
-
-    pytest.importorskip("pybullet")
-    trace = tmp_path / "trace.jsonl"
-    settings = EvalSettings(
-        scenarios=("avoidance",),
-        episodes=1,
-        max_seconds=1.5,
-        roi_source="reference",
-        measure_every=3,
-        trace=trace,
-        ceiling_poses=3,
-        config=LocalViewConfig(rate_hz=30.0, own_perception=False),
-    )
-    result = evaluate(settings)
-    lines = [json.loads(line) for line in trace.read_text().splitlines()]
-    assert result["ceiling"]["frames"] == len(lines) > 0
-    assert 0.0 <= result["ceiling"]["visible_all_frac"] <= 1.0
-    first = lines[0]
-    assert first["scenario"] == "avoidance" and first["episode"] == settings.first_episode
-    assert set(first) >= {
-        "t",
-        "base",
-        "target",
-        "travelling",
-        "reference_missed",
-        "published",
-        "target_missed",
-    }
-    assert all(isinstance(line["reference_missed"], list) for line in lines)
-    # What the judge misses at the target is what keeps it from seeing the published ROI.
-    for line in lines:
-        if line["target_sees_published"] is not None:
-            assert line["target_sees_published"] == (not line["target_missed"])
+    result = eval_viewpoint(args)
+    assert result["roi_source"] == "reference" and result["annotator"] == "task"
+    local = result["local"]
+    assert {
+        "visible_all_frac",
+        "first_3s_visible_all_frac",
+        "centred_frac",
+        "jerk_rms",
+        "switches_per_min",
+        "min_clearance_m",
+    } <= set(local)
+    assert local["frames"] > 0 and local["first_3s_frames"] > 0
+    for name in ("fixed_corners", "follow_behind", "upper_bound", "published_roi"):
+        value = result[name]["visible_all_frac"]
+        assert value is not None and 0.0 <= value <= 1.0
+    # On the reference proposal without its own perception the local view publishes what it
+    # was sent: no phantom members.
+    assert result["published_roi"]["phantom_members_per_frame"] == 0.0
+    # The bound is a bound: the local view's own frames cannot beat it by more than what
+    # sampling every 0.5 s against every frame can move.
+    assert result["upper_bound"]["visible_all_frac"] >= local["visible_all_frac"] - 0.1
+    assert math.isfinite(local["min_clearance_m"])
