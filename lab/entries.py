@@ -87,6 +87,7 @@ BENCHES: dict[str, Entry] = {
     "wide": Entry("lab.entries:bench_wide", None, "wide-view perception per frame"),
     "local": Entry("lab.entries:bench_local", "lab.entries:plan_bench_local", "local view step"),
     "sim": Entry("lab.entries:bench_sim", "lab.entries:plan_bench_sim", "simulator renders"),
+    "team": Entry("lab.entries:bench_team", None, "the whole team: CPU, rates, latency"),
 }
 TABLES: dict[str, dict[str, Entry]] = {
     "train": TRAINERS,
@@ -179,3 +180,14 @@ def bench_sim(args: argparse.Namespace) -> dict[str, Any]:
     from lab.bench.sim import bench
 
     return dict(bench(repeat=args.repeat, episode=plan_bench_sim(args)["eval"][0]))
+
+
+def bench_team(args: argparse.Namespace) -> dict[str, Any]:
+    from lab.bench.team import bench_team as measure
+
+    return measure(
+        duration_s=args.duration,
+        warmup_s=args.warmup,
+        config=args.config,
+        overrides=tuple(args.set),
+    )

@@ -241,6 +241,7 @@ def serve_agent(
         try:
             agent.step()
             failures = 0
+            bus.stats.counters["loop_steps"] += 1  # the loop's rate, for `team bench team`
         except Exception as exc:
             failures += 1
             bus.stats.counters["step_errors"] += 1

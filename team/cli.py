@@ -134,6 +134,13 @@ def build_parser() -> argparse.ArgumentParser:
     sim = bench_sub.add_parser("sim", help="simulator render and control-tick times")
     sim.add_argument("--json", action="store_true")
     sim.add_argument("--repeat", type=int, default=30)
+    whole = bench_sub.add_parser(
+        "team", help="the whole team: CPU, memory, rates, dropped frames, latency, start-up"
+    )
+    whole.add_argument("--json", action="store_true")
+    whole.add_argument("--duration", type=float, default=20.0, metavar="S")
+    whole.add_argument("--warmup", type=float, default=5.0, metavar="S")
+    _add_config_args(whole)
     for name, (help_text, choices) in _extension_commands().items():
         if not choices:
             continue
