@@ -316,11 +316,11 @@ class Publisher(Generic[M]):
         # subscription only to those allowed to put there, so a put the access rules
         # would refuse matches no one: Zenoh drops it at the source, and it is
         # counted here as `puts_unheard` (as is a put before anyone subscribed).
-        self.heard = self._publisher.matching_status
+        self.heard = _matching(self._publisher.matching_status)
         self._matching = self._publisher.declare_matching_listener(self._on_matching)
 
     def _on_matching(self, status: zenoh.MatchingStatus) -> None:
-        self.heard = status.matching
+        self.heard = _matching(status)
 
     def put(self, msg: M) -> None:
         if msg.__class__ is not self._type and not isinstance(msg, self._type):
@@ -336,6 +336,11 @@ class Publisher(Generic[M]):
     def undeclare(self) -> None:
         self._matching.undeclare()
         self._publisher.undeclare()
+
+
+def _matching(status: Any) -> bool:
+    """A MatchingStatus's flag (zenoh-python's stub types the property as a bool)."""
+    return bool(getattr(status, "matching", status))
 
 
 class Bus:
