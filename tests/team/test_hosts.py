@@ -19,11 +19,19 @@ from pathlib import Path
 import pytest
 
 from tests.conftest import FIXTURES
+from tests.team.harness import make_team_certs, mtls_overrides
 
 pytestmark = pytest.mark.netns
 
 CONFIG = FIXTURES / "test_team.toml"
 ADDR_A, ADDR_B = "192.0.2.1", "192.0.2.2"
+
+
+def make_mtls(tmp_path: Path) -> list[str]:
+    """The test team's certificates in tmp_path; the `--set` arguments that use them."""
+    certs = tmp_path / "certs"
+    make_team_certs(CONFIG, certs)
+    return mtls_overrides(certs)
 
 
 def sh(*cmd: str) -> None:
@@ -59,7 +67,7 @@ def hosts() -> Iterator[tuple[str, str]]:
 
 
 def team_run(
-    ns: str, agent: str, listen: str, connect: str, env: dict[str, str]
+    ns: str, agent: str, listen: str, connect: str, env: dict[str, str], *extra: str
 ) -> subprocess.Popen[str]:
     return subprocess.Popen(
         [
@@ -78,6 +86,7 @@ def team_run(
             listen,
             "--connect",
             connect,
+            *extra,
         ],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
@@ -87,13 +96,20 @@ def team_run(
     )
 
 
+@pytest.mark.parametrize("security", ["off", "mtls"])
 def test_agents_on_two_hosts_exchange_messages(
-    hosts: tuple[str, str], child_env: dict[str, str], tmp_path: Path
+    hosts: tuple[str, str], child_env: dict[str, str], tmp_path: Path, security: str
 ) -> None:
     ns_a, ns_b = hosts
     port = 7447
-    pinger = team_run(ns_a, "pinger", f"tcp/{ADDR_A}:{port}", f"tcp/{ADDR_B}:{port}", child_env)
-    echo = team_run(ns_b, "echo", f"tcp/{ADDR_B}:{port}", f"tcp/{ADDR_A}:{port}", child_env)
+    # Under mtls both hosts read one certificates dir: the namespaces share the disk.
+    extra = make_mtls(tmp_path) if security == "mtls" else []
+    pinger = team_run(
+        ns_a, "pinger", f"tcp/{ADDR_A}:{port}", f"tcp/{ADDR_B}:{port}", child_env, *extra
+    )
+    echo = team_run(
+        ns_b, "echo", f"tcp/{ADDR_B}:{port}", f"tcp/{ADDR_A}:{port}", child_env, *extra
+    )
     try:
         deadline = time.monotonic() + 40
         pongs = 0
@@ -115,6 +131,7 @@ def test_agents_on_two_hosts_exchange_messages(
                     "--connect",
                     f"tcp/{ADDR_A}:{port}",
                     "--json",
+                    *extra,
                 ],
                 capture_output=True,
                 text=True,
