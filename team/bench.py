@@ -26,17 +26,21 @@ import statistics
 import struct
 import subprocess
 import sys
+import tempfile
 import threading
 import time
-from typing import Any
+from pathlib import Path
+from typing import Any, Literal
 
 import numpy as np
 import zenoh
 
-from team import codec, keys
+from team import access, codec, keys
+from team import security as security_module
 from team.bus import Bus, zenoh_config
 from team.config import ZenohConfig
 from team.messages import Probe, RgbdFrame
+from team.security import SessionSecurity
 
 CASES = ("64B", "4KB", "rgbd_320x240", "rgbd_640x480")
 BENCH_TEAM = "bench"
@@ -89,12 +93,38 @@ def _raw_key(case: str) -> str:
     return keys.key(BENCH_TEAM, _topic(case)) + "/raw"
 
 
+# Under `--security mtls` the two bench processes are members of a team of two,
+# with certificates of a CA made for the run and rules from their own table rows.
+BENCH_SENDER, BENCH_RECEIVER = "bench_sender", "bench_receiver"
+
+
+def _bench_security(certs: Path | None, name: str) -> SessionSecurity | None:
+    """Member `name`'s TLS identity and the bench team's rules; None for a plain run."""
+    if certs is None:
+        return None
+    rows = tuple(
+        access.KeyAccess(key, put=(BENCH_SENDER,), receive=(BENCH_RECEIVER,))
+        for case in CASES
+        for key in (_topic(case).suffix, _raw_key(case).removeprefix(f"team/{BENCH_TEAM}/"))
+    )
+    members = [security_module.Member(n, n) for n in (BENCH_SENDER, BENCH_RECEIVER)]
+    grants = security_module.grants(BENCH_TEAM, members, rows)
+    cert, key = security_module.certificate_paths(certs, name)
+    rules = security_module.access_control_from(grants)
+    return SessionSecurity(name, certs / security_module.CA_CERT, cert, key, rules)
+
+
+def _settings(shared_memory: bool, secure: bool) -> ZenohConfig:
+    return ZenohConfig(shared_memory=shared_memory, security="mtls" if secure else "off")
+
+
 def receive(args: argparse.Namespace) -> None:
     """The receiving process: prints 'ready', then one JSON line of results.
 
     Results per kind: [seq, latency_s, arrival_wall] for every sample received.
     """
-    settings = ZenohConfig(shared_memory=not args.no_shm)
+    certs = Path(args.certs) if args.certs else None
+    settings = _settings(not args.no_shm, certs is not None)
     records: dict[str, list[tuple[int, float, float]]] = {"raw": [], "typed": []}
     done = threading.Event()
     total = args.n
@@ -114,7 +144,8 @@ def receive(args: argparse.Namespace) -> None:
     def on_typed(msg: Probe | RgbdFrame) -> None:
         record("typed", msg.seq, msg.sent_wall)
 
-    with Bus(BENCH_TEAM, settings, connect=(args.endpoint,)) as bus:
+    identity = _bench_security(certs, BENCH_RECEIVER)
+    with Bus(BENCH_TEAM, settings, connect=(args.endpoint,), security=identity) as bus:
         bus.subscribe_raw(_raw_key(args.case), on_raw)
         bus.subscribe(_topic(args.case), mode="fifo", on_message=on_typed)
         print("ready", flush=True)
@@ -133,17 +164,23 @@ def _percentiles(latencies: list[float]) -> dict[str, float]:
     }
 
 
-def _run_pair(case: str, samples: int, shared_memory: bool) -> dict[str, Any]:
-    """One repetition: raw and typed interleaved through one pair of fresh processes."""
+def _run_pair(
+    case: str, samples: int, shared_memory: bool, certs: Path | None = None
+) -> dict[str, Any]:
+    """One repetition: raw and typed interleaved through one pair of fresh processes.
+
+    With `certs`, both sessions run under mutual TLS with access rules (zenoh.security).
+    """
     port = _free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
-    settings = ZenohConfig(shared_memory=shared_memory)
+    settings = _settings(shared_memory, certs is not None)
     burst = min(samples, FRAME_BURST) if case.startswith("rgbd") else samples
     spaced = WARMUP + samples
     receiver = subprocess.Popen(
         [sys.executable, "-m", "team.bench", "receive", case, endpoint]
         + ["--n", str(spaced + burst), "--timeout", "120"]
-        + ([] if shared_memory else ["--no-shm"]),
+        + ([] if shared_memory else ["--no-shm"])
+        + ([] if certs is None else ["--certs", str(certs)]),
         stdout=subprocess.PIPE,
         text=True,
     )
@@ -152,7 +189,8 @@ def _run_pair(case: str, samples: int, shared_memory: bool) -> dict[str, Any]:
     payload_bytes = len(codec.encode(prepared[0]))
     filler = bytes(max(payload_bytes - _RAW_HEADER.size, 0))
     burst_start: dict[str, float] = {}
-    with Bus(BENCH_TEAM, settings, listen=(endpoint,)) as bus:
+    identity = _bench_security(certs, BENCH_SENDER)
+    with Bus(BENCH_TEAM, settings, listen=(endpoint,), security=identity) as bus:
         try:
             if receiver.stdout.readline().strip() != "ready":
                 raise RuntimeError("bench receiver did not start")
@@ -272,9 +310,59 @@ def _targets(cases: dict[str, Any]) -> dict[str, Any]:
     return targets
 
 
-def bench_bus(*, samples: int = 300, shared_memory: bool = True, repeat: int = 3) -> dict[str, Any]:
-    """Every case over the team's transport (and plain TCP), `repeat` times, interleaved."""
+def bench_bus(
+    *,
+    samples: int = 300,
+    shared_memory: bool = True,
+    repeat: int = 3,
+    security: Literal["off", "mtls"] = "off",
+) -> dict[str, Any]:
+    """Every case over the team's transport (and plain TCP), `repeat` times, interleaved.
+
+    `security="mtls"` runs each transport a second time under mutual TLS with access
+    rules ("shm_mtls", "tls"), interleaved with the plain runs, and reports the cost.
+    """
     transports = {"shm": True, "tcp": False} if shared_memory else {"tcp": False}
+    secure = {"shm": "shm_mtls", "tcp": "tls"}
+    with tempfile.TemporaryDirectory(prefix="bench-certs-") as tmp:
+        certs: Path | None = None
+        if security == "mtls":
+            certs = Path(tmp)
+            security_module.make_certificates(
+                certs, [BENCH_SENDER, BENCH_RECEIVER], team=BENCH_TEAM
+            )
+        runs_of: dict[str, tuple[bool, Path | None]] = {
+            name: (shm, None) for name, shm in transports.items()
+        }
+        if certs is not None:
+            runs_of |= {secure[name]: (shm, certs) for name, shm in transports.items()}
+        report = _bench_bus(samples, shared_memory, repeat, runs_of)
+    report["security"] = security
+    if security == "mtls":
+        report["mtls_over_plain"] = {
+            case: {secure[name]: _cost(by[name], by[secure[name]]) for name in transports}
+            for case, by in report["cases"].items()
+        }
+    return report
+
+
+def _cost(plain: dict[str, Any], secured: dict[str, Any]) -> dict[str, Any]:
+    """The typed p50/p99 under mtls over the same case in plain runs (ratio and added us)."""
+    out: dict[str, Any] = {}
+    for metric in ("p50_us", "p99_us"):
+        a, b = plain["typed"].get(metric), secured["typed"].get(metric)
+        if a and b:
+            out[f"typed_{metric}_ratio"] = round(b / a, 3)
+            out[f"typed_{metric}_added"] = round(b - a, 1)
+    return out
+
+
+def _bench_bus(
+    samples: int,
+    shared_memory: bool,
+    repeat: int,
+    runs_of: dict[str, tuple[bool, Path | None]],
+) -> dict[str, Any]:
     report: dict[str, Any] = {
         "samples": samples,
         "warmup": WARMUP,
@@ -286,10 +374,10 @@ def bench_bus(*, samples: int = 300, shared_memory: bool = True, repeat: int = 3
         "cases": {},
     }
     for case in CASES:
-        runs: dict[str, list[dict[str, Any]]] = {name: [] for name in transports}
+        runs: dict[str, list[dict[str, Any]]] = {name: [] for name in runs_of}
         for _ in range(repeat):  # transports alternate, so both meet the same drift in load
-            for name, shm in transports.items():
-                runs[name].append(_run_pair(case, samples, shm))
+            for name, (shm, certs) in runs_of.items():
+                runs[name].append(_run_pair(case, samples, shm, certs))
         report["cases"][case] = {name: _summarise(reps) for name, reps in runs.items()}
         for name, result in report["cases"][case].items():
             print(
@@ -311,6 +399,7 @@ def _main() -> None:
     rec.add_argument("--n", type=int, required=True)
     rec.add_argument("--timeout", type=float, default=60.0)
     rec.add_argument("--no-shm", action="store_true")
+    rec.add_argument("--certs", help="run under mtls with the bench certificates here")
     receive(parser.parse_args())
 
 

@@ -107,6 +107,13 @@ def build_parser() -> argparse.ArgumentParser:
     bus.add_argument("--json", action="store_true")
     bus.add_argument("--samples", type=int, default=300)
     bus.add_argument("--no-shm", action="store_true", help="measure without shared memory")
+    bus.add_argument(
+        "--security",
+        choices=("off", "mtls"),
+        default="off",
+        help="mtls: the same cases again under mutual TLS and access rules, beside the plain",
+    )
+    bus.add_argument("--repeat", type=int, default=3, help="fresh process pairs per case")
     e2e = bench_sub.add_parser(
         "e2e", help="camera stamp -> warning received, whole team on this machine"
     )
@@ -252,7 +259,12 @@ def _dispatch(args: argparse.Namespace) -> int:
                 duration_s=args.duration, warmup_s=args.warmup, config=args.config
             )
         else:
-            result = bench.bench_bus(samples=args.samples, shared_memory=not args.no_shm)
+            result = bench.bench_bus(
+                samples=args.samples,
+                shared_memory=not args.no_shm,
+                repeat=args.repeat,
+                security=args.security,
+            )
         print(json.dumps(result, indent=None if args.json else 2))
         return 0
     if args.command in ("train", "eval"):

@@ -107,9 +107,7 @@ def test_agents_on_two_hosts_exchange_messages(
     pinger = team_run(
         ns_a, "pinger", f"tcp/{ADDR_A}:{port}", f"tcp/{ADDR_B}:{port}", child_env, *extra
     )
-    echo = team_run(
-        ns_b, "echo", f"tcp/{ADDR_B}:{port}", f"tcp/{ADDR_A}:{port}", child_env, *extra
-    )
+    echo = team_run(ns_b, "echo", f"tcp/{ADDR_B}:{port}", f"tcp/{ADDR_A}:{port}", child_env, *extra)
     try:
         deadline = time.monotonic() + 40
         pongs = 0

@@ -384,3 +384,15 @@ def test_a_bus_under_mtls_that_nobody_lets_in_raises_one_clear_error(tmp_path: P
             security=session_security(team, CLI),
             connect_timeout_s=1.0,
         )
+
+
+def test_the_bus_bench_runs_its_cases_through_mtls(tmp_path: Path) -> None:
+    from team import bench
+
+    make_certificates(tmp_path, [bench.BENCH_SENDER, bench.BENCH_RECEIVER], team="bench")
+    report = bench._run_pair("4KB", 40, False, tmp_path)
+    for kind in ("raw", "typed"):
+        # every spaced sample and the burst arrived, through TLS and the bench's own rules
+        assert report[kind]["received"] == bench.WARMUP + 40 + 40, report
+        assert report[kind]["p50_us"] > 0
+    assert report["receiver_counters"].get("dropped", 0) == 0
