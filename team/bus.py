@@ -34,13 +34,18 @@ log = logging.getLogger("team.bus")
 SHM_THRESHOLD_BYTES = 16 * 1024
 # One log line per key and fault at most this often.
 DROP_LOG_PERIOD_S = 5.0
+# Under mtls, an agent that has met no peer this long after opening says so once.
+ALONE_WARNING_S = 5.0
 
 
 class UnreachableError(ConnectionError):
     """No connect endpoint let this session in: nothing listens, or TLS refused it."""
 
     def __init__(
-        self, connect: tuple[str, ...], security: SessionSecurity | None, cause: Exception
+        self,
+        connect: tuple[str, ...],
+        security: SessionSecurity | None,
+        cause: Exception | None = None,
     ) -> None:
         where = ", ".join(secure_endpoint(e) if security else e for e in connect)
         if security is not None:
@@ -50,7 +55,8 @@ class UnreachableError(ConnectionError):
             )
         else:
             why = 'no team there, or it runs with zenoh.security = "mtls"'
-        super().__init__(f"cannot join the team at {where}: {why} ({type(cause).__name__})")
+        detail = f" ({type(cause).__name__})" if cause is not None else ""
+        super().__init__(f"cannot join the team at {where}: {why}{detail}")
 
 
 def zenoh_config(
@@ -391,6 +397,23 @@ class Bus:
             # and retry. Garbage collection alone could refuse a 2 MB frame in a pool
             # fragmented by smaller ones, and frames then went over TCP unnoticed.
             self._shm_policy = shm.GarbageCollect(shm.JustAlloc(), shm.Defragment())
+        if security is not None and connect and connect_timeout_s is None:
+            # An agent keeps trying in the background; say once if nobody let it in.
+            check = threading.Timer(
+                ALONE_WARNING_S, self._warn_if_alone, args=(UnreachableError(connect, security),)
+            )
+            check.daemon = True
+            check.start()
+
+    def _warn_if_alone(self, why: UnreachableError) -> None:
+        if self._closed:
+            return
+        try:
+            alone = not list(self.session.info.peers_zid())
+        except Exception:  # closing meanwhile
+            return
+        if alone:
+            log.warning("%s; still trying", why)
 
     # --- payloads ---------------------------------------------------------
 

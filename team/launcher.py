@@ -31,7 +31,7 @@ from team import access, codec, keys
 from team.bus import Bus
 from team.config import AgentSpec, ConfigError, TeamConfig
 from team.messages import AgentStatus, DangerWarning, RoiProposal, WarningLevel
-from team.security import session_security
+from team.security import secure_endpoint, session_security
 
 TAIL_LINES = 20
 _PR_SET_PDEATHSIG = 1
@@ -281,6 +281,9 @@ class Launcher:
         bus.subscribe(keys.WARNING, on_message=lambda w: setattr(self, "latest_warning", w))
         bus.subscribe(keys.WIDE_ROI, on_message=lambda r: setattr(self, "latest_roi", r))
         endpoints = ", ".join(self.team.zenoh.listen)
+        if self.team.zenoh.security == "mtls":
+            endpoints = ", ".join(secure_endpoint(e) for e in self.team.zenoh.listen)
+            endpoints += " (mutual TLS, access rules of the key-space table)"
         self.say(
             f"[team] team '{self.team.team}' from {self.team.source}, listening on {endpoints}; "
             f"logs in {self.log_dir}"

@@ -85,7 +85,7 @@ def test_the_test_team_runs_under_mtls_and_refuses_who_has_no_team_certificate(
         timeout=60,
     )
     assert made.returncode == 0, made.stderr
-    make_certificates(other, ["cli"], team="test")  # the same names, another CA
+    make_certificates(other, ["cli", "pinger"], team="test")  # the same names, another CA
     make_certificates(certs, ["intruder"], team="test")  # the team's CA, no member's name
     team = start_team(TEST_TEAM, tmp_path, port, child_env, *mtls_overrides(certs))
     strangers: list[zenoh.Session] = []
@@ -127,6 +127,21 @@ def test_the_test_team_runs_under_mtls_and_refuses_who_has_no_team_certificate(
         assert f"cannot join the team at {tls_endpoint}: no team there, or it refused" in (
             other_ca.stderr
         )
+
+        # An agent of another CA keeps trying, and says once that it cannot join.
+        outsider = subprocess.run(
+            [
+                *team_cmd, "run", "pinger", "--config", str(TEST_TEAM), "--connect",
+                team.endpoint, "--duration", "8", *mtls_overrides(other),
+            ],
+            capture_output=True, text=True, env=child_env, timeout=60,
+        )  # fmt: skip
+        assert outsider.returncode == 0, outsider.stderr
+        assert (
+            f"cannot join the team at {tls_endpoint}: no team there, or it refused "
+            f"{other / 'pinger.pem'} (a certificate of another CA, or the team runs "
+            "without mtls); still trying"
+        ) in outsider.stderr
 
         # Strangers that keep trying: what they publish reaches no agent, they hear nothing.
         heard: list[str] = []
