@@ -139,7 +139,12 @@ def run(command: str, what: str, args: argparse.Namespace) -> Any:
 def bench_bus(args: argparse.Namespace) -> dict[str, Any]:
     from lab.bench.bus import bench_bus as measure
 
-    return measure(samples=args.samples, shared_memory=not args.no_shm)
+    return measure(
+        samples=args.samples,
+        shared_memory=not args.no_shm,
+        repeat=args.repeat,
+        security=args.security,
+    )
 
 
 def bench_e2e(args: argparse.Namespace) -> dict[str, Any]:

@@ -34,13 +34,18 @@ log = logging.getLogger("team.bus")
 SHM_THRESHOLD_BYTES = 16 * 1024
 # One log line per key and fault at most this often.
 DROP_LOG_PERIOD_S = 5.0
+# Under mtls, an agent that has met no peer this long after opening says so once.
+ALONE_WARNING_S = 5.0
 
 
 class UnreachableError(ConnectionError):
     """No connect endpoint let this session in: nothing listens, or TLS refused it."""
 
     def __init__(
-        self, connect: tuple[str, ...], security: SessionSecurity | None, cause: Exception
+        self,
+        connect: tuple[str, ...],
+        security: SessionSecurity | None,
+        cause: Exception | None = None,
     ) -> None:
         where = ", ".join(secure_endpoint(e) if security else e for e in connect)
         if security is not None:
@@ -50,7 +55,8 @@ class UnreachableError(ConnectionError):
             )
         else:
             why = 'no team there, or it runs with zenoh.security = "mtls"'
-        super().__init__(f"cannot join the team at {where}: {why} ({type(cause).__name__})")
+        detail = f" ({type(cause).__name__})" if cause is not None else ""
+        super().__init__(f"cannot join the team at {where}: {why}{detail}")
 
 
 def zenoh_config(
@@ -316,11 +322,11 @@ class Publisher(Generic[M]):
         # subscription only to those allowed to put there, so a put the access rules
         # would refuse matches no one: Zenoh drops it at the source, and it is
         # counted here as `puts_unheard` (as is a put before anyone subscribed).
-        self.heard = self._publisher.matching_status
+        self.heard = _matching(self._publisher.matching_status)
         self._matching = self._publisher.declare_matching_listener(self._on_matching)
 
     def _on_matching(self, status: zenoh.MatchingStatus) -> None:
-        self.heard = status.matching
+        self.heard = _matching(status)
 
     def put(self, msg: M) -> None:
         if msg.__class__ is not self._type and not isinstance(msg, self._type):
@@ -336,6 +342,11 @@ class Publisher(Generic[M]):
     def undeclare(self) -> None:
         self._matching.undeclare()
         self._publisher.undeclare()
+
+
+def _matching(status: Any) -> bool:
+    """A MatchingStatus's flag (zenoh-python's stub types the property as a bool)."""
+    return bool(getattr(status, "matching", status))
 
 
 class RawPublisher:
@@ -361,8 +372,7 @@ class RawPublisher:
 
     def has_subscribers(self) -> bool:
         """Whether a subscriber anywhere matches the key now."""
-        status: Any = self._publisher.matching_status  # a MatchingStatus (the stub says bool)
-        return bool(getattr(status, "matching", status))
+        return _matching(self._publisher.matching_status)
 
     def undeclare(self) -> None:
         self._publisher.undeclare()
@@ -416,6 +426,23 @@ class Bus:
             # and retry. Garbage collection alone could refuse a 2 MB frame in a pool
             # fragmented by smaller ones, and frames then went over TCP unnoticed.
             self._shm_policy = shm.GarbageCollect(shm.JustAlloc(), shm.Defragment())
+        if security is not None and connect and connect_timeout_s is None:
+            # An agent keeps trying in the background; say once if nobody let it in.
+            check = threading.Timer(
+                ALONE_WARNING_S, self._warn_if_alone, args=(UnreachableError(connect, security),)
+            )
+            check.daemon = True
+            check.start()
+
+    def _warn_if_alone(self, why: UnreachableError) -> None:
+        if self._closed:
+            return
+        try:
+            alone = not list(self.session.info.peers_zid())
+        except Exception:  # closing meanwhile
+            return
+        if alone:
+            log.warning("%s; still trying", why)
 
     # --- payloads ---------------------------------------------------------
 

@@ -112,6 +112,13 @@ def build_parser() -> argparse.ArgumentParser:
     bus.add_argument("--json", action="store_true")
     bus.add_argument("--samples", type=int, default=300)
     bus.add_argument("--no-shm", action="store_true", help="measure without shared memory")
+    bus.add_argument(
+        "--security",
+        choices=("off", "mtls"),
+        default="off",
+        help="mtls: the same cases again under mutual TLS and access rules, beside the plain",
+    )
+    bus.add_argument("--repeat", type=int, default=3, help="fresh process pairs per case")
     e2e = bench_sub.add_parser(
         "e2e", help="camera stamp -> warning received, whole team on this machine"
     )
