@@ -197,12 +197,12 @@ def serve_agent(
     started = time.monotonic()
 
     agent_cls = agent_class_for(spec.kind)
-    bus = Bus(
-        team.team,
-        team.zenoh,
-        listen=team.zenoh.agent_listen if listen is None else listen,
-        connect=team.zenoh.agent_connect if connect is None else connect,
-    )
+    connect = team.zenoh.agent_connect if connect is None else connect
+    # Told where to listen, or with nowhere to connect, it stands alone: a peer.
+    mode = "peer" if listen is not None or not connect else team.zenoh.agent_mode
+    if mode == "peer" and listen is None:
+        listen = team.zenoh.agent_listen
+    bus = Bus(team.team, team.zenoh, listen=listen or (), connect=connect, mode=mode)
     agent: Agent[Any] = agent_cls(spec.name, spec.settings, bus, team)
     try:
         agent.setup()

@@ -27,6 +27,7 @@ from team import codec, keys
 from team.config import ZenohConfig
 
 M = TypeVar("M")
+SessionMode = Literal["peer", "client", "router"]
 log = logging.getLogger("team.bus")
 
 # Payloads at least this large are written into shared memory when it is on.
@@ -40,10 +41,16 @@ def zenoh_config(
     *,
     listen: tuple[str, ...] | None = None,
     connect: tuple[str, ...] | None = None,
+    mode: SessionMode = "peer",
 ) -> zenoh.Config:
-    """The one place that turns team settings and CLI endpoints into a Zenoh config."""
+    """The one place that turns team settings and CLI endpoints into a Zenoh config.
+
+    The launcher is a router (`mode="router"`) and the agents it starts are its
+    clients (ZenohConfig.agent_mode), so a tool that connects to the team's
+    endpoint, in peer or client mode, is answered for the whole team at once.
+    """
     conf = zenoh.Config()
-    conf.insert_json5("mode", json.dumps("peer"))
+    conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("listen/endpoints", json.dumps(list(listen or ())))
     conf.insert_json5("connect/endpoints", json.dumps(list(connect or ())))
     conf.insert_json5("scouting/multicast/enabled", json.dumps(settings.multicast_scouting))
@@ -289,6 +296,7 @@ class Bus:
         listen: tuple[str, ...] = (),
         connect: tuple[str, ...] = (),
         wake: threading.Event | Wake | None = None,
+        mode: SessionMode = "peer",
     ) -> None:
         self.team = team
         self.settings = settings
@@ -296,7 +304,7 @@ class Bus:
         self.wake: threading.Event | Wake = wake or Wake()
         self._declared: list[Any] = []
         self._closed = False
-        self.session = zenoh.open(zenoh_config(settings, listen=listen, connect=connect))
+        self.session = zenoh.open(zenoh_config(settings, listen=listen, connect=connect, mode=mode))
         self._shm: Any = None
         self._shm_policy: Any = None
         if settings.shared_memory:

@@ -189,7 +189,8 @@ def _dispatch(args: argparse.Namespace) -> int:
             raise ConfigError(f"{team.source}: no agent named {args.agent!r} (agents: {known})")
         connect = _endpoints(args.connect)
         listen = _endpoints(args.listen)
-        if connect is not None and listen is None and not args.child:
+        peer = team.zenoh.agent_mode == "peer"
+        if connect is not None and listen is None and not args.child and peer:
             # Alone on another host: be reachable by the peers the team gossips about.
             listen = ("tcp/0.0.0.0:0",)
         if listen is not None and connect is None:

@@ -62,7 +62,14 @@ class ZenohConfig:
     listen: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
     # Where agents connect; empty means "the launcher's listen endpoints".
     connect: tuple[str, ...] = ()
-    # Where each agent listens so peers gossiped to it can connect directly.
+    # How an agent that connects to the team joins it. "client": through the launcher's
+    # router, which then answers every tool that connects to the team's endpoint for the
+    # whole team at once (a Zenoh router tells a new peer nothing of the peers behind it);
+    # frames still pass by shared memory. "peer": directly meshed with the other agents,
+    # which a tool only meets as gossip connects it to them. An agent given endpoints to
+    # listen on, or none to connect to, is a peer either way.
+    agent_mode: Literal["client", "peer"] = "client"
+    # Where each agent listens, as a peer, so peers gossiped to it can connect directly.
     agent_listen: tuple[str, ...] = ("tcp/127.0.0.1:0",)
     # Off by default: a team on one machine must not join strangers on the LAN.
     multicast_scouting: bool = False

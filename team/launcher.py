@@ -266,7 +266,8 @@ class Launcher:
             for sig in (signal.SIGINT, signal.SIGTERM)
         }
         try:
-            bus = Bus(self.team.team, self.team.zenoh, listen=self.team.zenoh.listen)
+            # A router: it answers outside tools for every agent connected to it.
+            bus = Bus(self.team.team, self.team.zenoh, listen=self.team.zenoh.listen, mode="router")
         except Exception as exc:
             endpoints = ", ".join(self.team.zenoh.listen)
             self.say(f"[team] cannot listen on {endpoints}: {exc}")
