@@ -25,7 +25,7 @@ from collections.abc import Iterator
 from typing import Any, ClassVar, Generic, NoReturn, TypeVar
 
 from team import codec, keys
-from team.bus import Bus
+from team.bus import Bus, BusLike
 from team.config import AgentSpec, ConfigError, TeamConfig
 from team.messages import AgentStatus
 
@@ -81,7 +81,7 @@ class Agent(Generic[C]):
     rate_hz: float = 0.0
     idle_s: float = 0.1
 
-    def __init__(self, name: str, config: C, bus: Bus, team: TeamConfig | None = None) -> None:
+    def __init__(self, name: str, config: C, bus: BusLike, team: TeamConfig | None = None) -> None:
         self.name = name
         self.config = config
         self.bus = bus

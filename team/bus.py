@@ -19,7 +19,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Any, Generic, Literal, TypeVar
+from typing import Any, Generic, Literal, Protocol, TypeVar
 
 import zenoh
 
@@ -285,6 +285,96 @@ class Publisher(Generic[M]):
         self._publisher.undeclare()
 
 
+class PublisherLike(Protocol):
+    """What an agent does with a publisher: put a message of the topic's type."""
+
+    def put(self, msg: Any) -> None: ...
+
+
+class BusLike(Protocol):
+    """What an agent may use of its bus: `Bus` over Zenoh, `team.testing.FakeBus` in tests.
+
+    An agent that keeps to this can be stepped without Zenoh, its inputs fed by
+    key and its outputs captured (STYLE: hand dependencies in).
+    """
+
+    team: str
+    stats: BusStats
+    wake: threading.Event | Wake
+
+    def publisher(
+        self,
+        topic: keys.Topic,
+        *,
+        compress: bool = False,
+        express: bool = True,
+        congestion: Literal["drop", "block"] = "drop",
+    ) -> PublisherLike: ...
+
+    def subscribe(
+        self,
+        topic: keys.Topic,
+        *,
+        mode: Literal["latest", "fifo"] = "latest",
+        depth: int = 64,
+        on_message: Callable[[Any], None] | None = None,
+        on_malformed: Callable[[str], Any] | None = None,
+    ) -> Inbox[Any]: ...
+
+    def declare_token(self, key_expr: str) -> Any: ...
+
+    def declare_queryable(self, key_expr: str, reply: Callable[[], bytes | None]) -> Any: ...
+
+    def get(self, selector: str, timeout_s: float = 1.0) -> Iterator[tuple[str, bytes]]: ...
+
+    def alive(self, key_expr: str, timeout_s: float = 1.0) -> list[str]: ...
+
+    def close(self) -> None: ...
+
+
+def delivery(
+    topic: keys.Topic,
+    stats: BusStats,
+    deliver: Callable[[Any], None],
+    on_malformed: Callable[[str], Any] | None = None,
+) -> Callable[[bytes], None]:
+    """What a subscription does with one payload: decode, count, deliver; never raise.
+
+    A payload that fails to decode is dropped and counted (and logged,
+    rate-limited); `on_malformed(reason)` may return a stand-in to deliver in its
+    place (the simulator's `Rejected`, which stops the robot as a bad command must).
+    """
+    label = topic.suffix
+    decode: Callable[[bytes], Any] = codec.decoder_for(topic.type)
+    tick = stats.rate("in", label).tick
+    monotonic = time.monotonic
+
+    def handle(payload: bytes) -> None:
+        try:
+            msg: Any = decode(payload)
+        except Exception as exc:  # never let a bad sample kill Zenoh's thread
+            malformed = isinstance(exc, codec.DecodeError)
+            reason = str(exc) if malformed else f"{type(exc).__name__}: {exc}"
+            stats.dropped(label, "malformed" if malformed else "error", reason)
+            if on_malformed is None:
+                return
+            try:
+                msg = on_malformed(reason)
+            except Exception as handler_exc:
+                stats.dropped(label, "handler", f"{type(handler_exc).__name__}: {handler_exc}")
+                return
+            if msg is None:
+                return
+        else:
+            tick(monotonic())
+        try:
+            deliver(msg)
+        except Exception as exc:
+            stats.dropped(label, "handler", f"{type(exc).__name__}: {exc}")
+
+    return handle
+
+
 class Bus:
     """One Zenoh session and everything declared on it; close() undeclares all."""
 
@@ -354,30 +444,17 @@ class Bus:
         mode: Literal["latest", "fifo"] = "latest",
         depth: int = 64,
         on_message: Callable[[Any], None] | None = None,
+        on_malformed: Callable[[str], Any] | None = None,
     ) -> Inbox[Any]:
-        """Decode every sample on `topic` into an inbox (or hand it to `on_message`)."""
+        """Decode every sample on `topic` into an inbox (or hand it to `on_message`).
+
+        `on_malformed(reason)`: see `delivery`; by default a bad sample is only counted.
+        """
         inbox: Inbox[Any] = Inbox(mode, depth, self.wake)
-        label = topic.suffix
-        deliver = on_message or inbox.put
-        decode: Callable[[bytes], Any] = codec.decoder_for(topic.type)
-        stats = self.stats
-        tick = stats.rate("in", label).tick
-        monotonic = time.monotonic
+        handle = delivery(topic, self.stats, on_message or inbox.put, on_malformed)
 
         def callback(sample: zenoh.Sample) -> None:
-            try:
-                msg: Any = decode(sample.payload.to_bytes())
-            except codec.DecodeError as exc:
-                stats.dropped(label, "malformed", str(exc))
-                return
-            except Exception as exc:  # never let a bad sample kill Zenoh's thread
-                stats.dropped(label, "error", f"{type(exc).__name__}: {exc}")
-                return
-            tick(monotonic())
-            try:
-                deliver(msg)
-            except Exception as exc:
-                self.stats.dropped(label, "handler", f"{type(exc).__name__}: {exc}")
+            handle(sample.payload.to_bytes())
 
         sub = self.session.declare_subscriber(keys.key(self.team, topic), callback)
         self._declared.append(sub)

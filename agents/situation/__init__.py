@@ -15,6 +15,7 @@ from agents.situation.danger import (
     WarningMonitor,
     danger_level,
     frame_warning,
+    stale_warning,
     worst_level,
 )
 from agents.situation.labels import SITUATIONS, Level, Situation
@@ -72,6 +73,7 @@ __all__ = [
     "document_tokens",
     "frame_theta",
     "frame_warning",
+    "stale_warning",
     "red_fraction",
     "situation_scores",
     "tie_topics",

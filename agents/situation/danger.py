@@ -78,6 +78,37 @@ def frame_warning(
     )
 
 
+def stale_warning(
+    last: DangerWarning | None, sentence: str, *, expires_wall: float, sent_wall: float = 0.0
+) -> DangerWarning:
+    """`stale` in place of `last` (or of nothing yet), saying why in `sentence`.
+
+    Both ends build it here: the wide view when its frames stop, a WarningMonitor when
+    warnings stop. It keeps what was last known to be dangerous (the operator still needs
+    to know what to look at) but answers no frame, so its `frame_sent_wall` is 0 and no
+    latency is ever measured on it.
+    """
+    if last is None:
+        return DangerWarning(
+            stamp=0.0,
+            level=Level.STALE,
+            theta_danger=0.0,
+            dangerous=[],
+            sentence=sentence,
+            expires_wall=expires_wall,
+            sent_wall=sent_wall,
+        )
+    return DangerWarning(
+        stamp=last.stamp,
+        level=Level.STALE,
+        theta_danger=last.theta_danger,
+        dangerous=list(last.dangerous),
+        sentence=sentence,
+        expires_wall=expires_wall,
+        sent_wall=sent_wall,
+    )
+
+
 class WarningMonitor:
     """The receiving end's view of the warning: the last one while fresh, else `stale`.
 
@@ -118,25 +149,14 @@ class WarningMonitor:
         """The warning to show at wall time `now`."""
         last = self._last
         if last is None:
-            return DangerWarning(
-                stamp=0.0,
-                level=Level.STALE,
-                theta_danger=0.0,
-                dangerous=[],
-                sentence="no warning received yet",
-                expires_wall=now,
-            )
+            return stale_warning(None, "no warning received yet", expires_wall=now)
         if not self._is_stale(now):
             return last
         said = f"; last {last.level.value}: {last.sentence}" if last.sentence else ""
-        return DangerWarning(
-            stamp=last.stamp,
-            level=Level.STALE,
-            theta_danger=last.theta_danger,
-            dangerous=list(last.dangerous),
-            sentence=f"no fresh warning for {now - self._received:.1f} s{said}",
+        return stale_warning(
+            last,
+            f"no fresh warning for {now - self._received:.1f} s{said}",
             expires_wall=last.expires_wall,
-            frame_sent_wall=last.frame_sent_wall,
             sent_wall=last.sent_wall,
         )
 

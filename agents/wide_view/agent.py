@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import time
 
-from agents.situation import SituationModelError
+from agents.situation import SituationModelError, stale_warning
 from agents.wide_view.config import WideViewConfig
 from agents.wide_view.pipeline import build_pipeline
 from team import codec, keys
@@ -98,12 +98,9 @@ class WideView(Agent[WideViewConfig]):
         if last is not None and last.level is WarningLevel.STALE and now - last.sent_wall < 0.2:
             return
         age = now - self.last_frame_wall
-        warning = DangerWarning(
-            stamp=last.stamp if last is not None else 0.0,
-            level=WarningLevel.STALE,
-            theta_danger=last.theta_danger if last is not None else 0.0,
-            dangerous=last.dangerous if last is not None else [],
-            sentence=f"no camera frame for {age:.1f} s",
+        warning = stale_warning(
+            last,
+            f"no camera frame for {age:.1f} s",
             expires_wall=now + self.config.warning_valid_s,
             sent_wall=now,
         )

@@ -16,13 +16,11 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-import zenoh
-
 from agents.worker_sim.camera import CameraModel, rgbd_frame
 from agents.worker_sim.config import CameraSettings, WorkerSimConfig
 from agents.worker_sim.scenario import ScenarioSpec, load_scenario, resolve
 from agents.worker_sim.site import LOCAL, WIDE, CameraConfig, Site, SiteConfig
-from team import codec, keys
+from team import keys
 from team.agent import Agent
 from team.bus import Inbox
 from team.messages import LocalBaseCommand, SimClock, WorkerCommand
@@ -88,26 +86,14 @@ class WorkerSim(Agent[WorkerSimConfig]):
         return Site(layout, self.site_config, episode=self.episode)
 
     def _commands(self, topic: keys.Topic) -> Inbox[Any]:
-        inbox: Inbox[Any] = Inbox("fifo", 16, self.bus.wake)
-        stats = self.bus.stats
+        """Commands in order; a malformed one arrives as `Rejected` (the robot stops)."""
         label = topic.suffix
-
-        def callback(sample: zenoh.Sample) -> None:
-            try:
-                msg: Any = codec.decode_as(topic.type, sample.payload.to_bytes())
-            except codec.DecodeError as exc:
-                stats.dropped(label, "malformed", str(exc))
-                inbox.put(Rejected(f"{label}: {exc}"))
-                return
-            except Exception as exc:  # never let a bad sample kill Zenoh's thread
-                stats.dropped(label, "error", f"{type(exc).__name__}: {exc}")
-                inbox.put(Rejected(f"{label}: {type(exc).__name__}"))
-                return
-            stats.received(label)
-            inbox.put(msg)
-
-        self.bus.subscribe_raw(keys.key(self.team.team, topic), callback)
-        return inbox
+        return self.bus.subscribe(
+            topic,
+            mode="fifo",
+            depth=16,
+            on_malformed=lambda reason: Rejected(f"{label}: {reason}"),
+        )
 
     # --- the loop ---------------------------------------------------------------
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -15,36 +14,16 @@ from agents.console import scene
 from agents.console.agent import Console
 from agents.console.config import ConsoleConfig
 from team import keys
-from team.bus import BusStats, Inbox
 from team.config import TeamConfig
 from team.messages import WarningLevel
+from team.testing import FakeBus
 from tests.console import synthetic
-
-
-class FakeBus:
-    """What the console uses of team.bus.Bus: inboxes per topic, stats, an empty query."""
-
-    def __init__(self) -> None:
-        self.team = "fake"
-        self.stats = BusStats()
-        self.inboxes: dict[str, Inbox[Any]] = {}
-
-    def subscribe(self, topic: keys.Topic, *, mode: Any = "latest", depth: int = 64) -> Inbox[Any]:
-        inbox: Inbox[Any] = Inbox(mode, depth)
-        self.inboxes[topic.suffix] = inbox
-        return inbox
-
-    def get(self, selector: str, timeout_s: float = 1.0) -> Iterator[tuple[str, bytes]]:
-        return iter(())
-
-    def feed(self, topic: keys.Topic, msg: object) -> None:
-        self.inboxes[topic.suffix].put(msg)
 
 
 def make_console(tmp_path: Path, **settings: Any) -> tuple[Console, FakeBus]:
     bus = FakeBus()
     config = ConsoleConfig(record_path=str(tmp_path / "console.rrd"), **settings)
-    console = Console("console", config, bus, TeamConfig(team="fake"))  # type: ignore[arg-type]
+    console = Console("console", config, bus, TeamConfig(team="fake"))
     console.setup()
     return console, bus
 
@@ -90,7 +69,7 @@ def test_images_are_rate_limited_and_the_newest_frame_wins(tmp_path: Path) -> No
     # Only the first frame was due; the latest-only inbox holds the newest of the rest.
     assert console.images_logged == {"cam/wide/rgbd": 1}
     assert console.info()["images cam/wide/rgbd"] == "1"
-    waiting = bus.inboxes[keys.CAM_WIDE.suffix].take()
+    waiting = console.cam_wide.take()
     assert waiting is not None and waiting.seq == 3
     console.close()
 
