@@ -25,7 +25,7 @@ from collections.abc import Iterator
 from typing import Any, ClassVar, Generic, NoReturn, TypeVar
 
 from team import codec, keys
-from team.bus import Bus
+from team.bus import Bus, BusLike
 from team.config import AgentSpec, ConfigError, TeamConfig
 from team.messages import AgentStatus
 from team.security import session_security
@@ -82,7 +82,7 @@ class Agent(Generic[C]):
     rate_hz: float = 0.0
     idle_s: float = 0.1
 
-    def __init__(self, name: str, config: C, bus: Bus, team: TeamConfig | None = None) -> None:
+    def __init__(self, name: str, config: C, bus: BusLike, team: TeamConfig | None = None) -> None:
         self.name = name
         self.config = config
         self.bus = bus
@@ -198,11 +198,17 @@ def serve_agent(
     started = time.monotonic()
 
     agent_cls = agent_class_for(spec.kind)
+    connect = team.zenoh.agent_connect if connect is None else connect
+    # Told where to listen, or with nowhere to connect, it stands alone: a peer.
+    mode = "peer" if listen is not None or not connect else team.zenoh.agent_mode
+    if mode == "peer" and listen is None:
+        listen = team.zenoh.agent_listen
     bus = Bus(
         team.team,
         team.zenoh,
-        listen=team.zenoh.agent_listen if listen is None else listen,
-        connect=team.zenoh.agent_connect if connect is None else connect,
+        listen=listen or (),
+        connect=connect,
+        mode=mode,
         security=session_security(team, spec.name),
     )
     agent: Agent[Any] = agent_cls(spec.name, spec.settings, bus, team)

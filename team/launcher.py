@@ -272,8 +272,13 @@ class Launcher:
             self.say(f"[team] {exc}")
             return 2
         try:
+            # A router: it answers outside tools for every agent connected to it.
             bus = Bus(
-                self.team.team, self.team.zenoh, listen=self.team.zenoh.listen, security=security
+                self.team.team,
+                self.team.zenoh,
+                listen=self.team.zenoh.listen,
+                mode="router",
+                security=security,
             )
         except Exception as exc:
             endpoints = ", ".join(self.team.zenoh.listen)
