@@ -101,18 +101,14 @@ class SampleWriter:
         self.rejected: collections.Counter[str] = collections.Counter()
         self.episode: int | None = None
         self._last_log_ns = 0
-        self._reported: set[str] = set()
 
     def write(self, key: str, payload: bytes, receive_ns: int) -> str | None:
-        """Write one sample; a line saying why when it is not written (first time per key)."""
+        """Write one sample; None, or why it is not written (it does not decode)."""
         try:
             msg = codec.decode(payload)
         except codec.DecodeError as exc:
             self.rejected[key] += 1
-            if key in self._reported:
-                return None
-            self._reported.add(key)
-            return f"not recording samples of {key} that do not decode: {exc}"
+            return str(exc)
         # Log time never goes back, whatever the wall clock does (DESIGN: episodes restart sim
         # time at 0; the recording's own time runs on).
         log_ns = max(receive_ns, self._last_log_ns + 1)
@@ -217,9 +213,10 @@ class BusRecorder(Agent[RecorderConfig]):
                 item = self._queue.popleft()
                 self._queued_bytes -= len(item.payload)
             with self.sections.section("write"):
-                line = self.samples.write(item.key, item.payload, item.receive_ns)
-            if line is not None:
-                self.log.warning("%s", line)
+                fault = self.samples.write(item.key, item.payload, item.receive_ns)
+            if fault is not None:  # counted, and logged once per key every few seconds
+                suffix = item.key[len(self.samples.prefix) + 1 :]
+                self.bus.stats.dropped(suffix, "malformed", f"not recorded: {fault}")
         now = time.monotonic()
         if now >= self._next_flush:
             self._next_flush = now + self.config.flush_period_s

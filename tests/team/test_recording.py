@@ -25,7 +25,7 @@ from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 from mcap.writer import Writer
 
-from team import codec, keys
+from team import cli, codec, keys
 from team.bus import Bus
 from team.config import load_team_config
 from team.messages import Probe, RgbdFrame, SimClock, WideObjects
@@ -54,7 +54,7 @@ def record_synthetic(path: Path, *, frames: int = 40, rate_hz: float = 20.0) -> 
         t = t0 + int(i * 1e9 / rate_hz)
         stamp = i / rate_hz
         clock = SimClock(stamp, i, 1.0, "transportation", episode=i * 2 // frames)
-        assert samples.write(f"{PREFIX}/sim/clock", codec.encode(clock), t) is None
+        samples.write(f"{PREFIX}/sim/clock", codec.encode(clock), t)
         frame = codec.encode(synthetic.frame("wide", stamp, i + 1))
         payloads.append(frame)
         samples.write(f"{PREFIX}/cam/wide/rgbd", frame, t + 1)
@@ -136,6 +136,22 @@ def test_log_time_never_goes_back_and_episodes_are_marked(tmp_path: Path) -> Non
     assert info.keys[f"{PREFIX}/sim/clock"].last_ns > t + 10
 
 
+def test_samples_that_do_not_decode_are_counted_not_written(tmp_path: Path) -> None:
+    writer = RecordingWriter(tmp_path / "r.mcap", team=TEAM)
+    samples = SampleWriter(writer, PREFIX, compress_frames=False)
+    future = codec.encode(Probe(1, 0.0, b"")).replace(b"\xa2_v\x01", b"\xa2_v\x09")
+    for payload in (b"\x00garbage", future):
+        fault = samples.write(f"{PREFIX}/test/ping", payload, time.time_ns())
+        assert fault is not None
+    assert "version 9" in str(fault)
+    assert samples.write(f"{PREFIX}/test/ping", codec.encode(Probe(2, 0.0, b"")), 1) is None
+    writer.close()
+    assert samples.rejected[f"{PREFIX}/test/ping"] == 2
+    assert [s.payload for s in open_recording(tmp_path / "r.mcap").samples()] == [
+        codec.encode(Probe(2, 0.0, b""))
+    ]
+
+
 def test_compressed_frames_are_smaller_and_still_decode(tmp_path: Path) -> None:
     writer = RecordingWriter(tmp_path / "c.mcap", team=TEAM)
     samples = SampleWriter(writer, PREFIX, compress_frames=True)
@@ -187,18 +203,15 @@ def test_a_damaged_chunk_is_skipped_and_the_rest_read(tmp_path: Path) -> None:
     assert read[-1].channel.topic.endswith(("wide/roi", "cam/wide/rgbd", "cam/local/rgbd"))
 
 
-def test_record_info_on_files_that_are_not_recordings_says_one_line(tmp_path: Path) -> None:
+def test_record_info_on_files_that_are_not_recordings_says_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"not an mcap file")
-    for path in (junk, tmp_path / "missing.mcap"):
-        done = subprocess.run(
-            [sys.executable, "-m", "team.cli", "record", "info", str(path)],
-            capture_output=True,
-            text=True,
-            timeout=60,
-        )
-        assert done.returncode == 1
-        assert done.stderr.count("\n") == 1 and str(path) in done.stderr, done.stderr
+    for path, why in ((junk, "not an MCAP file"), (tmp_path / "missing.mcap", "No such file")):
+        assert cli.main(["record", "info", str(path)]) == 1
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and str(path) in err and why in err, err
 
 
 # --- replay, in-process over real Zenoh -----------------------------------------
@@ -257,6 +270,29 @@ def test_bad_input_gives_one_line_each_and_the_rest_is_replayed(tmp_path: Path) 
     assert "truncated at byte" in text
 
 
+def test_replay_keeps_the_pace_times_the_rate_and_loops_until_stopped(tmp_path: Path) -> None:
+    path = tmp_path / "paced.mcap"
+    record_synthetic(path, frames=20, rate_hz=20.0)  # 0.95 s from first to last sample
+    team = load_team_config(None, [f'team="{TEAM}"'])
+    seqs: list[int] = []
+    stop = threading.Event()
+
+    def on_frame(frame: RgbdFrame) -> None:
+        seqs.append(frame.seq)
+        if len(seqs) >= 45:
+            stop.set()
+
+    with Bus(TEAM, team.zenoh, listen=(f"tcp/127.0.0.1:{free_port()}",)) as bus:
+        bus.subscribe(keys.CAM_WIDE, mode="fifo", on_message=on_frame)
+        options = ReplayOptions(rate=2.0, loop=True, keys=("cam/wide/rgbd",))
+        result = Replayer(open_recording(path), bus, options, say=print, stop=stop).run()
+    assert seqs[:40] == list(range(1, 21)) * 2, "the second pass starts again at the first frame"
+    assert result.passes == 3
+    # Two whole passes at twice the pace take at least 2 x 0.95 / 2 s.
+    assert result.seconds >= 0.9 * 0.95, result.seconds
+    assert set(result.published) == {"cam/wide/rgbd"}
+
+
 def test_replay_options_refuse_what_they_cannot_do() -> None:
     with pytest.raises(ValueError, match="lock-step cannot wait for 'warning'"):
         ReplayOptions(lockstep="warning")
@@ -313,7 +349,9 @@ def publish_for(bus: Bus, seconds: float, counter: list[int]) -> None:
         time.sleep(0.05)
 
 
-def test_a_recording_killed_half_way_is_readable(tmp_path: Path, child_env: dict[str, str]) -> None:
+def test_a_recording_killed_half_way_is_readable(
+    tmp_path: Path, child_env: dict[str, str], capsys: pytest.CaptureFixture[str]
+) -> None:
     path = tmp_path / "killed.mcap"
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     team = load_team_config(None, [f'team="{TEAM}"'])
@@ -341,14 +379,8 @@ def test_a_recording_killed_half_way_is_readable(tmp_path: Path, child_env: dict
     # All but the last second or so (the chunk in progress) is there, in order.
     assert len(seqs) >= len(sent) - 35, (len(seqs), len(sent))
     assert seqs == sorted(seqs) and len(seqs) > 20
-    info = subprocess.run(
-        [sys.executable, "-m", "team.cli", "record", "info", str(path)],
-        capture_output=True,
-        text=True,
-        env=child_env,
-        timeout=60,
-    )
-    assert info.returncode == 0 and "a recording cut short" in info.stdout
+    assert cli.main(["record", "info", str(path)]) == 0
+    assert "a recording cut short" in capsys.readouterr().out
 
 
 def test_lockstep_replay_waits_for_every_answer_of_a_slow_wide_view(
