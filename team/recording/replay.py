@@ -88,6 +88,8 @@ class _Route:
     suffix: str
     publisher: RawPublisher | None
     decode: Callable[[bytes], Any] | None
+    # Not replayed because it cannot be (counted as skipped), not because it was left out.
+    unreplayable: bool = False
 
 
 def message_type(schema: str) -> Any:
@@ -175,15 +177,14 @@ class Replayer:
         return route
 
     def _new_route(self, channel: ChannelInfo) -> _Route:
-        none = _Route(channel.topic, None, None)
         if channel.role != ROLE_KEY:
-            return none  # the recorder's own annotations (episodes)
+            return _Route(channel.topic, None, None)  # the recorder's own annotations (episodes)
         prefix = self._recorded_prefix
         if prefix is None:
             prefix = self._recorded_prefix = self._prefix_of(channel.topic)
         if not channel.topic.startswith(prefix + "/"):
             self._once(f"{self.recording.path}: {channel.topic} is outside team {prefix}: skipped")
-            return none
+            return _Route(channel.topic, None, None, unreplayable=True)
         suffix = channel.topic[len(prefix) + 1 :]
         if suffix.startswith("agents/"):
             return _Route(suffix, None, None)
@@ -193,13 +194,13 @@ class Replayer:
                 f"{self.recording.path}: {channel.topic} carries {channel.schema!r} "
                 f"({channel.message_encoding}), which this build does not know: skipped"
             )
-            return _Route(suffix, None, None)
+            return _Route(suffix, None, None, unreplayable=True)
         if channel.version != cls.VERSION:
             self._once(
                 f"{self.recording.path}: {channel.topic} carries {channel.schema} version "
                 f"{channel.version}, this build reads version {cls.VERSION}: skipped"
             )
-            return _Route(suffix, None, None)
+            return _Route(suffix, None, None, unreplayable=True)
         live_key = f"{keys.prefix(self.bus.team)}/{suffix}"
         if suffix == self.options.lockstep:
             self._once(f"lock-step: not replaying {suffix}, the live agents answer on it")
@@ -312,7 +313,7 @@ class Replayer:
                 break
             route = self._route(sample.channel)
             if route.publisher is None or route.decode is None:
-                if sample.channel.role == ROLE_KEY:
+                if route.unreplayable:
                     self.skipped[route.suffix] += 1
                 continue
             msg = self._decoded(sample, route)

@@ -118,6 +118,9 @@ def test_mcap_reader_sees_one_channel_per_key_one_schema_per_type_and_every_samp
                 wide.append(message.data)
     assert wide == frames, "payloads are stored as they travelled"
     assert log_times == sorted(log_times)
+    ours = open_recording(path)
+    assert len(list(ours.samples())) == 162
+    assert ours.indexed and ours.team == TEAM and not ours.problems
 
 
 def test_log_time_never_goes_back_and_episodes_are_marked(tmp_path: Path) -> None:
@@ -260,6 +263,8 @@ def test_bad_input_gives_one_line_each_and_the_rest_is_replayed(tmp_path: Path) 
         result = replayer.run()
         time.sleep(0.3)  # the last samples reach the subscriber
     assert result.published["cam/wide/rgbd"] == len(received) > 15
+    assert result.skipped["test/ping"] == result.skipped["team/other/cam/wide/rgbd"] > 15
+    assert result.skipped["cam/wide/rgbd"] == 1  # the one that does not decode
     assert 7 not in received and -1 not in received
     assert received == sorted(received)
     text = "\n".join(lines)
