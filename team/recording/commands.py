@@ -86,7 +86,10 @@ def _endpoints(values: Sequence[str] | None) -> tuple[str, ...] | None:
 def dispatch(args: argparse.Namespace, team: TeamConfig) -> int:
     if args.command == "record" and args.file == "info":
         if len(args.keys) != 1:
-            print("team record info: name one recording, e.g. team record info run.mcap")
+            print(
+                "team record info: name one recording, e.g. team record info run.mcap",
+                file=sys.stderr,
+            )
             return 2
         return record_info(args.keys[0], as_json=args.json)
     if args.command == "record":
