@@ -63,6 +63,13 @@ def add_parsers(sub: Any, add_config_args: Any) -> None:
     replay.add_argument(
         "--lockstep-timeout", type=float, default=10.0, metavar="S", help="wait at most S s"
     )
+    replay.add_argument(
+        "--wait-for",
+        nargs="+",
+        default=[],
+        metavar="AGENT",
+        help="start once these agents have announced themselves (e.g. wide_view)",
+    )
     replay.add_argument("--connect", action="append", metavar="E", help="endpoint to connect to")
     replay.add_argument(
         "--listen",
@@ -149,6 +156,7 @@ def replay(args: argparse.Namespace, team: TeamConfig) -> int:
             loop=args.loop,
             lockstep=args.lockstep,
             lockstep_timeout_s=args.lockstep_timeout,
+            wait_for=tuple(args.wait_for),
         )
     except ValueError as exc:
         say(str(exc))

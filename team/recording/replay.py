@@ -34,6 +34,8 @@ from team.recording.mcap_file import ROLE_KEY, ChannelInfo, RecordedSample, Reco
 LOCKSTEP_ANSWERS: dict[str, str] = {keys.WIDE_OBJECTS.suffix: keys.CAM_WIDE.suffix}
 # How long a lock-step replay waits for the live agent to subscribe before it starts anyway.
 SUBSCRIBER_WAIT_S = 60.0
+# How long a replay waits for the agents named in `wait_for` to announce themselves.
+AGENT_WAIT_S = 600.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -48,6 +50,9 @@ class ReplayOptions:
     lockstep: str | None = None
     # Wall seconds to wait for one answer before going on without it.
     lockstep_timeout_s: float = 10.0
+    # Agents (by name) that must have announced themselves before the first sample: an
+    # agent announces itself once set up, so none of the first frames is lost to its start.
+    wait_for: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if not 0 < self.rate <= 1000:
@@ -283,8 +288,26 @@ class Replayer:
             self.say(f"lock-step: the recording holds no {output.suffix}; replaying every frame")
         return answered
 
+    def _wait_for_agents(self) -> None:
+        names = self.options.wait_for
+        if not names:
+            return
+        token = keys.agent_token(self.bus.team, "")
+        missing = set(names)
+        self.say(f"waiting for {', '.join(sorted(missing))} to announce themselves")
+        deadline = time.monotonic() + AGENT_WAIT_S
+        while not self.stop.is_set():
+            missing -= {k[len(token) :] for k in self.bus.alive(f"{token}*", timeout_s=0.5)}
+            if not missing:
+                return
+            if time.monotonic() > deadline:
+                self.say(f"{', '.join(sorted(missing))} never announced; replaying anyway")
+                return
+            self.stop.wait(0.5)
+
     def run(self) -> ReplayResult:
         started = time.monotonic()
+        self._wait_for_agents()
         self._prepare_lockstep()
         passes = 0
         while not self.stop.is_set():

@@ -415,6 +415,7 @@ def test_lockstep_replay_waits_for_every_answer_of_a_slow_wide_view(
         )
         replay_args = [str(path), "--config", str(REPLAY_TEAM), "--connect", endpoint]
         replay_args += ["--keys", "cam/wide/rgbd", "--lockstep", "wide/objects", "--rate", "2"]
+        replay_args += ["--wait-for", "slow_wide"]
         replay = TeamProcess(replay_args, child_env, tmp_path, command="replay")
         try:
             assert finished(replay, 120) == 0, replay.output()
@@ -428,6 +429,7 @@ def test_lockstep_replay_waits_for_every_answer_of_a_slow_wide_view(
     out = replay.output()
     assert "replayed 40 samples of 1 keys" in out
     assert "the recording holds no wide/objects; replaying every frame" in out
+    assert "waiting for slow_wide to announce themselves" in out
 
 
 def test_lockstep_replays_only_the_frames_the_recorded_wide_view_answered(tmp_path: Path) -> None:

@@ -120,7 +120,8 @@ def test_the_wide_view_on_a_lockstep_replay_proposes_the_live_rois(
         )
         replay = TeamProcess(
             [str(recording), "--config", str(CONFIG), "--connect", endpoint, "--rate", "4"]
-            + ["--keys", "cam/wide/rgbd", "local/base/odom", "--lockstep", "wide/objects"],
+            + ["--keys", "cam/wide/rgbd", "local/base/odom", "--lockstep", "wide/objects"]
+            + ["--wait-for", "wide_view"],
             child_env,
             tmp_path,
             command="replay",
