@@ -238,8 +238,10 @@ class BusRecorder(Agent[RecorderConfig]):
         writer: RecordingWriter | None = getattr(self, "writer", None)
         if writer is None:
             return
-        self._stop_reading.set()
-        self._reader.join(timeout=1.0)
+        reader: threading.Thread | None = getattr(self, "_reader", None)
+        if reader is not None:
+            self._stop_reading.set()
+            reader.join(timeout=1.0)
         self.step()  # what is still queued
         writer.close()
         total = sum(self.samples.counts.values())
