@@ -215,10 +215,8 @@ class Recording:
         self.problems.clear()
         try:
             with self.path.open("rb") as f:
-                if f.read(len(MAGIC)) != MAGIC:
-                    raise RecordingError(f"{self.path}: not an MCAP file (no magic at the start)")
-                reader = _Reader(self, f)
-                yield from reader.read()
+                _check_magic(self.path, f)
+                yield from _Reader(self, f).read()
         except OSError as exc:
             raise RecordingError(f"{self.path}: {exc.strerror or exc}") from None
 
@@ -228,11 +226,15 @@ def open_recording(path: str | Path, on_problem: Callable[[str], None] | None = 
     recording = Recording(Path(path), on_problem)
     try:
         with recording.path.open("rb") as f:
-            if f.read(len(MAGIC)) != MAGIC:
-                raise RecordingError(f"{recording.path}: not an MCAP file (no magic at the start)")
+            _check_magic(recording.path, f)
     except OSError as exc:
         raise RecordingError(f"{recording.path}: {exc.strerror or exc}") from None
     return recording
+
+
+def _check_magic(path: Path, f: IO[bytes]) -> None:
+    if f.read(len(MAGIC)) != MAGIC:
+        raise RecordingError(f"{path}: not an MCAP file (no magic at the start)")
 
 
 class _Reader:
@@ -244,7 +246,6 @@ class _Reader:
         self.size = f.seek(0, io.SEEK_END)
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, ChannelInfo] = {}
-        self.raw_channels: dict[int, Channel] = {}
         self.unknown_channels: set[int] = set()
 
     def read(self) -> Iterator[RecordedSample]:
