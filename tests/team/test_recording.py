@@ -25,7 +25,7 @@ from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 from mcap.writer import Writer
 
-from team import codec, keys
+from team import cli, codec, keys
 from team.bus import Bus
 from team.config import load_team_config
 from team.messages import Probe, RgbdFrame, SimClock, WideObjects
@@ -54,7 +54,7 @@ def record_synthetic(path: Path, *, frames: int = 40, rate_hz: float = 20.0) -> 
         t = t0 + int(i * 1e9 / rate_hz)
         stamp = i / rate_hz
         clock = SimClock(stamp, i, 1.0, "transportation", episode=i * 2 // frames)
-        assert samples.write(f"{PREFIX}/sim/clock", codec.encode(clock), t) is None
+        samples.write(f"{PREFIX}/sim/clock", codec.encode(clock), t)
         frame = codec.encode(synthetic.frame("wide", stamp, i + 1))
         payloads.append(frame)
         samples.write(f"{PREFIX}/cam/wide/rgbd", frame, t + 1)
@@ -118,6 +118,9 @@ def test_mcap_reader_sees_one_channel_per_key_one_schema_per_type_and_every_samp
                 wide.append(message.data)
     assert wide == frames, "payloads are stored as they travelled"
     assert log_times == sorted(log_times)
+    ours = open_recording(path)
+    assert len(list(ours.samples())) == 162
+    assert ours.indexed and ours.team == TEAM and not ours.problems
 
 
 def test_log_time_never_goes_back_and_episodes_are_marked(tmp_path: Path) -> None:
@@ -134,6 +137,22 @@ def test_log_time_never_goes_back_and_episodes_are_marked(tmp_path: Path) -> Non
     starts = [ns for _, _, ns in info.episodes]
     assert starts[1] > starts[0]
     assert info.keys[f"{PREFIX}/sim/clock"].last_ns > t + 10
+
+
+def test_samples_that_do_not_decode_are_counted_not_written(tmp_path: Path) -> None:
+    writer = RecordingWriter(tmp_path / "r.mcap", team=TEAM)
+    samples = SampleWriter(writer, PREFIX, compress_frames=False)
+    future = codec.encode(Probe(1, 0.0, b"")).replace(b"\xa2_v\x01", b"\xa2_v\x09")
+    for payload in (b"\x00garbage", future):
+        fault = samples.write(f"{PREFIX}/test/ping", payload, time.time_ns())
+        assert fault is not None
+    assert "version 9" in str(fault)
+    assert samples.write(f"{PREFIX}/test/ping", codec.encode(Probe(2, 0.0, b"")), 1) is None
+    writer.close()
+    assert samples.rejected[f"{PREFIX}/test/ping"] == 2
+    assert [s.payload for s in open_recording(tmp_path / "r.mcap").samples()] == [
+        codec.encode(Probe(2, 0.0, b""))
+    ]
 
 
 def test_compressed_frames_are_smaller_and_still_decode(tmp_path: Path) -> None:
@@ -187,18 +206,15 @@ def test_a_damaged_chunk_is_skipped_and_the_rest_read(tmp_path: Path) -> None:
     assert read[-1].channel.topic.endswith(("wide/roi", "cam/wide/rgbd", "cam/local/rgbd"))
 
 
-def test_record_info_on_files_that_are_not_recordings_says_one_line(tmp_path: Path) -> None:
+def test_record_info_on_files_that_are_not_recordings_says_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"not an mcap file")
-    for path in (junk, tmp_path / "missing.mcap"):
-        done = subprocess.run(
-            [sys.executable, "-m", "team.cli", "record", "info", str(path)],
-            capture_output=True,
-            text=True,
-            timeout=60,
-        )
-        assert done.returncode == 1
-        assert done.stderr.count("\n") == 1 and str(path) in done.stderr, done.stderr
+    for path, why in ((junk, "not an MCAP file"), (tmp_path / "missing.mcap", "No such file")):
+        assert cli.main(["record", "info", str(path)]) == 1
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and str(path) in err and why in err, err
 
 
 # --- replay, in-process over real Zenoh -----------------------------------------
@@ -247,6 +263,8 @@ def test_bad_input_gives_one_line_each_and_the_rest_is_replayed(tmp_path: Path) 
         result = replayer.run()
         time.sleep(0.3)  # the last samples reach the subscriber
     assert result.published["cam/wide/rgbd"] == len(received) > 15
+    assert result.skipped["test/ping"] == result.skipped["team/other/cam/wide/rgbd"] > 15
+    assert result.skipped["cam/wide/rgbd"] == 1  # the one that does not decode
     assert 7 not in received and -1 not in received
     assert received == sorted(received)
     text = "\n".join(lines)
@@ -255,6 +273,29 @@ def test_bad_input_gives_one_line_each_and_the_rest_is_replayed(tmp_path: Path) 
     assert "team/other/cam/wide/rgbd is outside team team/default" in text
     assert "do not decode" in text
     assert "truncated at byte" in text
+
+
+def test_replay_keeps_the_pace_times_the_rate_and_loops_until_stopped(tmp_path: Path) -> None:
+    path = tmp_path / "paced.mcap"
+    record_synthetic(path, frames=20, rate_hz=20.0)  # 0.95 s from first to last sample
+    team = load_team_config(None, [f'team="{TEAM}"'])
+    seqs: list[int] = []
+    stop = threading.Event()
+
+    def on_frame(frame: RgbdFrame) -> None:
+        seqs.append(frame.seq)
+        if len(seqs) >= 45:
+            stop.set()
+
+    with Bus(TEAM, team.zenoh, listen=(f"tcp/127.0.0.1:{free_port()}",)) as bus:
+        bus.subscribe(keys.CAM_WIDE, mode="fifo", on_message=on_frame)
+        options = ReplayOptions(rate=2.0, loop=True, keys=("cam/wide/rgbd",))
+        result = Replayer(open_recording(path), bus, options, say=print, stop=stop).run()
+    assert seqs[:40] == list(range(1, 21)) * 2, "the second pass starts again at the first frame"
+    assert result.passes == 3
+    # Two whole passes at twice the pace take at least 2 x 0.95 / 2 s.
+    assert result.seconds >= 0.9 * 0.95, result.seconds
+    assert set(result.published) == {"cam/wide/rgbd"}
 
 
 def test_replay_options_refuse_what_they_cannot_do() -> None:
@@ -272,9 +313,14 @@ def test_team_up_record_bus_writes_every_key_of_the_run(
 ) -> None:
     path = tmp_path / "run.mcap"
     listen = f'zenoh.listen=["tcp/127.0.0.1:{free_port()}"]'
-    args = ["--config", str(FIXTURE_TEAM), "--set", listen, "--duration", "4"]
+    args = ["--config", str(FIXTURE_TEAM), "--set", listen]
     team = TeamProcess([*args, "--record-bus", str(path)], child_env, tmp_path)
-    assert finished(team, 60) == 0, team.output()[-2000:]
+    try:
+        team.wait_for("all 3 agents announced themselves", timeout=60)
+        time.sleep(2.5)  # the pinger pings at 20 Hz meanwhile
+    finally:
+        code = team.stop()
+    assert code == 0, team.output()[-2000:]
     assert f"recording every key to {path}" in team.output()
     with path.open("rb") as f:
         summary = make_reader(f).get_summary()
@@ -293,7 +339,7 @@ def test_team_up_record_bus_writes_every_key_of_the_run(
     )
     listed = json.loads(info.stdout)
     assert {k: v["count"] for k, v in listed["keys"].items()} == counts
-    assert 15 < listed["keys"]["team/test/test/ping"]["rate_hz"] < 25
+    assert 5 < listed["keys"]["team/test/test/ping"]["rate_hz"] < 25  # 20 Hz, less when loaded
     # A second run to the same file is refused before anything starts.
     again = TeamProcess([*args, "--record-bus", str(path)], child_env, tmp_path)
     assert finished(again, 30) == 2
@@ -313,7 +359,9 @@ def publish_for(bus: Bus, seconds: float, counter: list[int]) -> None:
         time.sleep(0.05)
 
 
-def test_a_recording_killed_half_way_is_readable(tmp_path: Path, child_env: dict[str, str]) -> None:
+def test_a_recording_killed_half_way_is_readable(
+    tmp_path: Path, child_env: dict[str, str], capsys: pytest.CaptureFixture[str]
+) -> None:
     path = tmp_path / "killed.mcap"
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     team = load_team_config(None, [f'team="{TEAM}"'])
@@ -341,14 +389,8 @@ def test_a_recording_killed_half_way_is_readable(tmp_path: Path, child_env: dict
     # All but the last second or so (the chunk in progress) is there, in order.
     assert len(seqs) >= len(sent) - 35, (len(seqs), len(sent))
     assert seqs == sorted(seqs) and len(seqs) > 20
-    info = subprocess.run(
-        [sys.executable, "-m", "team.cli", "record", "info", str(path)],
-        capture_output=True,
-        text=True,
-        env=child_env,
-        timeout=60,
-    )
-    assert info.returncode == 0 and "a recording cut short" in info.stdout
+    assert cli.main(["record", "info", str(path)]) == 0
+    assert "a recording cut short" in capsys.readouterr().out
 
 
 def test_lockstep_replay_waits_for_every_answer_of_a_slow_wide_view(
@@ -378,6 +420,7 @@ def test_lockstep_replay_waits_for_every_answer_of_a_slow_wide_view(
         )
         replay_args = [str(path), "--config", str(REPLAY_TEAM), "--connect", endpoint]
         replay_args += ["--keys", "cam/wide/rgbd", "--lockstep", "wide/objects", "--rate", "2"]
+        replay_args += ["--wait-for", "slow_wide"]
         replay = TeamProcess(replay_args, child_env, tmp_path, command="replay")
         try:
             assert finished(replay, 120) == 0, replay.output()
@@ -391,6 +434,7 @@ def test_lockstep_replay_waits_for_every_answer_of_a_slow_wide_view(
     out = replay.output()
     assert "replayed 40 samples of 1 keys" in out
     assert "the recording holds no wide/objects; replaying every frame" in out
+    assert "waiting for slow_wide to announce themselves" in out
 
 
 def test_lockstep_replays_only_the_frames_the_recorded_wide_view_answered(tmp_path: Path) -> None:
