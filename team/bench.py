@@ -441,7 +441,9 @@ def bench_e2e(
             levels[warning.level.value] = levels.get(warning.level.value, 0) + 1
 
     time.sleep(2.0)
-    session = zenoh.open(zenoh_config(ZenohConfig(), connect=(endpoint,)))
+    # Under mtls (the team file says so) this tool is the team's `evaluation` member.
+    identity = security_module.session_security(team, access.EVALUATION)
+    session = zenoh.open(zenoh_config(ZenohConfig(), connect=(endpoint,), security=identity))
     try:
         sub = session.declare_subscriber(keys.key(team.team, keys.WARNING), on_warning)
         time.sleep(warmup_s)

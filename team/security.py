@@ -211,6 +211,11 @@ def members(team: TeamConfig) -> list[Member]:
     found: list[Member] = []
     monitors = 0
     for spec in team.agents.values():
+        if spec.name in access.TOOL_ROLES:
+            raise ConfigError(
+                f"{team.source}: agent {spec.name!r} has the name of a tool's certificate "
+                f"({', '.join(access.TOOL_ROLES)}): rename it"
+            )
         role = access.ROLE_OF_KIND.get(spec.kind)
         rows: tuple[access.KeyAccess, ...] = ()
         if role is None:
@@ -244,7 +249,7 @@ def _custom_role(name: str, kind: str) -> tuple[str, tuple[access.KeyAccess, ...
 
 
 @dataclass
-class _Grants:
+class Grants:
     """Key expressions one member is allowed, by (flow, message); and denied."""
 
     allow: dict[tuple[str, str], set[str]] = field(default_factory=lambda: defaultdict(set))
@@ -283,7 +288,7 @@ def _holds(roles: Sequence[str], member: Member, monitor_of_key: str | None) -> 
 
 def grants(
     team: str, everyone: Sequence[Member], table: Sequence[access.KeyAccess] = access.KEY_SPACE
-) -> dict[str, _Grants]:
+) -> dict[str, Grants]:
     """Per member (by common name), what it may send us and what we may send it.
 
     `table` is the key space; members bring their own rows on top of it.
@@ -298,9 +303,9 @@ def grants(
     team_keys = f"{prefix}/**"
     presence = f"{prefix}/agents/**"
     any_status = keys.agent_status(team, "*")
-    result: dict[str, _Grants] = {}
+    result: dict[str, Grants] = {}
     for member in everyone:
-        g = _Grants()
+        g = Grants()
         result[member.name] = g
         if member.role == access.LAUNCHER:
             g.add("ingress", ALL_MESSAGES, [team_keys])
@@ -363,7 +368,7 @@ def access_control(team: TeamConfig) -> dict[str, Any]:
     return access_control_from(grants(team.team, members(team)))
 
 
-def access_control_from(by_member: dict[str, _Grants]) -> dict[str, Any]:
+def access_control_from(by_member: dict[str, Grants]) -> dict[str, Any]:
     """The `access_control` config of these grants: one subject per common name."""
     rules: list[dict[str, Any]] = []
     subjects: list[dict[str, Any]] = []

@@ -260,3 +260,8 @@ def test_mtls_settings_are_checked_with_the_key_and_the_fix(tmp_path: Path) -> N
     with pytest.raises(ConfigError, match="'stranger' is no member of team 'default'"):
         session_security(team, "stranger")
     assert session_security(load_team_config(DEFAULT_CONFIG), "console") is None  # off
+
+
+def test_an_agent_named_like_a_tool_is_refused_for_its_certificate_would_be_ambiguous() -> None:
+    with pytest.raises(ConfigError, match="agent 'cli' has the name of a tool's certificate"):
+        members(_team("agents.cli.kind=console"))
