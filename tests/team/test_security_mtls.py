@@ -25,8 +25,8 @@ import zenoh
 from team import codec, keys
 from team.access import CLI
 from team.bus import Bus, UnreachableError, zenoh_config
-from team.config import DEFAULT_CONFIG, TeamConfig, ZenohConfig
-from team.messages import LocalBaseCommand, SimTruth, WorkerCommand
+from team.config import DEFAULT_CONFIG, TeamConfig, ZenohConfig, load_team_config
+from team.messages import LocalBaseCommand, SimTruth, WorkerCommand, WorkerState
 from team.security import SessionSecurity, make_certificates, session_security
 from tests.conftest import FIXTURES
 from tests.team.harness import (
@@ -411,3 +411,38 @@ def test_the_bus_bench_runs_its_cases_through_mtls(tmp_path: Path) -> None:
         assert report[kind]["received"] == bench.WARMUP + 40 + 40, report
         assert report[kind]["p50_us"] > 0
     assert report["receiver_counters"].get("dropped", 0) == 0
+
+
+def test_team_teleop_drives_the_worker_with_its_own_certificate(
+    tmp_path: Path, port: int, child_env: dict[str, str]
+) -> None:
+    from tests.teleop.test_terminal import TEAM, PtyTeleop
+
+    certs = tmp_path / "certs"
+    make_team_certs(DEFAULT_CONFIG, certs)
+    site = load_team_config(DEFAULT_CONFIG, [f'team="{TEAM}"', *mtls_overrides(certs)[1::2]])
+    endpoint = f"tcp/127.0.0.1:{port}"
+    settings = dataclasses.replace(site.zenoh, shared_memory=False)
+    simulator = Bus(
+        TEAM, settings, listen=(endpoint,), security=session_security(site, "worker_sim")
+    )
+    commands: list[WorkerCommand] = []
+    simulator.subscribe(keys.WORKER_CMD, on_message=commands.append)
+    states = simulator.publisher(keys.WORKER_STATE)
+    teleop = PtyTeleop(endpoint, child_env, *mtls_overrides(certs))
+    try:
+        teleop.wait_output("teleop ready", timeout=60)
+
+        def fed() -> bool:  # the teleop drives once it has heard the robot's state
+            states.put(
+                WorkerState(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), [0.0] * 4, 0.0, False, False)
+            )
+            return len(commands) > 5
+
+        _wait(fed, 20, "the teleop's commands under mtls")
+        assert {c.source for c in commands} == {"teleop"}
+        teleop.type(b"q")
+        assert teleop.proc.wait(timeout=20) == 0, teleop.output.decode(errors="replace")
+    finally:
+        teleop.close()
+        simulator.close()

@@ -56,12 +56,12 @@ def _own_terminal() -> None:
 class PtyTeleop:
     """The teleop on the slave side of a pty; the test types on the master side."""
 
-    def __init__(self, endpoint: str, env: dict[str, str]) -> None:
+    def __init__(self, endpoint: str, env: dict[str, str], *extra: str) -> None:
         self.master, slave = pty.openpty()
         self.slave_attrs = termios.tcgetattr(slave)
         cmd = [sys.executable, "-m", "agents.teleop", "--connect", endpoint,
                "--set", f'team="{TEAM}"', "--set", "zenoh.shared_memory=false",
-               "--hold", str(HOLD_S), "--rate", "20"]  # fmt: skip
+               "--hold", str(HOLD_S), "--rate", "20", *extra]  # fmt: skip
         self.proc = subprocess.Popen(
             cmd, stdin=slave, stdout=slave, stderr=slave, env=env, preexec_fn=_own_terminal
         )
