@@ -89,6 +89,7 @@ def test_the_test_team_runs_under_mtls_and_refuses_who_has_no_team_certificate(
     make_certificates(certs, ["intruder"], team="test")  # the team's CA, no member's name
     team = start_team(TEST_TEAM, tmp_path, port, child_env, *mtls_overrides(certs))
     strangers: list[zenoh.Session] = []
+    tools: list[subprocess.Popen[str]] = []
     try:
         team.wait_for("all 2 agents announced themselves")
         status = _wait(
@@ -102,46 +103,20 @@ def test_the_test_team_runs_under_mtls_and_refuses_who_has_no_team_certificate(
         )
         assert int(status["echo"]["info"]["echoed"]) > 10
 
-        # A stranger's own tool says it cannot join, in one line.
-        refused = subprocess.run(
-            [*team_cmd, "status", "--config", str(TEST_TEAM), "--connect", team.endpoint],
-            capture_output=True,
-            text=True,
-            env=child_env,
-            timeout=60,
-        )
-        assert refused.returncode == 1
-        assert refused.stderr.strip().splitlines() == [
-            f"team status: cannot join the team at {team.endpoint}: no team there, "
-            'or it runs with zenoh.security = "mtls" (ZError)'
-        ]
-        other_ca = subprocess.run(
-            [
-                *team_cmd, "status", "--config", str(TEST_TEAM), "--connect", team.endpoint,
-                *mtls_overrides(other),
-            ],
-            capture_output=True, text=True, env=child_env, timeout=60,
-        )  # fmt: skip
-        assert other_ca.returncode == 1
-        tls_endpoint = team.endpoint.replace("tcp/", "tls/")
-        assert f"cannot join the team at {tls_endpoint}: no team there, or it refused" in (
-            other_ca.stderr
-        )
+        # A stranger's own tool says it cannot join, in one line; an agent of another CA
+        # keeps trying and says so once. (Run side by side: each waits out a timeout.)
+        def team_cli(*args: str) -> subprocess.Popen[str]:
+            tool = subprocess.Popen(
+                [*team_cmd, *args, "--config", str(TEST_TEAM), "--connect", team.endpoint],
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=child_env,
+            )  # fmt: skip
+            tools.append(tool)
+            return tool
 
-        # An agent of another CA keeps trying, and says once that it cannot join.
-        outsider = subprocess.run(
-            [
-                *team_cmd, "run", "pinger", "--config", str(TEST_TEAM), "--connect",
-                team.endpoint, "--duration", "8", *mtls_overrides(other),
-            ],
-            capture_output=True, text=True, env=child_env, timeout=60,
-        )  # fmt: skip
-        assert outsider.returncode == 0, outsider.stderr
-        assert (
-            f"cannot join the team at {tls_endpoint}: no team there, or it refused "
-            f"{other / 'pinger.pem'} (a certificate of another CA, or the team runs "
-            "without mtls); still trying"
-        ) in outsider.stderr
+        refused = team_cli("status")
+        other_ca = team_cli("status", *mtls_overrides(other))
+        outsider = team_cli("run", "pinger", "--duration", "7", *mtls_overrides(other))
+        tls_endpoint = team.endpoint.replace("tcp/", "tls/")
 
         # Strangers that keep trying: what they publish reaches no agent, they hear nothing.
         heard: list[str] = []
@@ -176,6 +151,23 @@ def test_the_test_team_runs_under_mtls_and_refuses_who_has_no_team_certificate(
         # certificate) but no rule names it: default deny
         assert [len(s.info.peers_zid()) > 0 for s in strangers] == [False, False, False, True]
 
+        _out, err = refused.communicate(timeout=60)
+        assert refused.returncode == 1
+        assert err.strip().splitlines() == [
+            f"team status: cannot join the team at {team.endpoint}: no team there, "
+            'or it runs with zenoh.security = "mtls" (ZError)'
+        ]
+        _out, err = other_ca.communicate(timeout=60)
+        assert other_ca.returncode == 1
+        assert f"cannot join the team at {tls_endpoint}: no team there, or it refused" in err
+        _out, err = outsider.communicate(timeout=60)
+        assert outsider.returncode == 0, err
+        assert (
+            f"cannot join the team at {tls_endpoint}: no team there, or it refused "
+            f"{other / 'pinger.pem'} (a certificate of another CA, or the team runs "
+            "without mtls); still trying"
+        ) in err
+
         # The team's own tools, with their certificate: `team echo` through a wildcard.
         echoed = subprocess.run(
             [
@@ -192,6 +184,10 @@ def test_the_test_team_runs_under_mtls_and_refuses_who_has_no_team_certificate(
     finally:
         for session in strangers:
             session.close()
+        for tool in tools:
+            if tool.poll() is None:
+                tool.kill()
+                tool.communicate()
         code = team.stop()
     assert code == 0, team.output()[-3000:]
     assert "all agents stopped cleanly" in team.output()
