@@ -25,8 +25,8 @@ import zenoh
 from team import codec, keys
 from team.access import CLI
 from team.bus import Bus, UnreachableError, zenoh_config
-from team.config import DEFAULT_CONFIG, TeamConfig, ZenohConfig
-from team.messages import LocalBaseCommand, SimTruth, WorkerCommand
+from team.config import DEFAULT_CONFIG, TeamConfig, ZenohConfig, load_team_config
+from team.messages import LocalBaseCommand, SimTruth, WorkerCommand, WorkerState
 from team.security import SessionSecurity, make_certificates, session_security
 from tests.conftest import FIXTURES
 from tests.team.harness import (
@@ -89,6 +89,7 @@ def test_the_test_team_runs_under_mtls_and_refuses_who_has_no_team_certificate(
     make_certificates(certs, ["intruder"], team="test")  # the team's CA, no member's name
     team = start_team(TEST_TEAM, tmp_path, port, child_env, *mtls_overrides(certs))
     strangers: list[zenoh.Session] = []
+    tools: list[subprocess.Popen[str]] = []
     try:
         team.wait_for("all 2 agents announced themselves")
         status = _wait(
@@ -102,46 +103,20 @@ def test_the_test_team_runs_under_mtls_and_refuses_who_has_no_team_certificate(
         )
         assert int(status["echo"]["info"]["echoed"]) > 10
 
-        # A stranger's own tool says it cannot join, in one line.
-        refused = subprocess.run(
-            [*team_cmd, "status", "--config", str(TEST_TEAM), "--connect", team.endpoint],
-            capture_output=True,
-            text=True,
-            env=child_env,
-            timeout=60,
-        )
-        assert refused.returncode == 1
-        assert refused.stderr.strip().splitlines() == [
-            f"team status: cannot join the team at {team.endpoint}: no team there, "
-            'or it runs with zenoh.security = "mtls" (ZError)'
-        ]
-        other_ca = subprocess.run(
-            [
-                *team_cmd, "status", "--config", str(TEST_TEAM), "--connect", team.endpoint,
-                *mtls_overrides(other),
-            ],
-            capture_output=True, text=True, env=child_env, timeout=60,
-        )  # fmt: skip
-        assert other_ca.returncode == 1
-        tls_endpoint = team.endpoint.replace("tcp/", "tls/")
-        assert f"cannot join the team at {tls_endpoint}: no team there, or it refused" in (
-            other_ca.stderr
-        )
+        # A stranger's own tool says it cannot join, in one line; an agent of another CA
+        # keeps trying and says so once. (Run side by side: each waits out a timeout.)
+        def team_cli(*args: str) -> subprocess.Popen[str]:
+            tool = subprocess.Popen(
+                [*team_cmd, *args, "--config", str(TEST_TEAM), "--connect", team.endpoint],
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=child_env,
+            )  # fmt: skip
+            tools.append(tool)
+            return tool
 
-        # An agent of another CA keeps trying, and says once that it cannot join.
-        outsider = subprocess.run(
-            [
-                *team_cmd, "run", "pinger", "--config", str(TEST_TEAM), "--connect",
-                team.endpoint, "--duration", "8", *mtls_overrides(other),
-            ],
-            capture_output=True, text=True, env=child_env, timeout=60,
-        )  # fmt: skip
-        assert outsider.returncode == 0, outsider.stderr
-        assert (
-            f"cannot join the team at {tls_endpoint}: no team there, or it refused "
-            f"{other / 'pinger.pem'} (a certificate of another CA, or the team runs "
-            "without mtls); still trying"
-        ) in outsider.stderr
+        refused = team_cli("status")
+        other_ca = team_cli("status", *mtls_overrides(other))
+        outsider = team_cli("run", "pinger", "--duration", "7", *mtls_overrides(other))
+        tls_endpoint = team.endpoint.replace("tcp/", "tls/")
 
         # Strangers that keep trying: what they publish reaches no agent, they hear nothing.
         heard: list[str] = []
@@ -176,6 +151,23 @@ def test_the_test_team_runs_under_mtls_and_refuses_who_has_no_team_certificate(
         # certificate) but no rule names it: default deny
         assert [len(s.info.peers_zid()) > 0 for s in strangers] == [False, False, False, True]
 
+        _out, err = refused.communicate(timeout=60)
+        assert refused.returncode == 1
+        assert err.strip().splitlines() == [
+            f"team status: cannot join the team at {team.endpoint}: no team there, "
+            'or it runs with zenoh.security = "mtls" (ZError)'
+        ]
+        _out, err = other_ca.communicate(timeout=60)
+        assert other_ca.returncode == 1
+        assert f"cannot join the team at {tls_endpoint}: no team there, or it refused" in err
+        _out, err = outsider.communicate(timeout=60)
+        assert outsider.returncode == 0, err
+        assert (
+            f"cannot join the team at {tls_endpoint}: no team there, or it refused "
+            f"{other / 'pinger.pem'} (a certificate of another CA, or the team runs "
+            "without mtls); still trying"
+        ) in err
+
         # The team's own tools, with their certificate: `team echo` through a wildcard.
         echoed = subprocess.run(
             [
@@ -192,6 +184,10 @@ def test_the_test_team_runs_under_mtls_and_refuses_who_has_no_team_certificate(
     finally:
         for session in strangers:
             session.close()
+        for tool in tools:
+            if tool.poll() is None:
+                tool.kill()
+                tool.communicate()
         code = team.stop()
     assert code == 0, team.output()[-3000:]
     assert "all agents stopped cleanly" in team.output()
@@ -411,3 +407,38 @@ def test_the_bus_bench_runs_its_cases_through_mtls(tmp_path: Path) -> None:
         assert report[kind]["received"] == bench.WARMUP + 40 + 40, report
         assert report[kind]["p50_us"] > 0
     assert report["receiver_counters"].get("dropped", 0) == 0
+
+
+def test_team_teleop_drives_the_worker_with_its_own_certificate(
+    tmp_path: Path, port: int, child_env: dict[str, str]
+) -> None:
+    from tests.teleop.test_terminal import TEAM, PtyTeleop
+
+    certs = tmp_path / "certs"
+    make_team_certs(DEFAULT_CONFIG, certs)
+    site = load_team_config(DEFAULT_CONFIG, [f'team="{TEAM}"', *mtls_overrides(certs)[1::2]])
+    endpoint = f"tcp/127.0.0.1:{port}"
+    settings = dataclasses.replace(site.zenoh, shared_memory=False)
+    simulator = Bus(
+        TEAM, settings, listen=(endpoint,), security=session_security(site, "worker_sim")
+    )
+    commands: list[WorkerCommand] = []
+    simulator.subscribe(keys.WORKER_CMD, on_message=commands.append)
+    states = simulator.publisher(keys.WORKER_STATE)
+    teleop = PtyTeleop(endpoint, child_env, *mtls_overrides(certs))
+    try:
+        teleop.wait_output("teleop ready", timeout=60)
+
+        def fed() -> bool:  # the teleop drives once it has heard the robot's state
+            states.put(
+                WorkerState(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), [0.0] * 4, 0.0, False, False)
+            )
+            return len(commands) > 5
+
+        _wait(fed, 20, "the teleop's commands under mtls")
+        assert {c.source for c in commands} == {"teleop"}
+        teleop.type(b"q")
+        assert teleop.proc.wait(timeout=20) == 0, teleop.output.decode(errors="replace")
+    finally:
+        teleop.close()
+        simulator.close()
