@@ -21,7 +21,7 @@ import sys
 import threading
 import time
 import traceback
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any, ClassVar, Generic, NoReturn, TypeVar
 
 from team import codec, keys
@@ -29,7 +29,7 @@ from team.bus import Bus, BusLike
 from team.config import AgentSpec, ConfigError, TeamConfig
 from team.messages import AgentStatus
 
-__all__ = ["Agent", "SectionTimer", "exit_promptly", "run_agent", "serve_agent"]
+__all__ = ["Agent", "SectionTimer", "announce", "exit_promptly", "run_agent", "serve_agent"]
 
 VERSION = "0.1.0"
 C = TypeVar("C")
@@ -136,6 +136,16 @@ def status_of(agent: Agent[Any], kind: str, started: float) -> AgentStatus:
     )
 
 
+def announce(bus: BusLike, team: str, name: str, status: Callable[[], AgentStatus]) -> None:
+    """Say who is here, as every member of the team does (DESIGN §2, presence).
+
+    A liveliness token `P/agents/<name>` and a queryable `P/agents/<name>/status`
+    answering `status()`; `team status`, the launcher and the console read them.
+    """
+    bus.declare_token(keys.agent_token(team, name))
+    bus.declare_queryable(keys.agent_status(team, name), lambda: codec.encode(status()))
+
+
 def run_agent(
     spec: AgentSpec,
     team: TeamConfig,
@@ -214,11 +224,7 @@ def serve_agent(
         bus.close()
         return code
 
-    bus.declare_token(keys.agent_token(team.team, spec.name))
-    bus.declare_queryable(
-        keys.agent_status(team.team, spec.name),
-        lambda: codec.encode(status_of(agent, spec.kind, started)),
-    )
+    announce(bus, team.team, spec.name, lambda: status_of(agent, spec.kind, started))
     agent.state = "running"
     starting = False
     print(

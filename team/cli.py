@@ -269,7 +269,8 @@ def cmd_prepare() -> int:
 def _client_bus(team: TeamConfig, connect: tuple[str, ...] | None) -> Any:
     from team.bus import Bus
 
-    return Bus(team.team, team.zenoh, connect=connect or team.zenoh.agent_connect)
+    # A client: the team's router answers it for every agent at once.
+    return Bus(team.team, team.zenoh, connect=connect or team.zenoh.agent_connect, mode="client")
 
 
 def cmd_status(team: TeamConfig, connect: tuple[str, ...] | None, *, as_json: bool) -> int:

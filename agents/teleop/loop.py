@@ -18,8 +18,8 @@ from typing import IO, Any
 from agents.teleop import terminal
 from agents.teleop.config import TeleopConfig
 from agents.teleop.control import HELP, Teleop
-from team import codec, keys
-from team.agent import VERSION
+from team import keys
+from team.agent import VERSION, announce
 from team.bus import Bus
 from team.config import TeamConfig
 from team.launcher import LEVEL_COLOURS, RESET
@@ -44,7 +44,8 @@ def teleop(
         sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
     }
     try:
-        bus = Bus(team.team, team.zenoh, connect=connect)
+        # A client: the launcher's router then shows it to every tool, as it does the agents.
+        bus = Bus(team.team, team.zenoh, connect=connect, mode="client")
     except Exception as exc:
         print(f"team teleop: cannot open the bus to {', '.join(connect)}: {exc}", file=sys.stderr)
         return 2
@@ -55,19 +56,16 @@ def teleop(
         warnings = bus.subscribe(keys.WARNING, mode="latest")
         latest: dict[str, DangerWarning] = {}
 
-        def status() -> bytes:
+        def status() -> AgentStatus:
             rates, counters = bus.stats.snapshot()
-            return codec.encode(
-                AgentStatus(
-                    name=config.name, kind="teleop", host=socket.gethostname(), pid=os.getpid(),
-                    version=VERSION, state="running", uptime_s=time.monotonic() - started,
-                    rates_hz=rates, counters=counters, sections_ms={},
-                    info={"paused": str(state.paused), "override": str(state.override)},
-                )
+            return AgentStatus(
+                name=config.name, kind="teleop", host=socket.gethostname(), pid=os.getpid(),
+                version=VERSION, state="running", uptime_s=time.monotonic() - started,
+                rates_hz=rates, counters=counters, sections_ms={},
+                info={"paused": str(state.paused), "override": str(state.override)},
             )  # fmt: skip
 
-        bus.declare_token(keys.agent_token(team.team, config.name))
-        bus.declare_queryable(keys.agent_status(team.team, config.name), status)
+        announce(bus, team.team, config.name, status)
         with terminal.cbreak(fd):
             _say(out, f"teleop ready: team {team.team} via {', '.join(connect)}")
             _say(out, HELP)

@@ -243,3 +243,23 @@ def test_without_a_terminal_the_teleop_says_so(child_env: dict[str, str]) -> Non
     )  # fmt: skip
     assert proc.returncode == 2
     assert "needs a terminal" in proc.stderr
+
+
+def test_the_teleop_announces_itself_like_every_agent(
+    operator_site: tuple[PtyTeleop, Received, Bus],
+) -> None:
+    from team import codec
+    from team.messages import AgentStatus
+
+    teleop, _received, bus = operator_site
+    teleop.wait_output("teleop ready")
+    assert bus.alive(keys.agent_token(TEAM, "teleop"), timeout_s=3.0) == [
+        keys.agent_token(TEAM, "teleop")
+    ]
+    replies = list(bus.get(keys.agent_status(TEAM, "teleop"), timeout_s=3.0))
+    assert len(replies) == 1
+    status = codec.decode_as(AgentStatus, replies[0][1])
+    assert (status.name, status.kind, status.state) == ("teleop", "teleop", "running")
+    assert status.pid == teleop.proc.pid
+    teleop.type(b"q")
+    assert teleop.proc.wait(timeout=10) == 0
