@@ -91,13 +91,6 @@ class ArraySpec:
     allow_nonfinite: bool = False
 
 
-@dataclass(frozen=True, slots=True)
-class _Finite:
-    """Marker: a float field that may hold NaN/inf (default: it may not)."""
-
-
-MaybeNonFinite = _Finite()
-
 M = TypeVar("M")
 _Decoder = Callable[[Any, str], Any]
 _Encoder = Callable[[Any], Any]
@@ -677,8 +670,6 @@ def _compile(tp: Any, name: str) -> tuple[Callable[..., Any], _Decoder]:  # noqa
         for extra in extras:
             if isinstance(extra, ArraySpec):
                 return _compile_array(extra)
-            if isinstance(extra, _Finite):
-                return _identity, _decode_float_any
         return _compile(base, name)
 
     if origin in (typing.Union, types.UnionType):
@@ -752,12 +743,6 @@ def _decode_float(value: Any, where: str) -> float:
     return result
 
 
-def _decode_float_any(value: Any, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise DecodeError(f"{where}: expected a number, got {type(value).__name__}")
-    return float(value)
-
-
 def _decode_bool(value: Any, where: str) -> bool:
     if not isinstance(value, bool):
         raise DecodeError(f"{where}: expected a bool, got {type(value).__name__}")
@@ -790,7 +775,6 @@ def _decode_bytes(value: Any, where: str) -> bytes:
 # decoder would return; only then is the decoder skipped (see _compile_struct).
 _FAST_CHECKS: dict[Callable[..., Any], str] = {
     _decode_float: "v.__class__ is not float or v - v != 0.0",  # v - v is nan for nan/inf
-    _decode_float_any: "v.__class__ is not float",
     _decode_int: "v.__class__ is not int",
     _decode_bool: "v.__class__ is not bool",
     _decode_str: "v.__class__ is not str or len(v) > 65536",

@@ -70,11 +70,3 @@ def agent_token(team: str, agent: str) -> str:
 
 def agent_status(team: str, agent: str) -> str:
     return f"{prefix(team)}/agents/{agent}/status"
-
-
-def topic_for_key(team: str, key_expr: str) -> Topic | None:
-    """The topic whose key is `key_expr`, or None (agents' keys included elsewhere)."""
-    for topic in ALL_TOPICS:
-        if key(team, topic) == key_expr:
-            return topic
-    return None

@@ -14,7 +14,7 @@ from agents.local_view.kinematics import OmniGeometry
 from agents.local_view.merge import MergeParams
 from agents.local_view.motion import MotionParams
 from agents.local_view.viewpoint import COMPONENTS, CameraModel, ViewpointParams
-from agents.relations import RelationParams, relation_params_of
+from agents.relations.params import RelationParams
 
 if TYPE_CHECKING:
     from team.config import TeamConfig
@@ -36,14 +36,9 @@ class LocalViewConfig:
     # Torch threads for the networks: one core per agent leaves the others to the team.
     torch_threads: int = 1
 
-    # --- relations, DESIGN §5: the same as the wide view's so both judge alike ----------
-    tool_names: tuple[str, ...] = ("pipe",)
-    delta: float = 0.25
-    v_min: float = 0.05
-    eps_cf: float = 0.05
-    d_max: float = 3.5
-    lambda_g: float = 0.7
-    lam: float = 0.75
+    # --- relations, DESIGN §5 ([agents.local_view.settings.relations]) -----------------
+    # The same defaults as the wide view's, so both judge alike.
+    relations: RelationParams = field(default_factory=RelationParams)
 
     # --- ROI protocol, DESIGN §7 ------------------------------------------------------
     # Without a proposal for this long (s, wall clock) the local view runs on its own ROI.
@@ -217,7 +212,6 @@ class LocalViewConfig:
         if set(self.weights) != set(COMPONENTS):
             raise ValueError(f"weights must name exactly {', '.join(COMPONENTS)}")
         # Build every part once so that a bad value fails here, at start-up, with its reason.
-        self.relation_params()
         self.merge_params()
         self.viewpoint_params()
         self.motion_params()
@@ -230,9 +224,6 @@ class LocalViewConfig:
             from agents.model_files import check_model_files
 
             check_model_files(self.model_dir, ("classifier", "detector"))
-
-    def relation_params(self) -> RelationParams:
-        return relation_params_of(self)
 
     def merge_params(self) -> MergeParams:
         return MergeParams(

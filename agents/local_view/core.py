@@ -66,7 +66,7 @@ class LocalViewCore:
     def __init__(self, config: LocalViewConfig, perception: PerceptionStep | None) -> None:
         self.config = config
         self.perception = perception
-        self.relations = OwnRelations(config.relation_params())
+        self.relations = OwnRelations(config.relations)
         self.merge_params = config.merge_params()
         self.selector = ViewpointSelector(config.viewpoint_params(), config.camera())
         self.steady = SteadyMembers(config.member_join_s, config.member_leave_s)

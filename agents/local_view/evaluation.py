@@ -506,11 +506,11 @@ class _Models:
     """
 
     def __init__(self, model_dir: Path) -> None:
-        from agents.relations import RelationParams, load_wordnet
+        from agents.relations import load_wordnet
         from agents.wide_view.config import WideViewConfig
 
         self.model_dir = model_dir
-        self.relation_params = RelationParams(tool_names=WideViewConfig().tool_names)
+        self.relation_params = WideViewConfig().relations
         self.perception_error = ""
         self.wide_error = ""
         self.situation: Any = None

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from numpy.typing import NDArray
 
 from agents.perception.floor import Plane
 from agents.perception.geometry import FloatArray
@@ -67,20 +66,3 @@ def measure_object(
         top=top,
         bottom=bottom,
     )
-
-
-def erode_pixels(
-    pixels: NDArray[np.int64], box: tuple[int, int, int, int], width: int
-) -> NDArray[np.int64]:
-    """The segment's pixels without its 1-px outline (mixed depth at edges), if enough remain."""
-    x0, y0, x1, y1 = box
-    if x1 - x0 < 5 or y1 - y0 < 5:
-        return pixels
-    ys, xs = np.divmod(pixels, width)
-    m = np.zeros((y1 - y0 + 2, x1 - x0 + 2), dtype=np.uint8)
-    m[ys - y0 + 1, xs - x0 + 1] = 1
-    e = cv2.erode(m, np.ones((3, 3), np.uint8))
-    keep = e[ys - y0 + 1, xs - x0 + 1] > 0
-    if keep.sum() < 0.5 * len(pixels):
-        return pixels
-    return pixels[keep]

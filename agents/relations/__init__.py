@@ -20,10 +20,8 @@ from agents.relations.params import (
     Factor,
     FactorWeights,
     RelationParams,
-    RelationSettings,
     check_factors,
     factor_weights,
-    relation_params_of,
 )
 from agents.relations.roi import RoiSelection, select_roi
 from agents.relations.semantic import (
@@ -58,7 +56,6 @@ __all__ = [
     "Factor",
     "FactorWeights",
     "RelationParams",
-    "RelationSettings",
     "RelationTable",
     "RoiSelection",
     "Vector2",
@@ -79,7 +76,6 @@ __all__ = [
     "prepare_wordnet",
     "proximity",
     "proximity_array",
-    "relation_params_of",
     "relation_value",
     "relation_value_array",
     "relation_value_with_factors",

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Final, Literal, Protocol, get_args
+from typing import Final, Literal, get_args
 
 Factor = Literal["common_fate", "proximity", "continuity", "similarity"]
 
@@ -32,8 +32,8 @@ class RelationParams:
     # Weight of E_g against E_s in E.
     lam: float = 0.75
     # What the end effector handles; E_s takes the best match among them. DESIGN gives no
-    # default, so this one is its worked example (hand_tool vs valve); scenarios set their own.
-    tool_names: tuple[str, ...] = ("hand_tool",)
+    # default: the default team's gripper carries the transportation scenario's pipe.
+    tool_names: tuple[str, ...] = ("pipe",)
 
     def __post_init__(self) -> None:
         positive = {
@@ -44,49 +44,16 @@ class RelationParams:
         }
         for name, value in positive.items():
             if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"RelationParams.{name} must be finite and > 0, got {value!r}")
+                raise ValueError(f"{name} must be finite and > 0, got {value!r}")
         for name, value in {"lambda_g": self.lambda_g, "lam": self.lam}.items():
             if not (math.isfinite(value) and 0.0 <= value <= 1.0):
-                raise ValueError(f"RelationParams.{name} must lie in [0, 1], got {value!r}")
-        if not isinstance(self.tool_names, tuple) or not all(
-            isinstance(name, str) and name.strip() for name in self.tool_names
+                raise ValueError(f"{name} must lie in [0, 1], got {value!r}")
+        if (
+            not isinstance(self.tool_names, tuple)
+            or not self.tool_names
+            or not all(isinstance(name, str) and name.strip() for name in self.tool_names)
         ):
-            raise ValueError(
-                f"RelationParams.tool_names must be a tuple of non-empty names, "
-                f"got {self.tool_names!r}"
-            )
-
-
-class RelationSettings(Protocol):
-    """An agent's settings that carry the relation constants under RelationParams' names."""
-
-    @property
-    def delta(self) -> float: ...
-    @property
-    def v_min(self) -> float: ...
-    @property
-    def eps_cf(self) -> float: ...
-    @property
-    def d_max(self) -> float: ...
-    @property
-    def lambda_g(self) -> float: ...
-    @property
-    def lam(self) -> float: ...
-    @property
-    def tool_names(self) -> tuple[str, ...]: ...
-
-
-def relation_params_of(settings: RelationSettings) -> RelationParams:
-    """The RelationParams an agent's settings give (both monitors' configs carry them)."""
-    return RelationParams(
-        delta=settings.delta,
-        v_min=settings.v_min,
-        eps_cf=settings.eps_cf,
-        d_max=settings.d_max,
-        lambda_g=settings.lambda_g,
-        lam=settings.lam,
-        tool_names=tuple(settings.tool_names),
-    )
+            raise ValueError(f"tool_names must name at least one tool, got {self.tool_names!r}")
 
 
 def check_factors(kept: Iterable[str]) -> frozenset[Factor]:

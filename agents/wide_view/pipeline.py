@@ -25,7 +25,6 @@ from agents.relations import (
     check_factors,
     expected_semantic_relation,
     load_wordnet,
-    relation_params_of,
     relations_for_objects,
     select_roi,
 )
@@ -306,10 +305,6 @@ class WideViewPipeline:
         ]
 
 
-def relation_params(config: WideViewConfig) -> RelationParams:
-    return relation_params_of(config)
-
-
 def build_pipeline(
     config: WideViewConfig, *, situation: SituationModel | SituationConfig | None = None
 ) -> WideViewPipeline:
@@ -338,7 +333,7 @@ def build_pipeline(
     return WideViewPipeline(
         perception,
         situation if isinstance(situation, SituationModel) else None,
-        params=relation_params(config),
+        params=config.relations,
         warning_valid_s=config.warning_valid_s,
         situation_config=situation if isinstance(situation, SituationConfig) else None,
     )

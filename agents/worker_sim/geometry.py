@@ -24,18 +24,6 @@ def quat_from_yaw(yaw: float) -> Quat:
     return (0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0))
 
 
-def quat_from_euler(roll: float, pitch: float, yaw: float) -> Quat:
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return (
-        sr * cp * cy - cr * sp * sy,
-        cr * sp * cy + sr * cp * sy,
-        cr * cp * sy - sr * sp * cy,
-        cr * cp * cy + sr * sp * sy,
-    )
-
-
 def rotation_from_quat(q: Sequence[float]) -> np.ndarray:
     x, y, z, w = (float(v) for v in q)
     return np.array(
@@ -101,14 +89,6 @@ def transform(R: np.ndarray, t: Sequence[float]) -> np.ndarray:
 
 def pose_matrix(position: Sequence[float], quat: Sequence[float]) -> np.ndarray:
     return transform(rotation_from_quat(quat), position)
-
-
-def invert(T: np.ndarray) -> np.ndarray:
-    R = T[:3, :3]
-    out = np.eye(4)
-    out[:3, :3] = R.T
-    out[:3, 3] = -R.T @ T[:3, 3]
-    return out
 
 
 def footprint(center: Sequence[float], yaw: float, length: float, width: float) -> np.ndarray:

@@ -1,14 +1,13 @@
-"""Both monitors' settings give the relation constants the same way."""
+"""Both monitors nest the relation constants as RelationParams: one default, one place."""
 
 from __future__ import annotations
-
-import dataclasses
 
 import pytest
 
 from agents.local_view.config import LocalViewConfig
-from agents.relations import RelationParams, relation_params_of
+from agents.relations import RelationParams
 from agents.wide_view.config import WideViewConfig
+from team.config import ConfigError, load_dataclass
 
 CHANGED = {
     "delta": 0.3,
@@ -17,15 +16,29 @@ CHANGED = {
     "d_max": 3.0,
     "lambda_g": 0.6,
     "lam": 0.8,
-    "tool_names": ("wrench", "pipe"),
+    "tool_names": ["wrench", "pipe"],
 }
 
 
 @pytest.mark.parametrize("config_type", [WideViewConfig, LocalViewConfig])
-def test_settings_become_relation_params_field_by_field(config_type: type) -> None:
-    settings = config_type(**CHANGED)
-    params = relation_params_of(settings)
-    assert dataclasses.asdict(params) == {**dataclasses.asdict(RelationParams()), **CHANGED}
-    # the defaults are DESIGN's in both agents
-    default = relation_params_of(config_type())
-    assert dataclasses.replace(default, tool_names=RelationParams().tool_names) == RelationParams()
+def test_a_nested_relations_table_becomes_relation_params(config_type: type) -> None:
+    config = load_dataclass(config_type, {"relations": CHANGED}, source="t.toml", where="s")
+    assert config.relations == RelationParams(**{**CHANGED, "tool_names": ("wrench", "pipe")})
+    # Left out, both monitors judge with the same constants, RelationParams' own defaults.
+    assert config_type().relations == RelationParams()
+
+
+@pytest.mark.parametrize("config_type", [WideViewConfig, LocalViewConfig])
+def test_a_bad_relation_value_names_the_nested_key(config_type: type) -> None:
+    with pytest.raises(ConfigError) as bad:
+        load_dataclass(config_type, {"relations": {"lam": 2.0}}, source="t.toml", where="s")
+    assert str(bad.value) == "t.toml: key 's.relations': lam must lie in [0, 1], got 2.0"
+    with pytest.raises(ConfigError, match=r"unknown key 's\.relations\.lambda'"):
+        load_dataclass(config_type, {"relations": {"lambda": 0.5}}, source="t.toml", where="s")
+    with pytest.raises(ConfigError, match=r"key 's\.tool_names'"):  # no flat copies remain
+        load_dataclass(config_type, {"tool_names": ["pipe"]}, source="t.toml", where="s")
+
+
+def test_the_running_tool_is_the_default_teams_pipe() -> None:
+    # The transportation scenario's gripper carries a pipe; DESIGN §5 gives no default.
+    assert RelationParams().tool_names == ("pipe",)
