@@ -1,6 +1,6 @@
 """The codec's fast paths give what the plain paths give, and refuse what they refuse.
 
-Frames of 256 kB and more are read by `_unpack_views` (bins as views, no copy);
+Frames of 256 kB and more are read by `reader.unpack_views` (bins as views, no copy);
 encoders and decoders are generated per type; arrays have a fast decode path;
 the bus's inboxes and rates run without locks.
 """
@@ -22,6 +22,7 @@ from hypothesis import strategies as st
 from team import codec
 from team import messages as m
 from team.bus import BusStats, Inbox
+from team.codec.reader import VIEW_DECODE_MIN_BYTES, unpack_views
 
 
 def big_frame(**changes: Any) -> m.RgbdFrame:
@@ -49,7 +50,7 @@ def pack(body: dict[str, Any]) -> bytes:
 
 
 def plain(value: Any) -> Any:
-    """What msgpack.unpackb gives, from what _unpack_views gives (views to bytes)."""
+    """What msgpack.unpackb gives, from what unpack_views gives (views to bytes)."""
     if isinstance(value, memoryview):
         return value.tobytes()
     if isinstance(value, list):
@@ -81,14 +82,14 @@ msgpack_trees = st.recursive(
 def test_view_reader_reads_what_msgpack_reads(tree: Any, single_float: bool) -> None:
     payload = msgpack.packb(tree, use_bin_type=True, use_single_float=single_float)
     expected = msgpack.unpackb(payload, raw=False, strict_map_key=False)
-    assert plain(codec._unpack_views(payload)) == expected
+    assert plain(unpack_views(payload)) == expected
 
 
 @settings(max_examples=300, deadline=None)
 @given(st.binary(max_size=300))
 def test_view_reader_refuses_garbage_with_decode_error(payload: bytes) -> None:
     with contextlib.suppress(codec.DecodeError):
-        codec._unpack_views(payload)
+        unpack_views(payload)
 
 
 def test_view_reader_refuses_what_no_schema_holds() -> None:
@@ -102,13 +103,13 @@ def test_view_reader_refuses_what_no_schema_holds() -> None:
         b"\x91" * 100 + b"\xc0",  # nested deeper than any schema
     ):
         with pytest.raises(codec.DecodeError):
-            codec._unpack_views(payload)
+            unpack_views(payload)
 
 
 def test_big_frame_round_trip_decodes_arrays_as_views() -> None:
     original = big_frame()
     payload = codec.encode(original)
-    assert len(payload) >= codec.VIEW_DECODE_MIN_BYTES
+    assert len(payload) >= VIEW_DECODE_MIN_BYTES
     decoded = codec.decode_as(m.RgbdFrame, payload)
     assert decoded == dataclasses.replace(decoded)  # a well-formed instance
     for name in ("K", "world_T_camera", "rgb", "depth"):
@@ -152,7 +153,7 @@ def test_big_frame_faults_are_refused(mutate: Any, reason: str) -> None:
     body = body_of(big_frame())
     mutate(body)
     payload = pack(body)
-    assert len(payload) >= codec.VIEW_DECODE_MIN_BYTES or "depth" not in body
+    assert len(payload) >= VIEW_DECODE_MIN_BYTES or "depth" not in body
     with pytest.raises(codec.DecodeError, match=reason):
         codec.decode_as(m.RgbdFrame, payload)
 
@@ -168,7 +169,7 @@ def test_truncated_big_frames_are_refused() -> None:
     payload = codec.encode(big_frame())
     for cut in [*range(1, 300, 7), len(payload) - 1, len(payload) // 2]:
         with pytest.raises(codec.DecodeError):
-            codec.decode_as(m.RgbdFrame, payload[:cut] + bytes(codec.VIEW_DECODE_MIN_BYTES))
+            codec.decode_as(m.RgbdFrame, payload[:cut] + bytes(VIEW_DECODE_MIN_BYTES))
 
 
 def test_small_float_arrays_with_huge_finite_values_pass() -> None:
