@@ -1,11 +1,14 @@
 """Settings of the local-view monitor, read once at start (STYLE: configuration is typed).
 
-Flat on purpose: every key is one line under [agents.local_view.settings] in a team file.
-The robot's geometry defaults are the simulated local robot's; a real one sets its own.
+The viewpoint's and the relations' settings nest as the code does
+([agents.local_view.settings.viewpoint], [...relations]), each with its one default in
+its own class. The robot's geometry defaults are the simulated local robot's; a real one
+sets its own.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
@@ -18,10 +21,6 @@ from agents.relations.params import RelationParams
 
 if TYPE_CHECKING:
     from team.config import TeamConfig
-
-
-def _default_weights() -> dict[str, float]:
-    return dict(ViewpointParams().weights)
 
 
 @dataclass(frozen=True, slots=True)
@@ -64,69 +63,23 @@ class LocalViewConfig:
     # Height (m) below which the robot hides what lies behind it: the arm reaches ~0.9 m.
     robot_height: float = 0.9
 
-    # --- viewpoint, DESIGN §7 ---------------------------------------------------------
-    # Candidate rings (m from the ROI centroid) and bearings per ring.
-    radii: tuple[float, ...] = (1.5, 2.0, 2.5)
-    bearings: int = 24
-    # Fraction of each half field of view kept free at the image edges. Checked against
-    # renders of true scenes, 0.3 rejected 47 % of the views that see the whole ROI, 0.1
-    # only 29 %, with about as many wrongly kept (precision 0.92 / 0.91). `team eval
-    # viewpoint` with view_hold_s 4, 0.2 -> 0.1: driven by the reference ROI 0.679 -> 0.752
-    # seen whole; by the wide view's ROI 0.576 -> 0.566 (its published ROI 0.717 -> 0.701,
-    # within the episodes' spread).
-    fov_margin: float = 0.1
-    # Share of a member's sight lines (to its box's centre, top and corners) that may be
-    # blocked and it still counts as seen.
-    occlusion_tolerance: float = 0.15
-    # Candidates are judged on the scene as it will be when the base gets there (at
-    # cruise_speed_mps), at most predict_s ahead; 0 judges the scene as it is. Off: in
-    # `team eval viewpoint` a 2 s straight-line guess (a carried object swings as the robot
-    # turns) chose worse views and switched more.
-    predict_s: float = 0.0
-    cruise_speed_mps: float = 0.4
-    # A view is worth what the camera sees on the way there (for the travel time) and then
-    # from the view for this long (s): the ROI changes every few seconds. 0: the view alone.
-    # 4 s in `team eval viewpoint`: its published ROI seen whole 0.679 -> 0.701, switches
-    # and jerk down (2 s: 0.683, 8 s: 0.671).
-    view_hold_s: float = 4.0
-    # Candidates must also keep the safety distance from where the working robot will be
-    # this far ahead (s) at its velocity: the base leaves its path by a planned move, not by
-    # the safety filter's push (that push was most of the jerk in `team eval viewpoint`).
-    robot_lookahead_s: float = 1.0
+    # --- viewpoint, DESIGN §7 ([agents.local_view.settings.viewpoint]) -----------------
+    # Candidates, their score and the choice among them. Its safety_distance_m and
+    # base_radius are not set here: they come from the safety settings below.
+    viewpoint: ViewpointParams = field(default_factory=ViewpointParams)
     # Objects within watch_gap_m of the robot's way over the next watch_horizon_s (at its
     # velocity) may join the ROI soon (the reference ROI looks 2 s ahead); views that frame
-    # them too score `anticipation`. 0 s: none watched. 4 s (weight 0.15) in `team eval
-    # viewpoint`, driven by the reference ROI: 0.752 -> 0.764 seen whole (avoidance
-    # 0.91 / 0.89 -> 0.94 / 0.94, the rest the same); by the wide view's, unchanged (0.566,
-    # published 0.701 -> 0.700). Weight 0.3 or 6 s: 0.715 / 0.743 (peg_in_hole worse).
+    # them too score `anticipation`. 0 s: none watched.
     watch_horizon_s: float = 4.0
     watch_gap_m: float = 0.3
-    # The ROI's ideal share of the horizontal field of view: less than half leaves room at
-    # the edges for what the ROI's boxes do not tell (members joining, moving, measured
-    # small). 0.5 -> 0.35 with fov_margin 0.25 -> 0.3 in `team eval viewpoint`: its
-    # published ROI seen whole 0.634 -> 0.679, the reference ROI 0.432 -> 0.524.
-    framing_share: float = 0.35
-    # Travel score exp(-distance / scale).
-    travel_scale_m: float = 1.5
-    # Weights of the composition score's parts.
-    weights: dict[str, float] = field(default_factory=_default_weights)
-    # The best candidate must beat the current target by this to replace it (no jitter),
-    # and a new target is kept at least min_dwell_s unless it turns unsafe.
-    hysteresis: float = 0.08
-    min_dwell_s: float = 1.5
     # The viewpoint follows an ROI member only once it has been one this long (s), and keeps
     # following one that left for member_leave_s: an ROI that flickers moves nothing.
     member_join_s: float = 0.3
     member_leave_s: float = 0.5
     # The viewpoint is chosen again this often (s; 0: every tick) and whenever the ROI's
-    # members change; in between the last choice follows the ROI. A choice costs ~9-12 ms
-    # here (~4 ms without view_hold_s's points on the way), and choosing less often saw
-    # less in `team eval viewpoint`.
+    # members change; in between the last choice follows the ROI. 0: a choice costs a few
+    # ms, and choosing less often saw less (docs/tuning.md).
     viewpoint_period_s: float = 0.0
-    # Candidates reported on P/local/viewpoint.
-    top_k: int = 5
-    # The floor the local robot may use: x_min, y_min, x_max, y_max (m).
-    site: tuple[float, float, float, float] = (-2.5, -2.7, 2.5, 2.7)
 
     # --- safety and motion ------------------------------------------------------------
     # On its way to a target the base goes round the ROI's centroid at this distance (m):
@@ -183,8 +136,6 @@ class LocalViewConfig:
             "robot_radius",
             "robot_body_radius",
             "robot_height",
-            "cruise_speed_mps",
-            "travel_scale_m",
             "safety_distance_m",
             "footprint_radius",
             "max_lease_s",
@@ -209,8 +160,15 @@ class LocalViewConfig:
             )
         if not (math.isfinite(self.watch_gap_m) and 0 <= self.watch_gap_m <= 2.0):
             raise ValueError(f"watch_gap_m must be within [0, 2] m, got {self.watch_gap_m!r}")
-        if set(self.weights) != set(COMPONENTS):
-            raise ValueError(f"weights must name exactly {', '.join(COMPONENTS)}")
+        if set(self.viewpoint.weights) != set(COMPONENTS):
+            raise ValueError(f"viewpoint.weights must name exactly {', '.join(COMPONENTS)}")
+        defaults = ViewpointParams()
+        for shared in ("safety_distance_m", "base_radius"):
+            if getattr(self.viewpoint, shared) != getattr(defaults, shared):
+                raise ValueError(
+                    f"viewpoint.{shared} follows the safety settings: set safety_distance_m, "
+                    "obstacle_margin_m and footprint_radius instead"
+                )
         # Build every part once so that a bad value fails here, at start-up, with its reason.
         self.merge_params()
         self.viewpoint_params()
@@ -231,25 +189,12 @@ class LocalViewConfig:
         )
 
     def viewpoint_params(self) -> ViewpointParams:
-        return ViewpointParams(
-            radii=self.radii,
-            bearings=self.bearings,
-            fov_margin=self.fov_margin,
-            occlusion_tolerance=self.occlusion_tolerance,
-            predict_s=self.predict_s,
-            cruise_speed=self.cruise_speed_mps,
-            view_hold_s=self.view_hold_s,
-            robot_lookahead_s=self.robot_lookahead_s,
+        """The viewpoint's settings with the local robot's footprint and safety distance."""
+        return dataclasses.replace(
+            self.viewpoint,
             # a viewpoint the motion's margin forbids would be chosen and never reached
             safety_distance_m=self.safety_distance_m + self.obstacle_margin_m,
             base_radius=self.footprint_radius,
-            site=self.site,
-            framing_share=self.framing_share,
-            travel_scale_m=self.travel_scale_m,
-            weights=dict(self.weights),
-            hysteresis=self.hysteresis,
-            min_dwell_s=self.min_dwell_s,
-            top_k=self.top_k,
         )
 
     def motion_params(self) -> MotionParams:

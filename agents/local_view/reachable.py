@@ -101,7 +101,7 @@ def sample_grid(
     spec = load_scenario(scenario)
     layout = resolve(spec, episode)
     c = config or LocalViewConfig()
-    x0, y0, x1, y1 = c.site
+    x0, y0, x1, y1 = c.viewpoint.site
     inset = c.footprint_radius
     keep = c.footprint_radius + c.safety_distance_m
     xs = np.arange(x0 + inset, x1 - inset + 1e-9, cell_m)

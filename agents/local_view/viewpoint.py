@@ -124,26 +124,36 @@ class ViewpointParams:
     # at 1.5–2.5 m, and the depth range ends at 3.5 m.
     radii: tuple[float, ...] = (1.5, 2.0, 2.5)
     bearings: int = 24  # candidates per ring
-    fov_margin: float = 0.15  # fraction of each half field of view kept free at the edges
-    # Share of a member's sight lines that may be blocked and it still counts as seen.
+    # Fraction of each half field of view kept free at the image edges: checked against
+    # renders of true scenes, a wider margin rejects many views that do see the whole ROI
+    # and keeps about as many that do not (docs/tuning.md).
+    fov_margin: float = 0.1
+    # Share of a member's sight lines (to its box's centre, top and corners) that may be
+    # blocked and it still counts as seen.
     occlusion_tolerance: float = 0.15
     # Candidates are judged on the scene as it will be when the base arrives there (at
     # cruise_speed, m/s), at most predict_s ahead (s; 0: the scene as it is now).
     predict_s: float = 0.0
     cruise_speed: float = 0.4
     # Visibility is judged on the way there at cruise_speed (at transit_samples points along
-    # the line) for the travel time, then at the view for view_hold_s (s); 0: the view alone.
-    view_hold_s: float = 0.0
+    # the line) for the travel time, then at the view for view_hold_s (s): the ROI changes
+    # every few seconds, so a view is worth what it shows until then. 0: the view alone.
+    view_hold_s: float = 4.0
     transit_samples: int = 2
-    safety_distance_m: float = 0.3  # between footprints; closer candidates are discarded
-    # ...also from where the working robot will be this far ahead (s) at its velocity.
+    # Between footprints; closer candidates are discarded. The local view sets it (and
+    # base_radius) from its own safety settings, so what it picks, its motion can reach.
+    safety_distance_m: float = 0.3
+    # ...also from where the working robot will be this far ahead (s) at its velocity: the
+    # base leaves the robot's path by a planned move, not by the safety filter's push.
     robot_lookahead_s: float = 1.0
     base_radius: float = 0.18  # the local robot's footprint circle, m
     # The floor the local robot may use (x_min, y_min, x_max, y_max), m; the whole base must
     # stay inside. The wide view's site is 2.6 m x 3.0 m about the origin; the local robot
     # may stand around it.
     site: tuple[float, float, float, float] = (-2.5, -2.7, 2.5, 2.7)
-    framing_share: float = 0.5  # the ROI's best share of the horizontal field of view
+    # The ROI's ideal share of the horizontal field of view: less than half leaves room at
+    # the edges for what the ROI's boxes do not tell (members joining, moving, small).
+    framing_share: float = 0.35
     travel_scale_m: float = 1.5  # travel score exp(-d / scale)
     # Visibility first (it is what the view is for); travel next, since the ROI is badly
     # seen while the base is on its way (tuned on the scenarios, see evaluation.py).

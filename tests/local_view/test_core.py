@@ -11,7 +11,14 @@ import pytest
 from agents.local_view.config import LocalViewConfig
 from agents.local_view.core import LocalViewCore
 from agents.local_view.kinematics import body_to_world, body_twist, wrap_angle
-from agents.local_view.viewpoint import Scene, SceneObject, WorkingRobot, score_poses
+from agents.local_view.viewpoint import (
+    Scene,
+    SceneObject,
+    ViewpointParams,
+    WorkingRobot,
+    score_poses,
+)
+from team.config import ConfigError, load_dataclass
 from team.messages import (
     LocalOdometry,
     LocalOverride,
@@ -293,9 +300,29 @@ def test_a_bad_roi_keep_away_is_refused_with_its_name(bad: float) -> None:
 
 
 @pytest.mark.parametrize("bad", [-1.0, math.nan, 60.0])
-def test_a_bad_robot_lookahead_is_refused_with_its_name(bad: float) -> None:
-    with pytest.raises(ValueError, match="robot_lookahead_s"):
-        dataclasses.replace(CONFIG, robot_lookahead_s=bad)
+def test_a_bad_robot_lookahead_is_refused_naming_the_nested_key(bad: float) -> None:
+    with pytest.raises(ConfigError, match=r"key 's\.viewpoint': robot_lookahead_s must be"):
+        load_dataclass(
+            LocalViewConfig, {"viewpoint": {"robot_lookahead_s": bad}}, source="t", where="s"
+        )
+
+
+def test_the_viewpoint_table_takes_its_own_keys_and_not_the_safety_ones() -> None:
+    config = load_dataclass(
+        LocalViewConfig, {"viewpoint": {"view_hold_s": 2.0}}, source="t", where="s"
+    )
+    assert config.viewpoint.view_hold_s == 2.0
+    assert config.viewpoint_params().view_hold_s == 2.0
+    with pytest.raises(ConfigError, match="viewpoint.base_radius follows the safety settings"):
+        load_dataclass(LocalViewConfig, {"viewpoint": {"base_radius": 0.3}}, source="t", where="s")
+
+
+def test_the_viewpoint_runs_with_its_own_defaults_and_the_safety_settings() -> None:
+    # One default per value: what runs is ViewpointParams' own, plus the footprint and the
+    # safety distance grown by the obstacle margin (0.3 + 0.05 m).
+    running = LocalViewConfig().viewpoint_params()
+    assert dataclasses.replace(running, safety_distance_m=0.3) == ViewpointParams()
+    assert running.safety_distance_m == pytest.approx(0.35)
 
 
 @pytest.mark.parametrize(

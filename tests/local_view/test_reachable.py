@@ -74,7 +74,7 @@ def test_a_short_real_run_judges_free_cells_round_the_reference_roi() -> None:
     grid = sample_grid("collision", 900, period_s=0.5, cell_m=0.6, max_seconds=0.9)
     assert len(grid.times) == 2 and len(grid.seen) == len(grid.free) == 2
     assert grid.start == pytest.approx((0.9, -1.2), abs=0.1)
-    x0, y0, x1, y1 = config.site
+    x0, y0, x1, y1 = config.viewpoint.site
     assert np.all((grid.cells[:, 0] >= x0) & (grid.cells[:, 0] <= x1))
     assert np.all((grid.cells[:, 1] >= y0) & (grid.cells[:, 1] <= y1))
     for seen, free in zip(grid.seen, grid.free, strict=True):

@@ -30,8 +30,14 @@ WEIGHTS = {
     "travel": 0.10,
     "anticipation": 0.0,
 }
+# A hand-made scene's parameters, the expected numbers below worked out with them: a
+# wider edge margin and framing share than the team runs (ViewpointParams' defaults),
+# and the view judged alone (no view_hold_s), so each test isolates one score.
 PARAMS = ViewpointParams(
     radii=(1.0, 1.5, 2.0),
+    fov_margin=0.15,
+    framing_share=0.5,
+    view_hold_s=0.0,
     base_radius=0.25,
     site=(0.0, -2.0, 4.5, 2.0),
     weights=WEIGHTS,
