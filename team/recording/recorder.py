@@ -25,6 +25,7 @@ import zenoh
 
 from team import codec, keys
 from team.agent import Agent
+from team.bus import Bus
 from team.messages import RgbdFrame, SimClock, SimTruth
 from team.recording.mcap_file import COMPRESSIONS, RecordingWriter
 
@@ -160,8 +161,10 @@ class BusRecorder(Agent[RecorderConfig]):
         self._max_backlog = int(cfg.max_backlog_mb * 1024 * 1024)
         self.dropped_backlog = 0
         self._next_flush = time.monotonic() + cfg.flush_period_s
+        bus = self.bus
+        assert isinstance(bus, Bus), "the recorder records raw Zenoh samples: it needs a Bus"
         subscriptions = [
-            self.bus.subscribe_queued(
+            bus.subscribe_queued(
                 expr if expr.startswith("team/") else f"{prefix}/{expr}", QUEUE_SAMPLES
             )
             for expr in cfg.keys or ("**",)
