@@ -100,14 +100,14 @@ def train_detector_task(args: argparse.Namespace) -> dict[str, Any]:
 def eval_classifier_task(args: argparse.Namespace) -> dict[str, Any]:
     from lab.train.perception import eval_classifier
 
-    n = 10 if _quick(args) else 150
+    n = 10 if _quick(args) else getattr(args, "scenes", None) or 150
     return eval_classifier(_out(args), n_scenes=n, seed=plan_eval(args)["eval"][0])
 
 
 def eval_detector_task(args: argparse.Namespace) -> dict[str, Any]:
     from lab.train.perception import eval_detector
 
-    n = 10 if _quick(args) else 200
+    n = 10 if _quick(args) else getattr(args, "scenes", None) or 200
     return eval_detector(_out(args), n_scenes=n, seed=plan_eval(args)["eval"][0])
 
 

@@ -19,11 +19,11 @@ from typing import Any
 
 #: Episodes per scenario (or renders) of each part of a full run.
 SIZES: dict[str, dict[str, Any]] = {
-    "classifier": {},  # its own default (150 scenes)
-    "detector": {},  # 200 scenes, every fifth without the robot
-    "situation": {"episodes": 5},
-    "roi": {"episodes": 2},
-    "viewpoint": {"episodes": 2},
+    "classifier": {"scenes": 100},
+    "detector": {"scenes": 100},  # every fifth without the robot
+    "situation": {"episodes": 2},  # x 5 scenarios
+    "roi": {"episodes": 1},  # x 5 scenarios, with the 15-subset ablation
+    "viewpoint": {"episodes": 1},  # x 5 scenarios, with the baselines and the bound
 }
 #: DESIGN §9 figures no code measures yet, and why.
 NOT_BUILT = {

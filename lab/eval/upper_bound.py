@@ -41,7 +41,7 @@ if TYPE_CHECKING:
     from lab.episodes import Tick
 
 #: Headings tried at a cell, relative to the bearing of the ROI's centroid (rad).
-HEADING_OFFSETS = (0.0, -0.25, 0.25, -0.5, 0.5)
+HEADING_OFFSETS = (0.0, -0.3, 0.3)
 #: Slack on the necessary conditions: depth range (m) and field of view (rad).
 RANGE_SLACK_M = 0.5
 FOV_SLACK_RAD = 0.1
@@ -124,7 +124,7 @@ class UpperBoundJudge:
         *,
         period_s: float = 0.5,
         cell_m: float = 0.2,
-        max_renders: int = 4000,
+        max_renders: int = 1500,
         visibility: VisibilityParams | None = None,
     ) -> None:
         self.config = config

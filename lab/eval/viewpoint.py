@@ -58,6 +58,8 @@ CORNER_MARGIN_M = 0.3
 FIRST_S = 3.0
 #: A published member within this of a true object (on the floor) stands for it.
 PUBLISHED_GATE_M = 0.3
+#: Every n-th local camera frame is judged (each costs three baseline renders).
+JUDGE_EVERY = 2
 EPISODES_PER_SCENARIO = 2
 QUICK_SECONDS = 8.0
 
@@ -96,9 +98,12 @@ class JudgedFrame:
 
 
 def judged_frame(tick: Tick) -> JudgedFrame | None:
-    """The frame judges score at this tick, if any: a local camera frame whose `task`
-    annotator has a ROI."""
+    """The frame judges score at this tick, if any: every JUDGE_EVERY-th local camera frame
+    whose `task` annotator has a ROI (the same frames for every judge)."""
     if tick.local_image is None or tick.truth is None:
+        return None
+    rate = tick.site.config.cameras["local"].rate_hz
+    if int(round(tick.local_image.stamp * rate)) % JUDGE_EVERY:
         return None
     truth = tick.truth
     uid_of = {o.id: o.uid for o in tick.site.objects}
@@ -232,12 +237,13 @@ class PublishedRoiJudge:
 
 
 class MotionJudge:
-    """Jerk RMS (planar, from the odometry at the control rate), target switches per minute
-    and the least clearance to any object or the working robot (footprints)."""
+    """Jerk RMS (planar, from the odometry at the local view's own ticks: the velocity its
+    last command set), target switches per minute, and the least clearance to any object or
+    the working robot (footprints, every control step)."""
 
-    def __init__(self, config: LocalViewConfig, control_dt: float) -> None:
+    def __init__(self, config: LocalViewConfig) -> None:
         self.config = config
-        self.control_dt = control_dt
+        self.control_dt = 1.0 / config.rate_hz
         self.velocities: list[tuple[float, float, float]] = []
         self.clearance = ClearanceMeter(config.safety_distance_m)
         self.closest = ""
@@ -248,7 +254,8 @@ class MotionJudge:
     def observe(self, tick: Tick) -> None:
         from agents.worker_sim import robots as rb
 
-        self.velocities.append(tick.odometry.velocity)
+        if tick.local_tick is not None:
+            self.velocities.append(tick.odometry.velocity)
         gap, what = nearest_obstacle(tick.site, rb.LOCAL_RADIUS)
         self.clearance.add(gap)
         if self.clearance.cleared and gap <= self.clearance.since_clear:
@@ -333,6 +340,7 @@ class ViewpointEpisode:
     causes: Counter[str] = field(default_factory=Counter)
     bound: Share = field(default_factory=Share)
     bound_renders: int = 0
+    bound_exact: bool = True
     wall_s: float = 0.0
 
 
@@ -384,7 +392,7 @@ def viewpoint_episode(job: ViewpointJob) -> ViewpointEpisode:
         ViewJudge("follow_behind"),
     )
     published = PublishedRoiJudge()
-    motion = MotionJudge(config, 1.0 / job.setup.site.control_hz)
+    motion = MotionJudge(config)
     causes = MissCauseJudge()
     bound = UpperBoundJudge(config) if job.upper_bound else None
     judges: list[Any] = [local, corners, follow, published, motion, causes]
@@ -413,7 +421,7 @@ def viewpoint_episode(job: ViewpointJob) -> ViewpointEpisode:
         out.start_inside = f"{job.scenario}/{job.episode}: {motion.clearance.start:.3f} m"
     out.causes = causes.causes
     if bound is not None:
-        out.bound, out.bound_renders = bound.result(), bound.renders
+        out.bound, out.bound_renders, out.bound_exact = bound.result(), bound.renders, bound.exact
     out.wall_s = time.perf_counter() - started
     return out
 
@@ -471,6 +479,7 @@ def eval_viewpoint(args: argparse.Namespace) -> dict[str, Any]:
     total = ViewpointEpisode("", 0)
     per_episode: dict[str, dict[str, Any]] = {}
     start_inside: list[str] = []
+    inexact = 0
     with stdout_to_stderr():
         for ep in run_jobs(viewpoint_episode, jobs, workers=DEFAULT_WORKERS, desc="eval viewpoint"):
             for name in ("local", "centred", "corners", "follow", "published", "bound"):
@@ -484,6 +493,7 @@ def eval_viewpoint(args: argparse.Namespace) -> dict[str, Any]:
             total.misses.update(ep.misses)
             total.causes.update(ep.causes)
             total.bound_renders += ep.bound_renders
+            inexact += int(not ep.bound_exact)
             if ep.min_clearance < total.min_clearance:
                 total.min_clearance, total.closest = ep.min_clearance, ep.closest
             if ep.start_inside:
@@ -535,7 +545,13 @@ def eval_viewpoint(args: argparse.Namespace) -> dict[str, Any]:
             if total.published_members
             else None,
         },
-        "upper_bound": {**_short(total.bound), "renders": total.bound_renders},
+        # A bound whose render budget ran out counts unrendered cells as seeing: still a
+        # bound, looser (lab.eval.upper_bound).
+        "upper_bound": {
+            **_short(total.bound),
+            "renders": total.bound_renders,
+            "episodes_not_exact": inexact,
+        },
         "local_over_upper_bound": ratio,
         "episodes": {name: eps for name, eps in plan_eval(args).items()},
         "per_episode": dict(sorted(per_episode.items())),

@@ -1,0 +1,46 @@
+"""`team eval all`: the README's table comes from the result, nulls and all."""
+
+from __future__ import annotations
+
+import argparse
+
+from lab import seeds
+from lab.eval.all import NOT_BUILT, plan_all, report_table
+
+
+def test_the_table_is_written_from_the_figures() -> None:
+    result = {
+        "classifier": {
+            "top1": 0.9312,
+            "top3": 0.97,
+            "unknown_rejected": 0.81,
+            "learned_rejected": 0.04,
+        },
+        "detector": {
+            "mean_iou": 0.93,
+            "map50": 0.99,
+            "raw_mean_iou": 0.8,
+            "raw_map50": 0.97,
+            "robot_free_images": 20,
+            "n_images": 100,
+        },
+        "roi": {"P": 0.8, "P_by_annotator": {"near": 0.9, "task": 0.8, "plan": 0.7}},
+        "situation": {"transportation": {"CR": 0.9, "AP": 0.8}, "collision": None},
+        "viewpoint": {"roi_source": "wide", "local": {"visible_all_frac": 0.5}},
+        **{name: {"value": None, "reason": reason} for name, reason in NOT_BUILT.items()},
+        "wall_s": {"total": 1800.0},
+    }
+    table = report_table(result)
+    assert "| classifier top-1 / top-3 (missed objects count as errors) | 0.931 / 0.970 |" in table
+    assert "0.80 (0.90 / 0.80 / 0.70)" in table
+    assert "20 of 100 images robot-free" in table
+    assert "0.90 / — / —" in table  # CR: transportation measured, the rest not
+    for reason in NOT_BUILT.values():
+        assert reason in table
+    assert "30 min" in table
+
+
+def test_every_part_plays_eval_episodes() -> None:
+    args = argparse.Namespace(seed=None, quick=False, scenario=None, episodes=None, purpose="eval")
+    numbers = plan_all(args)["eval"]
+    assert numbers and all(n in seeds.EVAL for n in numbers)
