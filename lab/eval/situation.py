@@ -28,13 +28,15 @@ episodes' documents with the trained model through `assess_frame`, the very call
 pipeline makes: the documents do not depend on the model, so this gives the numbers the
 pipeline would, without a second simulation.
 
-Evaluation: fresh episodes (seeds.EVAL) through the pipeline with the model loaded as the
-wide view loads it. A frame's situation is that of its ROI: the mean θ of the ROI members
+Evaluation: fresh episodes (the eval range of lab.seeds) through the pipeline with the model
+loaded as the wide view loads it. A frame's situation is that of its ROI: the mean θ of the ROI members
 (the per-object θ of P/wide/situation, the members of P/wide/roi; assess_frame's ROI
 weighting). The E-weighted mean over every object (FrameAssessment.theta) is reported
 beside it: there the bystanders of a collision outvote the obstacle. CR and AP per
-situation over the frames with a θ; the warning's lead before the first contact in
-collision episodes; the share of red frames in transportation.
+situation over the situation frames (DESIGN §6: from the robot's first motion; a frame with
+no θ is a miss with θ = 0); the standing frames before it as the share that is green; the
+warning's lead before the first contact in collision episodes, on the learned and the
+unlearned site; the share of red frames in transportation.
 """
 
 from __future__ import annotations
@@ -515,7 +517,7 @@ def train_situation(args: argparse.Namespace) -> dict[str, Any]:
             },
             "balance_repeats": repeats,
             "shuffled_with_seed": seed,
-            "labelling": "see agents/evaluation/situation.py (module docstring)",
+            "labelling": "see lab/eval/situation.py (module docstring)",
             "document_stride": DOCUMENT_STRIDE,
             "train_episodes": _episode_table(train_runs),
             "held_out_episodes": _episode_table(held_out_runs),

@@ -24,15 +24,13 @@ from typing import Any
 
 import numpy as np
 import torch
-from scipy.optimize import linear_sum_assignment
 from tqdm import tqdm
 
 from agents.perception.pipeline import FrameRejected, WidePerception
 from agents.perception.weights import DEFAULT_MODEL_DIR
 from lab import seeds
-
-GATE_M = 0.3
-MIN_VISIBLE_PX = 40  # a sliver at the image edge is not a fair target
+from lab.match import DEFAULT_GATE_M as GATE_M
+from lab.match import MIN_VISIBLE_PX, associate
 
 
 def eval_tracking(
@@ -143,13 +141,13 @@ def _assign(
     truth: list[tuple[float, float, float]],
     gate: float,
 ) -> list[tuple[int, int]]:
-    if not tracks or not truth:
-        return []
-    a = np.asarray(tracks)[:, None, :2]
-    b = np.asarray(truth)[None, :, :2]
-    cost = np.linalg.norm(a - b, axis=-1)
-    rows, cols = linear_sum_assignment(np.where(cost <= gate, cost, 1e6))
-    return [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if cost[r, c] <= gate]
+    """(track index, object index) pairs by the one matcher of the lab (lab.match)."""
+    pairs = associate(
+        {i: (p[0], p[1]) for i, p in enumerate(tracks)},
+        {j: (p[0], p[1]) for j, p in enumerate(truth)},
+        gate,
+    )
+    return sorted(pairs.items())
 
 
 def _kept(ids: list[int | None]) -> float:
@@ -176,14 +174,14 @@ def eval_transport(
     tracking by `WidePerception.step`. "Transportation frames" are the frames in
     which the target is held by the gripper and visible to the wide camera.
     """
-    from agents.worker_sim.camera import CameraModel
     from agents.worker_sim.operator import ScriptedOperator
     from agents.worker_sim.scenario import load_scenario, resolve
-    from agents.worker_sim.site import WIDE, CameraConfig, Site, SiteConfig
+    from agents.worker_sim.site import WIDE, Site
+    from lab.episodes import TeamSetup
 
     torch.set_num_threads(1)
     spec = load_scenario(scenario)
-    config = SiteConfig(cameras={WIDE: CameraConfig(CameraModel(depth_noise=1.0), rate_hz=15.0)})
+    config = TeamSetup.load().site  # the team file's cameras, rates and depth noise
     errors: list[float] = []
     kept: list[float] = []
     carried_frames = 0

@@ -47,7 +47,7 @@ from lab.judge import (
     nearest_obstacle,
     roi_misses,
 )
-from lab.match import associate
+from lab.match import DEFAULT_GATE_M, associate
 from team.messages import SimTruth
 
 #: The follow-behind baseline's distance behind the working robot (m).
@@ -56,8 +56,6 @@ FOLLOW_DISTANCE_M = 1.5
 CORNER_MARGIN_M = 0.3
 #: An episode's first seconds, reported apart: the base starts wherever the scenario puts it.
 FIRST_S = 3.0
-#: A published member within this of a true object (on the floor) stands for it.
-PUBLISHED_GATE_M = 0.3
 #: Every n-th local camera frame is judged (each costs three baseline renders).
 JUDGE_EVERY = 2
 EPISODES_PER_SCENARIO = 2
@@ -225,7 +223,7 @@ class PublishedRoiJudge:
         match = associate(
             {i: (m.position[0], m.position[1]) for i, m in enumerate(published)},
             {o.id: (o.position[0], o.position[1]) for o in truth.objects if o.id in uid_of},
-            PUBLISHED_GATE_M,
+            DEFAULT_GATE_M,
         )
         phantoms = len(published) - len(match)
         self.phantoms += phantoms
