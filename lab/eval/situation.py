@@ -29,8 +29,8 @@ pipeline makes: the documents do not depend on the model, so this gives the numb
 pipeline would, without a second simulation.
 
 Evaluation: fresh episodes (the eval range of lab.seeds) through the pipeline with the model
-loaded as the wide view loads it. A frame's situation is that of its ROI: the mean θ of the ROI members
-(the per-object θ of P/wide/situation, the members of P/wide/roi; assess_frame's ROI
+loaded as the wide view loads it. A frame's situation is that of its ROI: the mean θ of the
+ROI members (the per-object θ of P/wide/situation, the members of P/wide/roi; assess_frame's ROI
 weighting). The E-weighted mean over every object (FrameAssessment.theta) is reported
 beside it: there the bystanders of a collision outvote the obstacle. CR and AP per
 situation over the situation frames (DESIGN §6: from the robot's first motion; a frame with
