@@ -299,6 +299,22 @@ def point_polygon_distance(point: FloatArray, polygon: FloatArray) -> float:
     return 0.0 if inside else best
 
 
+def points_polygon_distance(points: FloatArray, polygon: FloatArray) -> FloatArray:
+    """`point_polygon_distance` of many points (N, 2) at once; 0 inside."""
+    pts = np.asarray(points, dtype=np.float64)
+    a = np.asarray(polygon, dtype=np.float64)
+    b = np.roll(a, -1, axis=0)
+    edge = b - a  # (E, 2)
+    rel = pts[:, None, :] - a[None, :, :]  # (N, E, 2)
+    t = np.clip((rel * edge).sum(-1) / np.maximum((edge * edge).sum(-1), 1e-12), 0.0, 1.0)
+    nearest = a[None] + t[..., None] * edge[None]
+    gaps = np.linalg.norm(nearest - pts[:, None, :], axis=-1).min(axis=1)
+    cross = edge[None, :, 0] * rel[..., 1] - edge[None, :, 1] * rel[..., 0]
+    inside = (cross >= 0).all(axis=1)
+    out: FloatArray = np.where(inside, 0.0, gaps)
+    return out
+
+
 def robot_polygon(pose: Iterable[float], grasp_point: Iterable[float]) -> FloatArray:
     """The working robot's footprint: its cart, stretched to cover the gripper (5 cm round
     it), as the simulator's reference ROI draws it."""

@@ -19,8 +19,8 @@ from typing import Any
 
 #: Episodes per scenario (or renders) of each part of a full run.
 SIZES: dict[str, dict[str, Any]] = {
-    "classifier": {"scenes": 100},
-    "detector": {"scenes": 100},  # every fifth without the robot
+    "classifier": {"scenes": 80},
+    "detector": {"scenes": 80},  # every fifth without the robot
     "situation": {"episodes": 2},  # x 5 scenarios
     "roi": {"episodes": 1},  # x 5 scenarios, with the 15-subset ablation
     "viewpoint": {"episodes": 1},  # x 5 scenarios, with the baselines and the bound

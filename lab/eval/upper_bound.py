@@ -124,7 +124,7 @@ class UpperBoundJudge:
         *,
         period_s: float = 0.5,
         cell_m: float = 0.2,
-        max_renders: int = 1500,
+        max_renders: int = 600,
         visibility: VisibilityParams | None = None,
     ) -> None:
         self.config = config
@@ -194,7 +194,7 @@ class UpperBoundJudge:
     def _free(self, site: Site) -> NDArray[np.bool_]:
         """Cells a base could stand within half a diagonal of without touching anything."""
         from agents.worker_sim.geometry import footprint
-        from lab.judge import point_polygon_distance, robot_polygon
+        from lab.judge import points_polygon_distance, robot_polygon
 
         polygons = [robot_polygon(site.worker.pose, site.grasp_point())]
         for obj in site.objects:
@@ -203,9 +203,7 @@ class UpperBoundJudge:
             centre = (float(T[0, 3]), float(T[1, 3]))
             polygons.append(footprint(centre, yaw, obj.size[0], obj.size[1]))
         radius = self.config.footprint_radius
-        gaps = np.array(
-            [min(point_polygon_distance(c, poly) for poly in polygons) for c in self.cells]
-        )
+        gaps = np.min([points_polygon_distance(self.cells, poly) for poly in polygons], axis=0)
         return gaps - radius >= -self.slack_m
 
     def _render(self, site: Site, sample: BoundSample, cell: int) -> bool:

@@ -56,8 +56,8 @@ FOLLOW_DISTANCE_M = 1.5
 CORNER_MARGIN_M = 0.3
 #: An episode's first seconds, reported apart: the base starts wherever the scenario puts it.
 FIRST_S = 3.0
-#: Every n-th local camera frame is judged (each costs three baseline renders).
-JUDGE_EVERY = 2
+#: Every n-th local camera frame is judged (5 Hz at 15 frames/s; each costs three renders).
+JUDGE_EVERY = 3
 EPISODES_PER_SCENARIO = 2
 QUICK_SECONDS = 8.0
 

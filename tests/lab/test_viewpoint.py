@@ -159,3 +159,12 @@ def test_a_short_run_gives_the_json_the_cli_prints() -> None:
     # sampling every 0.5 s against every frame can move.
     assert result["upper_bound"]["visible_all_frac"] >= local["visible_all_frac"] - 0.1
     assert math.isfinite(local["min_clearance_m"])
+
+
+def test_many_points_at_once_agree_with_one_at_a_time() -> None:
+    from lab.judge import points_polygon_distance
+
+    square = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])  # CCW
+    points = np.random.default_rng(3).uniform(-3, 3, size=(50, 2))
+    one_by_one = [point_polygon_distance(p, square) for p in points]
+    assert points_polygon_distance(points, square) == pytest.approx(one_by_one)
