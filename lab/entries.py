@@ -126,6 +126,11 @@ def run(command: str, what: str, args: argparse.Namespace) -> Any:
         entry.planned(args)  # the seeds are checked before anything renders
         fn: Callable[[argparse.Namespace], Any] = import_object(entry.run)
         return fn(args)
+    except EntryError as exc:
+        text = str(exc)
+        raise EntryError(
+            text if text.startswith("team ") else f"team {command} {what}: {text}"
+        ) from None
     except (SeedError, ScenarioError, WeightsError, SituationModelError) as exc:
         raise EntryError(f"team {command} {what}: {exc}") from None
     except FileNotFoundError as exc:

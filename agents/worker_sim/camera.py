@@ -197,6 +197,9 @@ class _FloorCache:
     rgb: np.ndarray  # (H, W, 3) uint8
 
 
+#: Camera poses whose floor a renderer keeps.
+FLOOR_CACHE_POSES = 4
+
 #: pybullet's link-level segmentation value: body uid + (link index + 1) << LINK_SHIFT.
 LINK_SHIFT = 24
 
@@ -222,7 +225,9 @@ class Renderer:
         self.floor = floor
         self._K = model.intrinsics()
         self._projection = model.gl_projection()
-        self._floor_cache: _FloorCache | None = None
+        # The floor of the last few poses: a fixed camera hits one, a judge's camera moving
+        # between a few fixed poses (the baselines) hits each of them.
+        self._floor_cache: dict[bytes, _FloorCache] = {}
         h, w = model.height, model.width
         u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
         K = self._K
@@ -236,8 +241,9 @@ class Renderer:
 
     def _floor(self, world_T_camera: np.ndarray) -> _FloorCache:
         key = np.round(world_T_camera, 9).tobytes()
-        if self._floor_cache is not None and self._floor_cache.key == key:
-            return self._floor_cache
+        cached = self._floor_cache.get(key)
+        if cached is not None:
+            return cached
         R = world_T_camera[:3, :3]
         c = world_T_camera[:3, 3]
         dirs = self._rays @ R.T  # world directions, (H, W, 3)
@@ -250,8 +256,10 @@ class Renderer:
         rgb[:] = _BACKGROUND_RGB
         pts = c[:2] + dirs[..., :2][hit] * t[hit][:, None]
         rgb[hit] = self.floor.sample(pts)
-        self._floor_cache = _FloorCache(key, hit, ~hit, depth, rgb)
-        return self._floor_cache
+        if len(self._floor_cache) >= FLOOR_CACHE_POSES:
+            self._floor_cache.pop(next(iter(self._floor_cache)))  # the oldest
+        self._floor_cache[key] = _FloorCache(key, hit, ~hit, depth, rgb)
+        return self._floor_cache[key]
 
     def render(
         self,

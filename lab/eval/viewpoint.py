@@ -366,6 +366,28 @@ def load_models(setup: TeamSetup, roi_source: ProposalSource) -> tuple[Any, Any]
     return pipeline, perception
 
 
+def check_models(setup: TeamSetup, roi_source: ProposalSource) -> None:
+    """The files the agents would load, there before any episode starts (cheap: the loads
+    themselves happen in the workers)."""
+    from pathlib import Path
+
+    from agents.perception.weights import WeightsError
+    from agents.situation.model import SituationModelError
+    from agents.wide_view.pipeline import resolve_model_dir
+
+    needed: list[tuple[Path, type[Exception]]] = []
+    if roi_source == "wide":
+        wide = resolve_model_dir(setup.wide.model_dir)
+        needed += [(wide / "classifier.pt", WeightsError), (wide / "detector.pt", WeightsError)]
+        needed.append((wide / "situation" / "situation_model.json", SituationModelError))
+    if setup.local.own_perception:
+        local = resolve_model_dir(setup.local.model_dir)
+        needed.append((local / "classifier_local.pt", WeightsError))
+    for path, error in needed:
+        if not path.is_file():
+            raise error(f"{path} is missing (team train makes it)")
+
+
 def viewpoint_episode(job: ViewpointJob) -> ViewpointEpisode:
     """One episode through the loop, every judge observing its ticks."""
     from agents.local_view.core import LocalViewCore
@@ -459,7 +481,7 @@ def eval_viewpoint(args: argparse.Namespace) -> dict[str, Any]:
             wide=replace(setup.wide, model_dir=str(args.out)),
             local=replace(setup.local, model_dir=str(args.out)),
         )
-    load_models(setup, roi_source)  # a missing model stops here, with its name
+    check_models(setup, roi_source)  # a missing model stops here, with its name
     quick = bool(getattr(args, "quick", False))
     jobs = [
         ViewpointJob(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+from pathlib import Path
 
 import pytest
 
@@ -77,3 +78,22 @@ def test_tuning_sees_the_tune_range_only() -> None:
     for what in entries.TUNERS:
         plan = entries.TUNERS[what].planned(args)
         assert all(n in seeds.TUNE for values in plan.values() for n in values)
+
+
+@pytest.mark.parametrize(
+    ("argv", "says"),
+    [
+        (["eval", "roi", "--seed", "9999", "--episodes", "4"], "do not fit"),
+        (["eval", "situation", "--scenario", "nowhere"], "unknown scenario 'nowhere'"),
+        (["eval", "viewpoint", "--out", "{empty}", "--scenario", "collision"], "is missing"),
+    ],
+)
+def test_bad_input_ends_in_one_line_and_a_non_zero_exit(
+    argv: list[str], says: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from team.cli import main
+
+    code = main([a.replace("{empty}", str(tmp_path)) for a in argv])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert len(err) == 1 and says in err[0] and err[0].startswith(f"team {argv[0]} {argv[1]}:")
