@@ -76,7 +76,7 @@ def eval_all(args: argparse.Namespace) -> dict[str, Any]:
         fn: Callable[[argparse.Namespace], Any] = entries.import_object(
             entries.EVALUATIONS[name].run
         )
-        out[name] = fn(part)
+        out[name] = _guarded(name, fn, part)
         walls[name] = round(time.perf_counter() - t0, 1)
         _log(f"eval all: {name} done in {walls[name]} s")
     for name, run in (("bench_wide", entries.bench_wide), ("bench_local", entries.bench_local)):
@@ -84,11 +84,13 @@ def eval_all(args: argparse.Namespace) -> dict[str, Any]:
         bench_args = argparse.Namespace(
             objects=[5, 20, 50], width=640, frames=5 if args.quick else 20, repeat=20
         )
-        out[name] = run(bench_args)
+        out[name] = _guarded(name, run, bench_args)
         walls[name] = round(time.perf_counter() - t0, 1)
     t0 = time.perf_counter()
-    out["bench_bus"] = entries.bench_bus(
-        argparse.Namespace(samples=50 if args.quick else 300, no_shm=False)
+    out["bench_bus"] = _guarded(
+        "bench_bus",
+        entries.bench_bus,
+        argparse.Namespace(samples=50 if args.quick else 200, no_shm=False),
     )
     walls["bench_bus"] = round(time.perf_counter() - t0, 1)
     for name, reason in NOT_BUILT.items():
@@ -103,6 +105,18 @@ def eval_all(args: argparse.Namespace) -> dict[str, Any]:
         Path(args.report).write_text(report_table(out))
         _log(f"eval all: wrote {args.report}")
     return out
+
+
+def _guarded(
+    name: str, fn: Callable[[argparse.Namespace], Any], args: argparse.Namespace
+) -> Any:
+    """One part's result; a part that fails is reported as such and the others still run
+    (bad input, checked before anything runs, stops the whole command instead)."""
+    try:
+        return fn(args)
+    except Exception as exc:  # the JSON says which part failed and why
+        _log(f"eval all: {name} failed: {type(exc).__name__}: {exc}")
+        return {"value": None, "reason": f"failed: {type(exc).__name__}: {exc}"}
 
 
 # --- the README's table -------------------------------------------------------------------
