@@ -61,7 +61,7 @@ def test_a_short_collision_episode_streams_frames_with_truth(model_dir: Path) ->
     spy = FramesOnly(pipeline.perception)
     pipeline.perception = spy
     run = EpisodeRun("collision", 20_000, pipeline, time_limit_s=2.0)
-    records = list(run)
+    records = list(run.frames())
     # 2 s of sim time at the wide camera's 15 Hz.
     assert 29 <= len(records) <= 31
     assert spy.frames == len(records) - run.stats.rejected
@@ -77,3 +77,24 @@ def test_a_short_collision_episode_streams_frames_with_truth(model_dir: Path) ->
     assert stats.frames == len(records) and 1.9 <= stats.sim_s <= 2.0 + 1e-6
     assert not stats.success  # cut short before the crate is reached
     assert stats.wall_s > 0 and stats.render_s > 0
+
+
+def test_the_loop_runs_the_local_view_at_the_team_files_rate() -> None:
+    """One second of an episode, the local view at 20 Hz (the team file's default) on the
+    reference proposal: 20 ticks against 30 control steps, the local camera at 15 Hz, and
+    what the team file says for the site (depth noise 1, as `team up` runs)."""
+    from agents.local_view.core import LocalViewCore
+    from lab.episodes import TeamSetup
+
+    setup = TeamSetup.load(None, ["agents.local_view.settings.own_perception=false"])
+    assert setup.local.rate_hz == 20.0 and setup.site.cameras["wide"].model.depth_noise == 1.0
+    core = LocalViewCore(setup.local, None)
+    run = EpisodeRun(
+        "avoidance", 20_000, setup=setup, local=core, proposal="reference", time_limit_s=1.0
+    )
+    ticks = list(run)
+    assert len(ticks) == 30  # the control rate
+    assert sum(t.local_tick is not None for t in ticks) == 20
+    assert 14 <= sum(t.local_image is not None for t in ticks) <= 16
+    assert all(set(t.truth.reference_panel) == {"near", "task", "plan"} for t in ticks if t.truth)
+    assert all(t.wide is None for t in ticks)  # no wide pipeline: no wide view's records
