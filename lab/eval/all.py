@@ -107,9 +107,7 @@ def eval_all(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
-def _guarded(
-    name: str, fn: Callable[[argparse.Namespace], Any], args: argparse.Namespace
-) -> Any:
+def _guarded(name: str, fn: Callable[[argparse.Namespace], Any], args: argparse.Namespace) -> Any:
     """One part's result; a part that fails is reported as such and the others still run
     (bad input, checked before anything runs, stops the whole command instead)."""
     try:
