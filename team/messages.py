@@ -339,6 +339,9 @@ class DangerousObject:
     name: str
     theta_collision: float
     sentence: str
+    # s until the robot reaches the object's face at the present closing speed, as the wide
+    # view estimates it; None when the robot is not closing in on it
+    time_to_contact: float | None = None
 
 
 @message("warning", 1)

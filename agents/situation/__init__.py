@@ -26,7 +26,9 @@ from agents.situation.model import (
     train_situation_model,
 )
 from agents.situation.scores import (
+    CollisionWarning,
     collision_lead_time,
+    collision_warning,
     frame_theta,
     red_fraction,
     situation_scores,
@@ -64,9 +66,11 @@ __all__ = [
     "TopicTieError",
     "Trend",
     "WarningMonitor",
+    "CollisionWarning",
     "assess_frame",
     "build_sentence",
     "collision_lead_time",
+    "collision_warning",
     "danger_level",
     "distance_from_proximity",
     "document_tokens",

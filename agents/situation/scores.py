@@ -6,7 +6,8 @@ Pure functions over what an evaluation collected; `team eval` prints their resul
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
 
 from agents.situation.labels import SITUATIONS, Level, Situation
 
@@ -75,6 +76,39 @@ def collision_lead_time(
     if not red_stamps:
         return None
     return contact_stamp - min(red_stamps)
+
+
+@dataclass(frozen=True, slots=True)
+class CollisionWarning:
+    """How one collision episode was warned (DESIGN §9)."""
+
+    warned: int | None  # the object the last red before contact named first; None: no red
+    lead_s: float | None  # s from the red that names the hit object, held to contact; None: none
+
+
+def collision_warning(
+    frames: Iterable[tuple[float, Sequence[int]]], contact_stamp: float, hit: int
+) -> CollisionWarning:
+    """The warning of a collision episode as the operator needed it.
+
+    `frames`: (stamp, the objects red in that frame's warning, most dangerous first), every
+    frame of the episode in any order, a frame without a warning with none red. The warning
+    counts from the first frame of the last unbroken run of frames, up to the contact, whose
+    red names the object that is then hit: a red that named another object, or that let go
+    before the contact, did not warn of this collision. Frames after the contact do not count.
+    """
+    before = sorted(
+        ((stamp, tuple(red)) for stamp, red in frames if stamp <= contact_stamp),
+        key=lambda frame: frame[0],
+    )
+    warned = next((red[0] for _, red in reversed(before) if red), None)
+    start: float | None = None
+    for stamp, red in reversed(before):
+        if hit not in red:
+            break
+        start = stamp
+    lead = None if start is None else contact_stamp - start
+    return CollisionWarning(hit if lead is not None else warned, lead)
 
 
 def warned_fraction(lead_times: Iterable[float | None], *, min_lead_s: float = 1.0) -> float:

@@ -35,16 +35,27 @@ class GestaltSample:
     # Frame context: the robot carries some object in this frame (any CF). The tracker sets it;
     # it tells a loaded robot heading for its destination from one heading for an obstacle.
     robot_carrying: bool = False
+    # Half the object's planar extent (m), from its perceived size: the time to contact counts
+    # from the object's face, not its centre. 0 when unknown.
+    object_radius: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("stamp", "robot_speed", "distance", "continuity", "relation_value"):
+        for name in (
+            "stamp",
+            "robot_speed",
+            "distance",
+            "continuity",
+            "relation_value",
+            "object_radius",
+        ):
             value = getattr(self, name)
             if not isinstance(value, int | float) or not math.isfinite(value):
                 raise ValueError(f"GestaltSample.{name} must be a finite number, got {value!r}")
-        if self.robot_speed < 0 or self.distance < 0:
+        if self.robot_speed < 0 or self.distance < 0 or self.object_radius < 0:
             raise ValueError(
-                f"GestaltSample speed and distance must be >= 0, got robot_speed="
-                f"{self.robot_speed!r}, distance={self.distance!r}"
+                f"GestaltSample speed, distance and radius must be >= 0, got robot_speed="
+                f"{self.robot_speed!r}, distance={self.distance!r}, "
+                f"object_radius={self.object_radius!r}"
             )
         if not -_TOLERANCE <= self.continuity <= PHI_MAX + _TOLERANCE:
             raise ValueError(

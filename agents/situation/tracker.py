@@ -169,6 +169,7 @@ def assess_frame(
                 name=o.name,
                 theta_collision=o.theta[Situation.COLLISION],
                 sentence=o.sentence.text,
+                time_to_contact=o.sentence.time_to_contact,
             )
             for o in objects.values()
         ),

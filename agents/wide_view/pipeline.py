@@ -257,20 +257,7 @@ class WideViewPipeline:
         relations: Relations,
         now: float,
     ) -> tuple[SituationReport | None, DangerWarning | None]:
-        speed = math.hypot(robot.velocity[0], robot.velocity[1])
-        samples = {}
-        for obj, rel in zip(objects, relations.entries, strict=True):
-            distance = math.hypot(
-                obj.position[0] - robot.position[0], obj.position[1] - robot.position[1]
-            )
-            samples[obj.id] = GestaltSample(
-                stamp=frame.stamp,
-                robot_speed=speed,
-                distance=distance,
-                common_fate=rel.common_fate,
-                continuity=min(max(rel.continuity, 0.0), 4.0),
-                relation_value=min(max(rel.value, 0.0), 1.0),
-            )
+        samples = gestalt_samples(frame.stamp, objects, robot, relations)
         names = {o.id: o.name for o in objects}
         documents = self.situations.update(frame.stamp, samples, names)
         self.last_documents = documents
@@ -304,6 +291,41 @@ class WideViewPipeline:
             for m in self.merged.members
             if m.source == "local"
         ]
+
+
+def gestalt_samples(
+    stamp: float, objects: Sequence[TrackedObject], robot: RobotTrack, relations: Relations
+) -> dict[int, GestaltSample]:
+    """What the situation tracker reads of one frame: each object's gestalt values (DESIGN §6).
+
+    Pure, from what the wide view publishes (its objects, robot and relations), so that an
+    evaluation can rebuild the documents of a recorded episode exactly as the pipeline built
+    them. Objects without a relation entry (the local view's own) are left out.
+    """
+    speed = math.hypot(robot.velocity[0], robot.velocity[1])
+    by_id = {entry.id: entry for entry in relations.entries}
+    samples = {}
+    for obj in objects:
+        rel = by_id.get(obj.id)
+        if rel is None:
+            continue
+        samples[obj.id] = GestaltSample(
+            stamp=stamp,
+            robot_speed=speed,
+            distance=math.hypot(
+                obj.position[0] - robot.position[0], obj.position[1] - robot.position[1]
+            ),
+            common_fate=rel.common_fate,
+            continuity=min(max(rel.continuity, 0.0), 4.0),
+            relation_value=min(max(rel.value, 0.0), 1.0),
+            object_radius=planar_radius(obj.size),
+        )
+    return samples
+
+
+def planar_radius(size: Sequence[float]) -> float:
+    """Half the object's mean planar extent (m): how far its faces stand from its centre."""
+    return max(0.0, (float(size[0]) + float(size[1])) / 4.0)
 
 
 def relation_params(config: WideViewConfig) -> RelationParams:

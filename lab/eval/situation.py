@@ -46,18 +46,20 @@ import statistics
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 from agents.situation import (
+    RED_THRESHOLD,
     SITUATIONS,
+    CollisionWarning,
     FrameAssessment,
     Level,
     ObjectDocument,
     Situation,
     SituationConfig,
     SituationModel,
-    assess_frame,
-    collision_lead_time,
+    collision_warning,
     frame_theta,
     red_fraction,
     situation_scores,
@@ -70,6 +72,13 @@ from agents.wide_view.pipeline import resolve_model_dir
 from agents.worker_sim.scenario import load_scenario
 from lab import seeds
 from lab.episodes import EpisodeRun, EpisodeStats, TeamSetup, pipeline_factory, team_setup
+from lab.eval.situation_replay import (
+    EpisodeRecording,
+    RecordJob,
+    recordings,
+    replay,
+    scenario_objects,
+)
 from lab.match import associate_tracks
 from lab.pool import DEFAULT_WORKERS, run_jobs, stdout_to_stderr
 
@@ -94,6 +103,7 @@ LDA_ETA_FROM_LABELS = 1e6
 LDA_PASSES = 3
 MIN_LEAD_S = 1.0  # DESIGN §9: red at least 1 s before contact
 DEFAULT_OUT = "models/situation"
+DEFAULT_RECORDINGS = "runs/situation-recordings"
 
 
 # --- what an episode gives -----------------------------------------------------------
@@ -123,57 +133,58 @@ class EpisodeDocuments:
     target_id: int | None  # the task's target (the obstacle of a collision scenario)
     first_contact: dict[int, float]
     frames: list[FrameDocs] = field(default_factory=list)
-    stats: EpisodeStats | None = None
-
-
-@dataclass(frozen=True, slots=True)
-class DocumentJob:
-    scenario: str
-    episode: int
-    config: WideViewConfig
-    situation_config: SituationConfig
-    stride: int = DOCUMENT_STRIDE  # keep every stride-th frame
-    max_distance_m: float | None = NEAR_ROBOT_M  # None keeps every object
-    time_limit_s: float | None = None
-    setup: TeamSetup | None = None  # None: the default team file
+    frames_total: int = 0  # every frame of the episode, described or not
 
 
 def _target_id(scenario: str) -> int | None:
-    spec = load_scenario(scenario)
-    if not spec.task.target:
-        return None
-    names = [o.name for o in spec.objects]
-    return names.index(spec.task.target) + 1  # layout order, 1-based (Layout.object_id)
+    return scenario_objects(scenario)[1]
 
 
-def collect_documents(job: DocumentJob) -> EpisodeDocuments:
-    """Run one episode through a pipeline without a situation model; keep its documents."""
-    pipeline = pipeline_factory(job.config, situation=job.situation_config)()
-    run = EpisodeRun(
-        job.scenario, job.episode, pipeline, setup=job.setup, time_limit_s=job.time_limit_s
-    )
+def episode_documents(
+    recording: EpisodeRecording,
+    config: SituationConfig,
+    *,
+    stride: int = DOCUMENT_STRIDE,
+    max_distance_m: float | None = NEAR_ROBOT_M,
+) -> EpisodeDocuments:
+    """A recorded episode's documents as the pipeline built them with `config`: every
+    `stride`-th frame, the objects within `max_distance_m` of the robot (None: all)."""
     result = EpisodeDocuments(
-        scenario=run.spec.name,
-        episode=job.episode,
-        situation=run.spec.situation,
-        target_id=_target_id(job.scenario),
-        first_contact={},
+        scenario=recording.scenario,
+        episode=recording.episode,
+        situation=recording.situation,
+        target_id=recording.target_id,
+        first_contact=dict(recording.first_contact),
+        frames_total=len(recording.frames),
     )
-    for record in run.frames():
-        if record.index % job.stride or not record.documents or record.output is None:
+    for frame in replay(recording, config):
+        if frame.index % stride or not frame.objects:
             continue
-        association = associate_tracks(record.output.objects.objects, record.truth)
         kept = tuple(
-            ObjectDoc(track_id, association.get(track_id), doc.sentence.distance, doc)
-            for track_id, doc in record.documents.items()
-            if job.max_distance_m is None or doc.sentence.distance <= job.max_distance_m
+            ObjectDoc(o.track_id, o.truth_id, o.document.sentence.distance, o.document)
+            for o in frame.objects
+            if max_distance_m is None or o.document.sentence.distance <= max_distance_m
         )
-        roi = record.output.roi
-        members = frozenset(m.id for m in roi.members) if roi is not None else frozenset()
         if kept:
-            result.frames.append(FrameDocs(record.index, record.frame.stamp, kept, members))
-    result.first_contact = dict(run.stats.first_contact)
-    result.stats = run.stats
+            result.frames.append(FrameDocs(frame.index, frame.stamp, kept, frame.roi))
+    return result
+
+
+def replayed_situation(recording: EpisodeRecording, model: SituationModel) -> EpisodeSituation:
+    """A recorded episode as the pipeline with `model` assessed it (see situation_replay)."""
+    result = EpisodeSituation(
+        recording.scenario,
+        recording.episode,
+        recording.situation,
+        recording.target_id,
+        dict(recording.first_contact),
+        motion_started=recording.motion_started,
+        object_names=dict(recording.object_names),
+    )
+    for frame in replay(recording, model.config, model):
+        result.frames.append(
+            FrameSituation(frame.stamp, frame.theta, frame.level, frame.theta_all, frame.red)
+        )
     return result
 
 
@@ -258,6 +269,8 @@ class FrameSituation:
     theta: dict[Situation, float] | None  # the frame's θ: the mean over its ROI members
     level: Level  # the frame's warning level; stale when the wide view gave no warning
     theta_all: dict[Situation, float] | None = None  # E-weighted over every object
+    # ground-truth ids of the objects red in the frame's warning, most dangerous first
+    red: tuple[int, ...] = ()
 
 
 def roi_theta(assessment: FrameAssessment, members: Iterable[int]) -> dict[Situation, float] | None:
@@ -280,6 +293,7 @@ class EpisodeSituation:
     frames: list[FrameSituation] = field(default_factory=list)
     stats: EpisodeStats | None = None
     motion_started: float | None = None  # sim time of the working robot's first motion
+    object_names: dict[int, str] = field(default_factory=dict)  # ground-truth id -> name
 
     def situation_frames(self) -> list[FrameSituation]:
         """DESIGN §6: the frames from the robot's first motion to the episode's end."""
@@ -325,11 +339,8 @@ def summarise(episodes: Sequence[EpisodeSituation]) -> dict[str, Any]:
     out["standing_frames"] = len(standing)
     collisions = [e for e in episodes if e.situation is Situation.COLLISION]
     touched = [e for e in collisions if e.contact_stamp is not None]
-    leads: list[float | None] = []
-    for e in touched:
-        contact = e.contact_stamp
-        assert contact is not None
-        leads.append(collision_lead_time(((f.stamp, f.level) for f in e.frames), contact))
+    warnings = [_collision_warning(e) for e in touched]
+    leads: list[float | None] = [w.lead_s for w in warnings]
     transport_levels = [
         f.level for e in episodes if e.situation is Situation.TRANSPORTATION for f in e.frames
     ]
@@ -344,6 +355,18 @@ def summarise(episodes: Sequence[EpisodeSituation]) -> dict[str, Any]:
         "collision_episodes": len(collisions),
         "collision_episodes_without_contact": len(collisions) - len(touched),
         "lead_times_s": [None if lead is None else round(lead, 3) for lead in leads],
+        # per collision episode: the object hit, the object the red before contact named,
+        # and the lead of the red that named the hit object and held until contact
+        "episodes": [
+            {
+                "scenario": e.scenario,
+                "episode": e.episode,
+                "object_hit": _name(e, hit_object(e.first_contact, e.target_id)),
+                "object_warned": _name(e, w.warned),
+                "lead_s": None if w.lead_s is None else round(w.lead_s, 3),
+            }
+            for e, w in zip(touched, warnings, strict=True)
+        ],
     }
     out["e_weighted"] = _scores(
         (e.situation, f.theta_all) for e in episodes for f in e.frames if f.theta_all is not None
@@ -360,29 +383,18 @@ def summarise(episodes: Sequence[EpisodeSituation]) -> dict[str, Any]:
     return out
 
 
-def assess_documents(model: SituationModel, episode: EpisodeDocuments) -> EpisodeSituation:
-    """The held-out episode as the pipeline with `model` would have assessed it."""
-    result = EpisodeSituation(
-        episode.scenario,
-        episode.episode,
-        episode.situation,
-        episode.target_id,
-        dict(episode.first_contact),
+def _collision_warning(episode: EpisodeSituation) -> CollisionWarning:
+    hit = hit_object(episode.first_contact, episode.target_id)
+    assert hit is not None
+    return collision_warning(
+        ((f.stamp, f.red) for f in episode.frames), episode.first_contact[hit], hit
     )
-    for frame in episode.frames:
-        documents = {o.track_id: o.document for o in frame.objects}
-        assessment = assess_frame(model, documents, stamp=frame.stamp, now=0.0)
-        result.frames.append(
-            FrameSituation(
-                frame.stamp,
-                roi_theta(assessment, frame.roi),
-                assessment.warning.level,
-                assessment.theta,
-            )
-        )
-    if episode.stats is not None:
-        result.motion_started = episode.stats.motion_started
-    return result
+
+
+def _name(episode: EpisodeSituation, object_id: int | None) -> str | None:
+    if object_id is None:
+        return None
+    return episode.object_names.get(object_id, f"object {object_id}")
 
 
 # --- team train situation --------------------------------------------------------------
@@ -407,7 +419,7 @@ def _train_episode_counts(
     return counts
 
 
-def _train_jobs(args: argparse.Namespace) -> tuple[list[DocumentJob], list[DocumentJob]]:
+def _train_jobs(args: argparse.Namespace) -> tuple[list[RecordJob], list[RecordJob]]:
     """The training episodes (train range) and the held-out check's (tune range)."""
     quick = bool(getattr(args, "quick", False))
     seed = int(getattr(args, "seed", None) or 0)
@@ -419,8 +431,6 @@ def _train_jobs(args: argparse.Namespace) -> tuple[list[DocumentJob], list[Docum
 
         raise EntryError(f"team train situation: no scenario for {', '.join(missing)}")
     setup = team_setup(args)
-    config = setup.wide
-    situation_config = SituationConfig()
     limit = QUICK_TIME_LIMIT_S if quick else None
     train_counts = (
         dict.fromkeys(situations, 1)
@@ -429,21 +439,12 @@ def _train_jobs(args: argparse.Namespace) -> tuple[list[DocumentJob], list[Docum
     )
     held_out_count = 1 if quick else HELD_OUT_EPISODES_PER_SCENARIO
     jobs = [
-        DocumentJob(name, e, config, situation_config, time_limit_s=limit, setup=setup)
+        RecordJob(name, e, setup, limit)
         for name, count in train_counts.items()
         for e in seeds.TRAIN.episodes(count, seed)
     ]
     held_out_jobs = [
-        DocumentJob(
-            name,
-            e,
-            config,
-            situation_config,
-            stride=1,
-            max_distance_m=None,
-            time_limit_s=limit,
-            setup=setup,
-        )
+        RecordJob(name, e, setup, limit)
         for name in situations
         for e in seeds.TUNE.episodes(held_out_count, seed)
     ]
@@ -455,8 +456,16 @@ def plan_train(args: argparse.Namespace) -> dict[str, list[int]]:
     return {"train": [j.episode for j in jobs], "tune": [j.episode for j in held_out_jobs]}
 
 
+def recordings_dir(args: argparse.Namespace) -> Path:
+    """Where the episodes are recorded (`--cache`, else runs/situation-recordings; a quick
+    run's short episodes apart from full ones)."""
+    base = Path(getattr(args, "cache", None) or DEFAULT_RECORDINGS)
+    return base / "quick" if getattr(args, "quick", False) else base
+
+
 def train_situation(args: argparse.Namespace) -> dict[str, Any]:
-    """`team train situation`: documents from scripted episodes, LDA, held-out score, save."""
+    """`team train situation`: documents from recorded scripted episodes, LDA, held-out
+    score, save. Episodes already recorded (same fingerprint) are not simulated again."""
     quick = bool(getattr(args, "quick", False))
     seed = int(getattr(args, "seed", None) or 0)
     out_dir = resolve_model_dir(getattr(args, "out", None) or DEFAULT_OUT)
@@ -465,20 +474,12 @@ def train_situation(args: argparse.Namespace) -> dict[str, Any]:
     situation_config = SituationConfig()
     jobs, held_out_jobs = _train_jobs(args)
     started = time.perf_counter()
-    train_runs: list[EpisodeDocuments] = []
-    held_out_runs: list[EpisodeDocuments] = []
-    with stdout_to_stderr():
-        for result in run_jobs(
-            collect_documents,
-            [*jobs, *held_out_jobs],
-            workers=DEFAULT_WORKERS,
-            desc="train situation",
-        ):
-            is_held_out = result.episode in seeds.TUNE
-            (held_out_runs if is_held_out else train_runs).append(result)
+    recorded = recordings([*jobs, *held_out_jobs], recordings_dir(args))
     simulated_s = time.perf_counter() - started
-    train_runs.sort(key=lambda r: (r.scenario, r.episode))
-    held_out_runs.sort(key=lambda r: (r.scenario, r.episode))
+    held_out_recordings = [r for r in recorded if r.episode in seeds.TUNE]
+    train_runs = [
+        episode_documents(r, situation_config) for r in recorded if r.episode not in seeds.TUNE
+    ]
     labelled = [doc for run in train_runs for doc in labelled_documents(run)]
     docs, repeats = balance_documents(labelled)
     # gensim's LDA learns online, chunk by chunk: in episode order (and with each repeat
@@ -494,8 +495,12 @@ def train_situation(args: argparse.Namespace) -> dict[str, Any]:
         eta_from_labels=LDA_ETA_FROM_LABELS,
         passes=LDA_PASSES,
     )
-    held_out = summarise([assess_documents(model, run) for run in held_out_runs])
-    held_out_docs = [doc for run in held_out_runs for doc in labelled_documents(run)]
+    held_out = summarise([replayed_situation(r, model) for r in held_out_recordings])
+    held_out_docs = [
+        doc
+        for r in held_out_recordings
+        for doc in labelled_documents(episode_documents(r, situation_config))
+    ]
     document_scores = situation_scores(
         zip(
             [label for _, label in held_out_docs],
@@ -506,8 +511,8 @@ def train_situation(args: argparse.Namespace) -> dict[str, Any]:
     card_data = model.card.setdefault("data", {})
     card_data.update(
         {
-            "source": "scripted simulator episodes through the wide view's pipeline "
-            "(lab.eval.situation)",
+            "source": "scripted simulator episodes through the wide view's pipeline, "
+            "recorded and replayed (lab.eval.situation_replay)",
             "near_robot_m": NEAR_ROBOT_M,
             "labelled_documents": len(labelled),
             "labelled_documents_per_situation": {
@@ -515,10 +520,10 @@ def train_situation(args: argparse.Namespace) -> dict[str, Any]:
             },
             "balance_repeats": repeats,
             "shuffled_with_seed": seed,
-            "labelling": "see agents/evaluation/situation.py (module docstring)",
+            "labelling": "see lab/eval/situation.py (module docstring)",
             "document_stride": DOCUMENT_STRIDE,
-            "train_episodes": _episode_table(train_runs),
-            "held_out_episodes": _episode_table(held_out_runs),
+            "train_episodes": _episode_table([r for r in recorded if r.episode not in seeds.TUNE]),
+            "held_out_episodes": _episode_table(held_out_recordings),
             "collision_episodes_without_contact": sum(
                 1
                 for r in train_runs
@@ -538,26 +543,22 @@ def train_situation(args: argparse.Namespace) -> dict[str, Any]:
         "balance_repeats": repeats,
         "documents_per_situation": card_data.get("documents_per_situation"),
         "train_episodes": len(train_runs),
-        "held_out_episodes": len(held_out_runs),
+        "held_out_episodes": len(held_out_recordings),
         "held_out": held_out,
         "held_out_documents": model.card["scores"]["held_out_documents"],
         "wall_s": round(time.perf_counter() - started, 1),
         "simulation_wall_s": round(simulated_s, 1),
-        "episode_wall_s_median": round(
-            statistics.median(r.stats.wall_s for r in [*train_runs, *held_out_runs] if r.stats),
-            2,
-        ),
     }
 
 
-def _episode_table(runs: Sequence[EpisodeDocuments]) -> dict[str, Any]:
+def _episode_table(runs: Sequence[EpisodeRecording]) -> dict[str, Any]:
     table: dict[str, Any] = {}
     for run in runs:
         row = table.setdefault(
             run.scenario, {"situation": run.situation.value, "episodes": [], "frames": 0}
         )
         row["episodes"].append(run.episode)
-        row["frames"] += run.stats.frames if run.stats else 0
+        row["frames"] += len(run.frames)
     return table
 
 
@@ -587,19 +588,28 @@ def situation_episode(job: SituationJob) -> EpisodeSituation:
     run = EpisodeRun(
         job.scenario, job.episode, pipeline, setup=job.setup, time_limit_s=job.time_limit_s
     )
+    names, target = scenario_objects(job.scenario)
     result = EpisodeSituation(
-        run.spec.name, job.episode, run.spec.situation, _target_id(job.scenario), {}
+        run.spec.name, job.episode, run.spec.situation, target, {}, object_names=names
     )
     for record in run.frames():
         out = record.output
         warning = out.warning if out is not None else None
         level = warning.level if warning is not None else Level.STALE
         assessment = record.assessment
-        if out is None or out.roi is None or assessment is None:
+        if out is None or out.roi is None or assessment is None or warning is None:
             result.frames.append(FrameSituation(record.frame.stamp, None, level))
             continue
         theta = roi_theta(assessment, (m.id for m in out.roi.members))
-        result.frames.append(FrameSituation(record.frame.stamp, theta, level, assessment.theta))
+        truth_of_track = associate_tracks(out.objects.objects, record.truth)
+        red = tuple(
+            truth_of_track[o.id]
+            for o in warning.dangerous
+            if o.theta_collision >= RED_THRESHOLD and o.id in truth_of_track
+        )
+        result.frames.append(
+            FrameSituation(record.frame.stamp, theta, level, assessment.theta, red)
+        )
     result.first_contact = dict(run.stats.first_contact)
     result.stats = run.stats
     result.motion_started = run.stats.motion_started

@@ -213,29 +213,91 @@ def test_the_object_hit_is_the_target_if_touched_else_the_first_touched() -> Non
 # --- the situation summary -------------------------------------------------------------
 
 
-def _frames(levels: list[Level], theta: dict[Situation, float]) -> list[FrameSituation]:
-    return [FrameSituation(0.5 * i, dict(theta), level) for i, level in enumerate(levels)]
+def _frame(
+    stamp: float, top: Situation | None, level: Level, red: tuple[int, ...] = ()
+) -> FrameSituation:
+    # θ 0.7 on `top`, 0.15 on the others; None: the system gave nothing this frame
+    theta = None if top is None else {s: 0.7 if s is top else 0.15 for s in (T, A, C)}
+    return FrameSituation(stamp, theta, level, theta, red)
 
 
-def test_summary_scores_and_warnings() -> None:
-    G, R = Level.GREEN, Level.RED
-    transport = EpisodeSituation("transportation", 0, T, None, {})
-    transport.frames = _frames([G] * 19 + [R], {T: 0.8, A: 0.1, C: 0.1})
-    early = EpisodeSituation("collision", 0, C, 1, {1: 3.0})
-    early.frames = _frames([G, G, R, R, R, R, R], {T: 0.1, A: 0.2, C: 0.7})  # red at 1.0 s
-    late = EpisodeSituation("collision", 1, C, 1, {1: 3.0})
-    late.frames = _frames([G, G, G, G, G, R, R], {T: 0.1, A: 0.6, C: 0.3})  # red at 2.5 s
-    missed = EpisodeSituation("collision", 2, C, 1, {})  # no contact: left out of the lead
-    missed.frames = _frames([G], {T: 0.1, A: 0.6, C: 0.3})
-    out = summarise([transport, early, late, missed])
-    assert out["transportation"] == {"CR": 1.0, "AP": pytest.approx(0.8)}
-    assert out["collision"]["CR"] == pytest.approx(7 / 15)  # 7 of the 15 collision frames
+def test_frame_classes_standing_situation_and_after_contact() -> None:
+    G, Y, R, S = Level.GREEN, Level.YELLOW, Level.RED, Level.STALE
+    # Transport: the robot first moves at 1.0 s. 0.0 and 0.5 are standing frames (both green);
+    # 1.0-2.5 are situation frames, the one at 2.5 without θ (a miss with θ 0).
+    transport = EpisodeSituation("transportation", 0, T, None, {}, motion_started=1.0)
+    transport.frames = [
+        _frame(0.0, None, G),
+        _frame(0.5, None, G),
+        _frame(1.0, T, G),
+        _frame(1.5, T, R),
+        _frame(2.0, T, G),
+        _frame(2.5, None, S),
+    ]
+    # Collision: moves at 0.5 s, touches object 1 at 2.0 s. The standing frame at 0.0 is
+    # yellow (not green). The frame at 2.5 comes after the contact: still a collision frame.
+    collision = EpisodeSituation("collision", 0, C, 1, {1: 2.0}, motion_started=0.5)
+    collision.frames = [
+        _frame(0.0, A, Y),
+        _frame(0.5, A, G),
+        _frame(1.0, C, R, (1,)),
+        _frame(1.5, C, R, (1,)),
+        _frame(2.0, C, R, (1,)),
+        _frame(2.5, C, R, (1,)),
+    ]
+    out = summarise([transport, collision])
+    # transport: 3 hits of 4 situation frames; AP (3 * 0.7 + 0) / 4
+    assert out["transportation"] == {"CR": 0.75, "AP": pytest.approx(0.525)}
+    # collision: 0.5-2.5 are 5 frames, 4 hits; AP (0.15 + 4 * 0.7) / 5
+    assert out["collision"] == {"CR": pytest.approx(0.8), "AP": pytest.approx(0.59)}
     assert out["avoidance"] is None
-    warning = out["warning"]
-    assert warning["lead_time_s_median"] == pytest.approx(1.25)  # leads 2.0 and 0.5
-    assert warning["collision_episodes_warned_1s"] == pytest.approx(0.5)
-    assert warning["red_frames_in_transport"] == pytest.approx(0.05)
+    assert out["frames"] == {"transportation": 4, "avoidance": 0, "collision": 5}
+    assert out["frames_without_theta"] == 1
+    # standing: green, green (transport), yellow (collision)
+    assert out["standing_green"] == pytest.approx(2 / 3) and out["standing_frames"] == 3
+    # one red frame of the transport episode's six
+    assert out["warning"]["red_frames_in_transport"] == pytest.approx(1 / 6)
+
+
+def test_a_warning_counts_only_when_its_red_names_the_object_hit_until_contact() -> None:
+    G, R = Level.GREEN, Level.RED
+    contact = {1: 2.0}  # object 1 (the target) is hit at 2.0 s in every episode
+
+    def episode(n: int, reds: list[tuple[int, ...]]) -> EpisodeSituation:
+        e = EpisodeSituation("collision", n, C, 1, dict(contact), motion_started=0.5)
+        e.object_names = {1: "crate", 2: "cone"}
+        e.frames = [
+            _frame(0.5 * i, C, R if red else G, red) for i, red in enumerate([(), *reds])
+        ]
+        return e
+
+    # red for the crate from 1.0 s to the contact at 2.0 s: lead 1.0 s
+    held = episode(0, [(), (1,), (1,), (1,), (1,)])
+    # red from 0.5 s, but for the cone until 1.5 s: the crate's red holds from 1.5 s (0.5 s)
+    other_first = episode(1, [(2,), (2,), (1, 2), (1,)])
+    # red for the crate from 0.5 s, green again in the last frame before the contact
+    let_go = episode(2, [(1,), (1,), (1,), ()])
+    # red only for the cone
+    wrong_object = episode(3, [(2,), (2,), (2,), (2,)])
+    warning = summarise([held, other_first, let_go, wrong_object])["warning"]
+    assert warning["lead_times_s"] == [1.0, 0.5, None, None]
+    assert warning["collision_episodes_warned_1s"] == pytest.approx(0.25)
+    assert [(e["object_hit"], e["object_warned"], e["lead_s"]) for e in warning["episodes"]] == [
+        ("crate", "crate", 1.0),
+        ("crate", "crate", 0.5),
+        ("crate", "crate", None),
+        ("crate", "cone", None),
+    ]
+    # an unwarned collision counts 0 s in the median: leads 1.0, 0.5, 0, 0
+    assert warning["lead_time_s_median"] == pytest.approx(0.25)
+
+
+def test_a_collision_without_contact_is_left_out_of_the_warning() -> None:
+    missed = EpisodeSituation("collision", 2, C, 1, {}, motion_started=0.0)
+    missed.frames = [_frame(0.0, C, Level.RED, (1,))]
+    warning = summarise([missed])["warning"]
     assert warning["collision_episodes_without_contact"] == 1
+    assert warning["collision_episodes_warned_1s"] is None and warning["episodes"] == []
 
 
 def test_roi_disagreements_say_why() -> None:
