@@ -51,13 +51,22 @@ def warning_markdown(warning: DangerWarning | None, now_wall: float) -> str:
         lines += [f"**{_escape(warning.sentence)}**", ""]
     lines.append(f"θ_danger = {warning.theta_danger:.2f} · sim time {warning.stamp:.2f} s")
     if warning.dangerous:
-        lines += ["", "| object | θ collision | why |", "|---|---|---|"]
+        lines += [
+            "",
+            "| object | θ collision | time to contact | why |",
+            "|---|---|---|---|",
+        ]
         for obj in warning.dangerous:
             lines.append(
                 f"| #{obj.id} {_escape(obj.name)} | {obj.theta_collision:.2f} | "
-                f"{_escape(obj.sentence)} |"
+                f"{_time_to_contact(obj.time_to_contact)} | {_escape(obj.sentence)} |"
             )
     return "\n".join(lines)
+
+
+def _time_to_contact(seconds: float | None) -> str:
+    """The wide view's estimate, or a dash when the robot is not closing in on the object."""
+    return "-" if seconds is None else f"{seconds:.1f} s"
 
 
 def roi_markdown(proposal: RoiProposal) -> str:

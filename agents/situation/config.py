@@ -53,6 +53,10 @@ class SituationConfig:
     # 0.3 m/s is on it from about 1.2 m (2 s before contact), while the careful 0.15 m/s
     # approach to a pick or a destination stays above it (team train situation, model card).
     ttc_short_s: float = 4.0
+    # From the working robot's centre (the detector's position) to its front bumper (m): half
+    # the cart's 0.6 m plus the bumper. The wide view knows the robot it watches; the time to
+    # contact it reports counts from there to the object's face.
+    robot_front_m: float = 0.33
     # Robot speed falling at least this fast (m/s²): "robot_slowing". An operator slows for a
     # destination and does not for an obstacle it is about to hit.
     slowing: float = 0.15

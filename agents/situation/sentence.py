@@ -125,8 +125,11 @@ class Sentence:
     robot_moving: bool
     on_path: bool | None  # None while the robot stands or carries the object
     distance: float  # median recent distance (m)
-    closing_speed: float | None  # -d distance/dt (m/s), None without enough history
-    time_to_contact: float | None  # distance / closing speed while approaching, else None
+    closing_speed: float | None  # m/s, see _closing_speed; None without enough history
+    # s until the robot's front reaches the object's face at the closing speed, while
+    # approaching (else None): the gap, centre distance less robot_front_m and the object's
+    # radius, over the closing speed
+    time_to_contact: float | None
 
 
 def robust_slope(times: Sequence[float], values: Sequence[float]) -> float:
@@ -209,9 +212,10 @@ def build_sentence(
             times, [s.distance for s in window], [s.robot_speed for s in window]
         )
 
+    closing_speed = _closing_speed(recent, distance_slope)
     if latest.common_fate:
         trend = Trend.HAS
-    elif distance_slope is not None and distance_slope <= -config.trend_speed:
+    elif closing_speed is not None and closing_speed >= config.trend_speed:
         trend = Trend.APPROACH
     elif distance_slope is not None and distance_slope >= config.trend_speed:
         trend = Trend.AWAY
@@ -233,7 +237,6 @@ def build_sentence(
     on_path: bool | None = None
     leaving_path = False
     time_to_contact: float | None = None
-    closing_speed = -distance_slope if distance_slope is not None else None
     if trend is not Trend.HAS:
         bucket = CLOSE if distance < config.close_m else MID if distance < config.far_m else FAR
         zone = bucket
@@ -242,9 +245,14 @@ def build_sentence(
             on_path = _on_path(statistics.median(s.continuity for s in recent), distance, config)
             zone = f"{ON_PATH if on_path else OFF_PATH}_{bucket}"
             leaving_path = _leaving_path(window, config)
+        ttc_short = False
         if trend is Trend.APPROACH and closing_speed is not None and closing_speed > 0:
-            time_to_contact = distance / closing_speed
-        ttc_short = time_to_contact is not None and time_to_contact < config.ttc_short_s
+            # The word keeps to centre distances (what the thresholds were set on); the
+            # operator is told the time until the robot's front reaches the object's face.
+            ttc_short = distance / closing_speed < config.ttc_short_s
+            radius = statistics.median(s.object_radius for s in recent)
+            gap = max(distance - config.robot_front_m - radius, 0.0)
+            time_to_contact = gap / closing_speed
         trend_word = APPROACH_SLOW if trend is Trend.APPROACH and not ttc_short else trend.value
         relation.append(zone if trend is Trend.UNKNOWN else f"{trend_word}_{zone}")
         if leaving_path:
@@ -265,9 +273,7 @@ def build_sentence(
         slowing=slowing,
         on_path=on_path,
         leaving_path=leaving_path,
-        time_to_contact=time_to_contact
-        if time_to_contact is not None and time_to_contact < config.ttc_short_s
-        else None,
+        time_to_contact=time_to_contact if TTC_SHORT in relation else None,
     )
     return Sentence(
         stamp=end,
@@ -281,6 +287,20 @@ def build_sentence(
         closing_speed=closing_speed,
         time_to_contact=time_to_contact,
     )
+
+
+def _closing_speed(recent: Sequence[GestaltSample], distance_slope: float | None) -> float | None:
+    """How fast the robot closes in on the object (m/s), None without enough history.
+
+    The tracked velocities' closing speed (GestaltSample.closing_speed), the median over the
+    recent tail, when every recent sample has one; else the slope of the distances over the
+    window. The slope says the same about half a window late: a robot that sets off at an
+    obstacle was "steady" for its first half second.
+    """
+    now = [s.closing_speed for s in recent]
+    if all(v is not None for v in now):
+        return statistics.median(v for v in now if v is not None)
+    return -distance_slope if distance_slope is not None else None
 
 
 def _on_path(continuity: float, distance: float, config: SituationConfig) -> bool:

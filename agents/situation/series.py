@@ -38,6 +38,9 @@ class GestaltSample:
     # Half the object's planar extent (m), from its perceived size: the time to contact counts
     # from the object's face, not its centre. 0 when unknown.
     object_radius: float = 0.0
+    # -d distance / dt now (m/s), from the tracked velocities of robot and object projected on
+    # the line between them; None: the sentence takes the slope of the distances instead.
+    closing_speed: float | None = None
 
     def __post_init__(self) -> None:
         for name in (
@@ -56,6 +59,13 @@ class GestaltSample:
                 f"GestaltSample speed, distance and radius must be >= 0, got robot_speed="
                 f"{self.robot_speed!r}, distance={self.distance!r}, "
                 f"object_radius={self.object_radius!r}"
+            )
+        if self.closing_speed is not None and not (
+            isinstance(self.closing_speed, int | float) and math.isfinite(self.closing_speed)
+        ):
+            raise ValueError(
+                f"GestaltSample.closing_speed must be a finite number or None, "
+                f"got {self.closing_speed!r}"
             )
         if not -_TOLERANCE <= self.continuity <= PHI_MAX + _TOLERANCE:
             raise ValueError(

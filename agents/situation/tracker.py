@@ -35,13 +35,26 @@ class ObjectDocument:
 
 def document_tokens(sentences: list[Sentence], config: SituationConfig) -> tuple[str, ...]:
     """The document of an object: the tokens of its sentences (oldest first) within the
-    document window of the newest one, at most document_max_sentences of them."""
+    document window of the newest one, at most document_max_sentences of them, and only
+    those since the robot last set off or stopped.
+
+    A document that straddles a set-off is mostly the standing robot's words, the same in
+    every situation, so θ would follow what the robot does now only once the window has
+    passed: most of a second in which a robot driving at an obstacle reads as standing.
+    """
     if not sentences:
         return ()
-    newest = sentences[-1].stamp
-    kept = [s for s in sentences if s.stamp >= newest - config.document_window_s]
-    kept = kept[-config.document_max_sentences :]
-    return tuple(token for s in kept for token in s.tokens)
+    newest = sentences[-1]
+    kept: list[Sentence] = []
+    for sentence in reversed(sentences):
+        if (
+            sentence.stamp < newest.stamp - config.document_window_s
+            or sentence.robot_moving != newest.robot_moving
+            or len(kept) >= config.document_max_sentences
+        ):
+            break
+        kept.append(sentence)
+    return tuple(token for s in reversed(kept) for token in s.tokens)
 
 
 class _ObjectHistory:

@@ -309,12 +309,23 @@ def gestalt_samples(
         rel = by_id.get(obj.id)
         if rel is None:
             continue
+        dx, dy = obj.position[0] - robot.position[0], obj.position[1] - robot.position[1]
+        distance = math.hypot(dx, dy)
+        # -d|O - W|/dt = (v_r - v_o) · (O - W) / |O - W|
+        closing = (
+            (
+                (robot.velocity[0] - obj.velocity[0]) * dx
+                + (robot.velocity[1] - obj.velocity[1]) * dy
+            )
+            / distance
+            if distance > 1e-6
+            else None
+        )
         samples[obj.id] = GestaltSample(
             stamp=stamp,
             robot_speed=speed,
-            distance=math.hypot(
-                obj.position[0] - robot.position[0], obj.position[1] - robot.position[1]
-            ),
+            distance=distance,
+            closing_speed=closing,
             common_fate=rel.common_fate,
             continuity=min(max(rel.continuity, 0.0), 4.0),
             relation_value=min(max(rel.value, 0.0), 1.0),

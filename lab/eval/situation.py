@@ -8,13 +8,13 @@ document: what the robot does relative to that object.
 
 - Transportation and avoidance episodes label every such object with their situation.
 - Collision episodes: the object the robot hits (first contact in the ground truth) is
-  "collision" while the robot is on a collision course with it: the document's robot moved
-  throughout (no `robot_standing`) and every approach in it has a short time to contact (no
-  `approach_slow_*`), or it sets off with the time to contact already short
-  (`setting_off_at`). Before that, the robot stands or sets off slowly, as in every other
-  situation; labelled collision, those words made a standing robot red in transport. The
-  objects it passes are avoidance. After the first contact the hit object stays collision
-  (the robot pushes it: CR counts those frames too) and the others are left out.
+  "collision" in every frame whose newest sentence has the robot moving: from its set-off
+  (DESIGN §6 scores a collision episode's frames from the first motion) through the contact
+  and the push after it. Documents of a standing robot are left out: they read as every
+  standing robot's, and labelled collision they turned a standing robot red in transport
+  (since a document holds only the sentences since the robot last set off or stopped, a
+  moving one holds no standing words). The objects it passes are avoidance; after the
+  first contact they are left out.
 - Tracks that stand for no object are left out (no identity, no label).
 - Balance, then a seeded shuffle: collision documents are few and short-worded (a few
   seconds per episode against tens of seconds of transport), so each situation's documents
@@ -66,7 +66,6 @@ from agents.situation import (
     train_situation_model,
     warned_fraction,
 )
-from agents.situation.sentence import APPROACH_SLOW, ROBOT_MOVING, ROBOT_STANDING, TTC_SHORT
 from agents.wide_view.config import WideViewConfig
 from agents.wide_view.pipeline import resolve_model_dir
 from agents.worker_sim.scenario import load_scenario
@@ -197,21 +196,6 @@ def hit_object(first_contact: Mapping[int, float], target_id: int | None) -> int
     return min(first_contact, key=lambda i: (first_contact[i], i))
 
 
-def on_collision_course(tokens: Sequence[str]) -> bool:
-    """The document shows the robot driving at the object: moving throughout, and every
-    approach in it with a short time to contact (agents.situation.sentence)."""
-    return not any(t == ROBOT_STANDING or t.startswith(APPROACH_SLOW) for t in tokens)
-
-
-def setting_off_at(tokens: Sequence[str]) -> bool:
-    """The document shows the robot setting off straight at the object: it stood earlier in
-    the window, moves in the newest sentence, and the time to contact is already short. A
-    set-off with only slow approaches is how every situation starts: not labelled collision
-    (it made a standing robot red in transport)."""
-    motions = [t for t in tokens if t in (ROBOT_MOVING, ROBOT_STANDING)]
-    return ROBOT_STANDING in motions and motions[-1] == ROBOT_MOVING and TTC_SHORT in tokens
-
-
 def labelled_documents(
     episode: EpisodeDocuments, *, max_distance_m: float = NEAR_ROBOT_M
 ) -> list[tuple[tuple[str, ...], Situation]]:
@@ -240,9 +224,7 @@ def labelled_documents(
                 if after_contact:
                     continue
                 own = Situation.AVOIDANCE
-            elif label is Situation.COLLISION and not (
-                after_contact or on_collision_course(tokens) or setting_off_at(tokens)
-            ):
+            elif label is Situation.COLLISION and not obj.document.sentence.robot_moving:
                 continue
             out.append((tokens, own))
     return out

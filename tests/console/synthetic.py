@@ -128,7 +128,7 @@ def warning(
     stamp: float, level: WarningLevel = WarningLevel.RED, lease_s: float = 5.0
 ) -> DangerWarning:
     now = time.time()
-    dangerous = [DangerousObject(1, "valve", 0.81, "robot approaches valve; robot is moving")]
+    dangerous = [DangerousObject(1, "valve", 0.81, "robot approaches valve; robot is moving", 1.6)]
     return DangerWarning(
         stamp, level, 0.81, dangerous, "robot approaches valve", now + lease_s, sent_wall=now
     )

@@ -29,16 +29,22 @@ def test_the_warning_panel_names_the_level_the_sentence_and_the_objects() -> Non
     body = text.warning_markdown(synthetic.warning(1.0, WarningLevel.RED), time.time())
     assert body.startswith("# 🔴 RED")
     assert "**robot approaches valve**" in body
-    assert "| #1 valve | 0.81 |" in body
+    # the object, its θ of collision and the wide view's time to contact
+    assert "| #1 valve | 0.81 | 1.6 s |" in body
 
 
 def test_table_cells_cannot_be_split_by_names() -> None:
     warning: DangerWarning = synthetic.warning(1.0)
     odd = dataclasses.replace(
         warning,
-        dangerous=[dataclasses.replace(warning.dangerous[0], name="a|b", sentence="x\ny")],
+        dangerous=[
+            dataclasses.replace(
+                warning.dangerous[0], name="a|b", sentence="x\ny", time_to_contact=None
+            )
+        ],
     )
-    assert "| #1 a\\|b | 0.81 | x y |" in text.warning_markdown(odd, time.time())
+    # no time to contact (the robot is not closing in): a dash
+    assert "| #1 a\\|b | 0.81 | - | x y |" in text.warning_markdown(odd, time.time())
 
 
 def test_status_table_sums_rates_and_shows_drops() -> None:

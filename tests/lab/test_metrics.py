@@ -266,9 +266,7 @@ def test_a_warning_counts_only_when_its_red_names_the_object_hit_until_contact()
     def episode(n: int, reds: list[tuple[int, ...]]) -> EpisodeSituation:
         e = EpisodeSituation("collision", n, C, 1, dict(contact), motion_started=0.5)
         e.object_names = {1: "crate", 2: "cone"}
-        e.frames = [
-            _frame(0.5 * i, C, R if red else G, red) for i, red in enumerate([(), *reds])
-        ]
+        e.frames = [_frame(0.5 * i, C, R if red else G, red) for i, red in enumerate([(), *reds])]
         return e
 
     # red for the crate from 1.0 s to the contact at 2.0 s: lead 1.0 s

@@ -6,6 +6,7 @@ the last 0.25 s, i.e. the samples at 0.8, 0.9 and 1.0 s.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 
@@ -42,18 +43,46 @@ def series(
 
 
 def test_approaching_an_object_on_the_path() -> None:
-    # d = 1.0 - 0.3 t: slope -0.3 m/s; recent median d = 0.73 m (< close_m 0.8);
-    # time to contact 0.73 / 0.3 = 2.43 s < ttc_short_s 3.0.
+    # d = 1.0 - 0.3 t; recent median d = 0.73 m (< close_m 0.8). Closing speed: the robot's
+    # 0.3 m/s along a bearing of 0 (Φ = 0). The word: 0.73 / 0.3 = 2.43 s < ttc_short_s 4.0.
+    # The time to contact counts from the robot's front (0.33 m) to the face of the object
+    # (radius 0 here): (0.73 - 0.33) / 0.3 = 1.33 s.
     sentence = build_sentence(series(lambda t: 1.0 - 0.3 * t), "valve")
     assert sentence.tokens == ("robot_moving", "approach_on_path_close", "ttc_short")
     assert sentence.trend is Trend.APPROACH
     assert sentence.on_path is True
     assert sentence.closing_speed == pytest.approx(0.3)
-    assert sentence.time_to_contact == pytest.approx(0.73 / 0.3)
+    assert sentence.time_to_contact == pytest.approx(0.40 / 0.3)
     assert sentence.text == (
         "robot approaches valve; robot is moving; valve is on the robot's path; "
-        "contact in about 2.4 s"
+        "contact in about 1.3 s"
     )
+
+
+def test_the_closing_speed_of_the_tracks_reacts_at_once_when_the_robot_sets_off() -> None:
+    # The robot stood until 0.65 s, then drives at 0.3 m/s straight at an object 1.2 m away:
+    # the slope of the distances over the window is 0.064 m/s (Theil-Sen: most pairs lie in
+    # the standing part), a slow approach (1.125 / 0.064 = 17 s to contact, over 4 s).
+    def speed(t: float) -> float:
+        return 0.0 if t < 0.65 else 0.3
+
+    def distance(t: float) -> float:
+        return 1.2 - 0.3 * max(0.0, t - 0.65)
+
+    from_slope = build_sentence(series(distance, speed=speed), "unknown")
+    assert from_slope.closing_speed == pytest.approx(0.064, abs=0.001)
+    assert from_slope.tokens == ("robot_moving", "approach_slow_on_path_mid")
+    # The tracked velocities say 0.3 m/s at once (closing_speed in the samples): 1.125 / 0.3
+    # = 3.75 s, a short time to contact.
+    tracked = [
+        dataclasses.replace(s, closing_speed=s.robot_speed, object_radius=0.2)
+        for s in series(distance, speed=speed)
+    ]
+    sentence = build_sentence(tracked, "unknown")
+    assert sentence.tokens == ("robot_moving", "approach_on_path_mid", "ttc_short")
+    assert sentence.closing_speed == pytest.approx(0.3)
+    # radius 0.2: gap = 1.125 - 0.33 - 0.2 = 0.595 m (median d at 0.8, 0.9, 1.0 s: 1.125 m)
+    assert sentence.time_to_contact == pytest.approx(0.595 / 0.3)
 
 
 def test_moving_away_from_an_object_behind() -> None:
