@@ -22,8 +22,6 @@ from lab.eval.situation import (
     balance_documents,
     hit_object,
     labelled_documents,
-    on_collision_course,
-    setting_off_at,
     summarise,
 )
 from lab.match import associate
@@ -162,27 +160,11 @@ def test_collision_labels_the_object_hit_and_after_contact_only_it() -> None:
     assert labels == [C, A, C]
 
 
-def test_a_standing_robot_is_on_no_collision_course() -> None:
-    # robot_speed 0.01 < v_min: "robot_standing"; before contact the target's documents are
-    # left out, after it the object hit is collision whatever the robot does.
-    assert [label for _, label in labelled_documents(_episode(C, {1: 3.9}, 0.01))] == [A, C]
-    assert on_collision_course(("robot_moving", "approach_on_path_mid", "ttc_short"))
-    assert not on_collision_course(("robot_moving", "approach_slow_on_path_mid"))
-    assert not on_collision_course(("robot_standing", "approach_on_path_mid"))
-
-
-def test_setting_off_counts_only_with_a_short_time_to_contact_and_moving_now() -> None:
-    assert setting_off_at(
-        ("robot_standing", "steady_mid", "robot_moving", "approach_on_path_mid", "ttc_short")
-    )
-    # slow, as every situation sets off
-    assert not setting_off_at(
-        ("robot_standing", "steady_mid", "robot_moving", "approach_slow_on_path_mid")
-    )
-    # stopped again in the newest sentence
-    assert not setting_off_at(("robot_moving", "ttc_short", "robot_standing", "steady_mid"))
-    # moving throughout is no set-off (on_collision_course judges it)
-    assert not setting_off_at(("robot_moving", "approach_on_path_mid", "ttc_short"))
+def test_a_standing_robot_gives_no_collision_document() -> None:
+    # robot_speed 0.01 < v_min: "robot_standing". The target's documents are left out before
+    # and after the contact (a standing robot's words are every standing robot's); the other
+    # object is passed (avoidance) before the contact.
+    assert [label for _, label in labelled_documents(_episode(C, {1: 3.9}, 0.01))] == [A]
 
 
 def test_balance_repeats_the_smaller_situations_to_the_largest_token_count() -> None:
