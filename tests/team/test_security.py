@@ -265,3 +265,16 @@ def test_mtls_settings_are_checked_with_the_key_and_the_fix(tmp_path: Path) -> N
 def test_an_agent_named_like_a_tool_is_refused_for_its_certificate_would_be_ambiguous() -> None:
     with pytest.raises(ConfigError, match="agent 'cli' has the name of a tool's certificate"):
         members(_team("agents.cli.kind=console"))
+
+
+def test_every_topic_of_the_key_space_has_its_row_of_access() -> None:
+    # A key with no row is denied to everyone under mtls: adding a Topic needs its row.
+    from team import access
+
+    rows = {row.key for row in access.KEY_SPACE}
+    for topic in keys.ALL_TOPICS:
+        suffix = topic.suffix
+        if suffix.startswith("local/"):
+            suffix = suffix.replace("local/", "<m>/", 1)
+        suffix = suffix.replace("cam/local/", "cam/<m>/")
+        assert suffix in rows, f"{topic.suffix}: no row in team/access.py KEY_SPACE"
