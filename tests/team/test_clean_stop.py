@@ -41,9 +41,11 @@ def cpu_load() -> Iterator[list[subprocess.Popen[bytes]]]:
 def stop_once(config: Path, tmp_path: Path, env: dict[str, str], agents: int) -> None:
     """`team up`, every agent announced, Ctrl-C: the launcher and every agent exit 0."""
     tmp_path.mkdir(parents=True, exist_ok=True)
-    team = start_team(config, tmp_path, free_port(), env)
+    # The load slows the start too (torch, the models, WordNet at a fraction of a core):
+    # the ready timeout must not end the run before the stop it is about.
+    team = start_team(config, tmp_path, free_port(), env, "--set", "launcher.ready_timeout_s=400")
     try:
-        team.wait_for(f"all {agents} agents announced themselves", timeout=240)
+        team.wait_for(f"all {agents} agents announced themselves", timeout=420)
         team.wait_for("[status]", start=len(team.lines))  # the team ran a status period
         code = team.stop(timeout=30)
     finally:
