@@ -33,14 +33,16 @@ class LocalView(Agent[LocalViewConfig]):
         if c.own_perception:
             import torch
 
-            from agents.relations import load_wordnet
+            from agents.relations.path_table import warm_path_lengths
 
             torch.set_num_threads(c.torch_threads)
             model_dir = Path(c.model_dir)
             if not model_dir.is_absolute():
                 model_dir = REPO_ROOT / model_dir
-            perception = local_perception(model_dir)  # WeightsError: refuse to start
-            load_wordnet()  # once, here, not in the loop
+            own = local_perception(model_dir)  # WeightsError: refuse to start
+            # once, here, not in the loop; from the table on disk when it has every pair
+            warm_path_lengths(own.classifier.classes, c.tool_names)
+            perception = own
         self.core = LocalViewCore(c, perception)
         self.frames = self.bus.subscribe(keys.CAM_LOCAL, mode="latest")
         self.odom = self.bus.subscribe(keys.LOCAL_ODOM, mode="latest")

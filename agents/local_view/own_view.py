@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -27,6 +27,9 @@ from agents.relations import (
 )
 from team.messages import RobotTrack, TrackedObject, Vec2
 
+if TYPE_CHECKING:
+    from agents.perception.pipeline import WidePerception
+
 
 class PerceptionStep(Protocol):
     """What the local view needs of perception: a frame in, tracks and the robot out."""
@@ -34,15 +37,14 @@ class PerceptionStep(Protocol):
     def step(self, frame: Any) -> tuple[list[TrackedObject], RobotTrack | None, Any]: ...
 
 
-def local_perception(model_dir: Any) -> PerceptionStep:
+def local_perception(model_dir: Any) -> WidePerception:
     """The shared perception with a moving camera: the floor from the known camera pose."""
     from agents.perception.floor import FloorModel
     from agents.perception.pipeline import WidePerception
 
-    perception: PerceptionStep = WidePerception.from_model_dir(
+    return WidePerception.from_model_dir(
         model_dir, floor=FloorModel(mode="known_pose"), camera="local"
     )
-    return perception
 
 
 class OwnRelations:

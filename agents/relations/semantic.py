@@ -18,6 +18,9 @@ UNKNOWN: Final = "unknown"
 #: DESIGN §5: D_wn = deepest noun + 1, R_s = ln(2 D_wn) / 2.
 D_WN: Final = 20
 R_S: Final = math.log(2 * D_WN) / 2.0
+#: Path lengths of (sorted, normalised) name pairs known without loading WordNet:
+#: `path_table.warm_path_lengths` fills it from its table on disk before a loop starts.
+KNOWN_PATH_LENGTHS: dict[tuple[str, str], int | None] = {}
 
 
 def normalise_name(name: str) -> str:
@@ -44,6 +47,8 @@ def wordnet_path_length(word_a: str, word_b: str, *, wordnet: WordNet | None = N
     shortest_path_distance counts them, without a simulated root (nouns share entity.n.01).
     """
     a, b = sorted((normalise_name(word_a), normalise_name(word_b)))
+    if wordnet is None and (a, b) in KNOWN_PATH_LENGTHS:
+        return KNOWN_PATH_LENGTHS[(a, b)]
     return _path_length(a, b, wordnet if wordnet is not None else load_wordnet())
 
 
@@ -56,6 +61,8 @@ def semantic_similarity(word_a: str, word_b: str, *, wordnet: WordNet | None = N
     a, b = sorted((normalise_name(word_a), normalise_name(word_b)))
     if UNKNOWN in (a, b) or not a or not b:
         return 0.0
+    if wordnet is None and (a, b) in KNOWN_PATH_LENGTHS:
+        return similarity_from_path_length(KNOWN_PATH_LENGTHS[(a, b)])
     return _similarity(a, b, wordnet if wordnet is not None else load_wordnet())
 
 

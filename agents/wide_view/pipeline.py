@@ -24,7 +24,6 @@ from agents.relations import (
     RelationParams,
     check_factors,
     expected_semantic_relation,
-    load_wordnet,
     relation_params_of,
     relations_for_objects,
     select_roi,
@@ -328,13 +327,16 @@ def build_pipeline(
     import torch
 
     from agents.perception.pipeline import WidePerception
+    from agents.relations.path_table import warm_path_lengths
 
     torch.set_num_threads(config.torch_threads)
     model_dir = resolve_model_dir(config.model_dir)
     perception = WidePerception.from_model_dir(model_dir)
     if situation is None:
         situation = SituationModel.load(model_dir / SITUATION_DIR)
-    load_wordnet()  # once, here, not in the loop (about 2 s)
+    # Once, here, not in the loop: the classes' similarities to the tools, from the table on
+    # disk when it has them (WordNet itself takes seconds to load, tens on a busy machine).
+    warm_path_lengths(perception.classifier.classes, config.tool_names)
     return WideViewPipeline(
         perception,
         situation if isinstance(situation, SituationModel) else None,
