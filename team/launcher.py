@@ -128,6 +128,8 @@ class Launcher:
             cmd += ["--config", self.config_path]
         for item in self.overrides:
             cmd += ["--set", item]
+        if spec.kind == "worker_sim":  # the first episode waits for the team's monitors
+            cmd += ["--set", f"agents.{spec.name}.settings.hold_until_monitors=true"]
         return cmd
 
     def _start(self, child: Child) -> None:

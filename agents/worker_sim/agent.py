@@ -27,6 +27,9 @@ from team.agent import Agent
 from team.bus import Inbox
 from team.messages import LocalBaseCommand, SimClock, WorkerCommand
 
+#: The agent kinds that watch the site: the first episode waits for them (hold_until_monitors).
+MONITOR_KINDS = frozenset({"wide_view", "local_view"})
+
 
 @dataclass(frozen=True, slots=True)
 class Rejected:
@@ -82,6 +85,52 @@ class WorkerSim(Agent[WorkerSimConfig]):
         self.acks = bus.subscribe(keys.WIDE_OBJECTS, mode="latest") if c.lock_step else None
         self.awaiting: tuple[int, float] | None = None  # (wide frame seq, wall deadline)
         self.lock_step_timeouts = 0
+        self.holding: set[str] = set()  # monitors the first episode still waits for
+        self._hold_deadline = 0.0
+        self._presence: Any = None
+        if c.hold_until_monitors:
+            self._hold_for_monitors()
+
+    def _hold_for_monitors(self) -> None:
+        """Wait, before the first step, until the team file's monitors have announced
+        themselves (their liveliness tokens: they are set up and listening)."""
+        monitors = {n for n, s in self.team.agents.items() if s.enabled and s.kind in MONITOR_KINDS}
+        if not monitors:
+            return
+        self.holding = set(monitors)
+        self._hold_deadline = time.monotonic() + self.config.hold_timeout_s
+        prefix = keys.agent_token(self.team.team, "")
+
+        def on_presence(sample: zenoh.Sample) -> None:  # on Zenoh's thread: set.discard only
+            if sample.kind == zenoh.SampleKind.PUT:
+                self.holding.discard(str(sample.key_expr)[len(prefix) :])
+
+        self._presence = self.bus.session.liveliness().declare_subscriber(
+            f"{prefix}*", on_presence, history=True
+        )
+        self.log.info("holding the first episode until %s announce", ", ".join(sorted(monitors)))
+
+    def _held(self) -> bool:
+        """True while the first episode still waits for a monitor."""
+        if not self.holding:
+            return False
+        if time.monotonic() < self._hold_deadline:
+            return True
+        self.log.warning(
+            "starting the first episode without %s: not announced within %.0f s",
+            ", ".join(sorted(self.holding)),
+            self.config.hold_timeout_s,
+        )
+        self.holding = set()
+        return False
+
+    def _release(self) -> None:
+        """The monitors are there: the episode's clock starts now."""
+        if self._presence is not None:
+            self._presence.undeclare()
+            self._presence = None
+            self.log.info("every monitor announced itself: the first episode starts")
+            self._wall0, self._sim0 = time.monotonic(), self.site.time
 
     def _new_site(self) -> Site:
         layout = resolve(self.spec, self.episode)
@@ -127,6 +176,10 @@ class WorkerSim(Agent[WorkerSimConfig]):
         return True
 
     def step(self) -> None:
+        if self._held():
+            return
+        if self._presence is not None:
+            self._release()
         if self._waiting_for_monitors():
             return
         site = self.site
@@ -221,9 +274,13 @@ class WorkerSim(Agent[WorkerSimConfig]):
             "last_rejection": site.last_rejection,
             "frames": ", ".join(f"{k}:{v}" for k, v in sorted(self.frame_seq.items())),
             "lock_step": f"on, {self.lock_step_timeouts} timeouts" if self.acks else "off",
+            "holding_for": ", ".join(sorted(self.holding)),
         }
 
     def teardown(self) -> None:
+        presence = getattr(self, "_presence", None)
+        if presence is not None:
+            presence.undeclare()
         site = getattr(self, "site", None)
         if site is not None:
             site.close()

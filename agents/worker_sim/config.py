@@ -60,6 +60,12 @@ class WorkerSimConfig:
     # has published P/wide/objects for it (its frame_seq), or lock_step_timeout_s passed.
     lock_step: bool = False
     lock_step_timeout_s: float = 2.0
+    # Hold the first episode (sim time stands at 0) until every enabled monitor of the team
+    # file has announced itself, so no episode plays to its end before they see it. `team
+    # up` turns it on; `team run worker_sim` alone leaves it off. Past the timeout (wall s)
+    # the episode starts anyway, with one line naming who is missing.
+    hold_until_monitors: bool = False
+    hold_timeout_s: float = 120.0
 
     def __post_init__(self) -> None:
         if not 0.05 <= self.real_time_factor <= 100:
@@ -74,6 +80,8 @@ class WorkerSimConfig:
             raise ValueError("truth_rate_hz must be within (0, 240]")
         if not 0 < self.lock_step_timeout_s <= 60:
             raise ValueError("lock_step_timeout_s must be within (0, 60]")
+        if not 0 < self.hold_timeout_s <= 3600:
+            raise ValueError("hold_timeout_s must be within (0, 3600]")
         if self.episode_pause_s < 0 or self.first_episode < 0:
             raise ValueError("episode_pause_s and first_episode must be >= 0")
 
