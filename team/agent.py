@@ -21,16 +21,16 @@ import sys
 import threading
 import time
 import traceback
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any, ClassVar, Generic, NoReturn, TypeVar
 
 from team import codec, keys
-from team.bus import Bus
+from team.bus import Bus, BusLike
 from team.config import AgentSpec, ConfigError, TeamConfig
 from team.messages import AgentStatus
 from team.security import session_security
 
-__all__ = ["Agent", "SectionTimer", "exit_promptly", "run_agent", "serve_agent"]
+__all__ = ["Agent", "SectionTimer", "announce", "exit_promptly", "run_agent", "serve_agent"]
 
 VERSION = "0.1.0"
 C = TypeVar("C")
@@ -82,7 +82,7 @@ class Agent(Generic[C]):
     rate_hz: float = 0.0
     idle_s: float = 0.1
 
-    def __init__(self, name: str, config: C, bus: Bus, team: TeamConfig | None = None) -> None:
+    def __init__(self, name: str, config: C, bus: BusLike, team: TeamConfig | None = None) -> None:
         self.name = name
         self.config = config
         self.bus = bus
@@ -135,6 +135,16 @@ def status_of(agent: Agent[Any], kind: str, started: float) -> AgentStatus:
         sections_ms=agent.sections.means_ms(),
         info=agent.info(),
     )
+
+
+def announce(bus: BusLike, team: str, name: str, status: Callable[[], AgentStatus]) -> None:
+    """Say who is here, as every member of the team does (DESIGN §2, presence).
+
+    A liveliness token `P/agents/<name>` and a queryable `P/agents/<name>/status`
+    answering `status()`; `team status`, the launcher and the console read them.
+    """
+    bus.declare_token(keys.agent_token(team, name))
+    bus.declare_queryable(keys.agent_status(team, name), lambda: codec.encode(status()))
 
 
 def run_agent(
@@ -198,11 +208,17 @@ def serve_agent(
     started = time.monotonic()
 
     agent_cls = agent_class_for(spec.kind)
+    connect = team.zenoh.agent_connect if connect is None else connect
+    # Told where to listen, or with nowhere to connect, it stands alone: a peer.
+    mode = "peer" if listen is not None or not connect else team.zenoh.agent_mode
+    if mode == "peer" and listen is None:
+        listen = team.zenoh.agent_listen
     bus = Bus(
         team.team,
         team.zenoh,
-        listen=team.zenoh.agent_listen if listen is None else listen,
-        connect=team.zenoh.agent_connect if connect is None else connect,
+        listen=listen or (),
+        connect=connect,
+        mode=mode,
         security=session_security(team, spec.name),
     )
     agent: Agent[Any] = agent_cls(spec.name, spec.settings, bus, team)
@@ -216,11 +232,7 @@ def serve_agent(
         bus.close()
         return code
 
-    bus.declare_token(keys.agent_token(team.team, spec.name))
-    bus.declare_queryable(
-        keys.agent_status(team.team, spec.name),
-        lambda: codec.encode(status_of(agent, spec.kind, started)),
-    )
+    announce(bus, team.team, spec.name, lambda: status_of(agent, spec.kind, started))
     agent.state = "running"
     starting = False
     print(

@@ -19,7 +19,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Any, Generic, Literal, TypeVar
+from typing import Any, Generic, Literal, Protocol, TypeVar
 
 import zenoh
 
@@ -28,6 +28,7 @@ from team.config import ConfigError, ZenohConfig
 from team.security import SessionSecurity, secure_endpoint
 
 M = TypeVar("M")
+SessionMode = Literal["peer", "client", "router"]
 log = logging.getLogger("team.bus")
 
 # Payloads at least this large are written into shared memory when it is on.
@@ -60,8 +61,13 @@ def zenoh_config(
     connect: tuple[str, ...] | None = None,
     security: SessionSecurity | None = None,
     connect_timeout_s: float | None = None,
+    mode: SessionMode = "peer",
 ) -> zenoh.Config:
     """The one place that turns team settings and CLI endpoints into a Zenoh config.
+
+    The launcher is a router (`mode="router"`) and the agents it starts are its
+    clients (ZenohConfig.agent_mode), so a tool that connects to the team's
+    endpoint, in peer or client mode, is answered for the whole team at once.
 
     With `security` (from `team.security.session_security`), every endpoint is a
     TLS one, both ends of each link show a certificate of the team's CA, and the
@@ -74,7 +80,7 @@ def zenoh_config(
         listen = tuple(secure_endpoint(e) for e in listen)
         connect = tuple(secure_endpoint(e) for e in connect)
     conf = zenoh.Config()
-    conf.insert_json5("mode", json.dumps("peer"))
+    conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
     conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
     conf.insert_json5("scouting/multicast/enabled", json.dumps(settings.multicast_scouting))
@@ -368,6 +374,96 @@ class RawPublisher:
         self._publisher.undeclare()
 
 
+class PublisherLike(Protocol):
+    """What an agent does with a publisher: put a message of the topic's type."""
+
+    def put(self, msg: Any) -> None: ...
+
+
+class BusLike(Protocol):
+    """What an agent may use of its bus: `Bus` over Zenoh, `team.testing.FakeBus` in tests.
+
+    An agent that keeps to this can be stepped without Zenoh, its inputs fed by
+    key and its outputs captured (STYLE: hand dependencies in).
+    """
+
+    team: str
+    stats: BusStats
+    wake: threading.Event | Wake
+
+    def publisher(
+        self,
+        topic: keys.Topic,
+        *,
+        compress: bool = False,
+        express: bool = True,
+        congestion: Literal["drop", "block"] = "drop",
+    ) -> PublisherLike: ...
+
+    def subscribe(
+        self,
+        topic: keys.Topic,
+        *,
+        mode: Literal["latest", "fifo"] = "latest",
+        depth: int = 64,
+        on_message: Callable[[Any], None] | None = None,
+        on_malformed: Callable[[str], Any] | None = None,
+    ) -> Inbox[Any]: ...
+
+    def declare_token(self, key_expr: str) -> Any: ...
+
+    def declare_queryable(self, key_expr: str, reply: Callable[[], bytes | None]) -> Any: ...
+
+    def get(self, selector: str, timeout_s: float = 1.0) -> Iterator[tuple[str, bytes]]: ...
+
+    def alive(self, key_expr: str, timeout_s: float = 1.0) -> list[str]: ...
+
+    def close(self) -> None: ...
+
+
+def delivery(
+    topic: keys.Topic,
+    stats: BusStats,
+    deliver: Callable[[Any], None],
+    on_malformed: Callable[[str], Any] | None = None,
+) -> Callable[[bytes], None]:
+    """What a subscription does with one payload: decode, count, deliver; never raise.
+
+    A payload that fails to decode is dropped and counted (and logged,
+    rate-limited); `on_malformed(reason)` may return a stand-in to deliver in its
+    place (the simulator's `Rejected`, which stops the robot as a bad command must).
+    """
+    label = topic.suffix
+    decode: Callable[[bytes], Any] = codec.decoder_for(topic.type)
+    tick = stats.rate("in", label).tick
+    monotonic = time.monotonic
+
+    def handle(payload: bytes) -> None:
+        try:
+            msg: Any = decode(payload)
+        except Exception as exc:  # never let a bad sample kill Zenoh's thread
+            malformed = isinstance(exc, codec.DecodeError)
+            reason = str(exc) if malformed else f"{type(exc).__name__}: {exc}"
+            stats.dropped(label, "malformed" if malformed else "error", reason)
+            if on_malformed is None:
+                return
+            try:
+                msg = on_malformed(reason)
+            except Exception as handler_exc:
+                stats.dropped(label, "handler", f"{type(handler_exc).__name__}: {handler_exc}")
+                return
+            if msg is None:
+                return
+        else:
+            tick(monotonic())
+        try:
+            deliver(msg)
+        except Exception as exc:
+            stats.dropped(label, "handler", f"{type(exc).__name__}: {exc}")
+
+    return handle
+
+
 class Bus:
     """One Zenoh session and everything declared on it; close() undeclares all."""
 
@@ -381,6 +477,7 @@ class Bus:
         wake: threading.Event | Wake | None = None,
         security: SessionSecurity | None = None,
         connect_timeout_s: float | None = None,
+        mode: SessionMode = "peer",
     ) -> None:
         if settings.security != "off" and security is None:
             raise ConfigError(
@@ -399,6 +496,7 @@ class Bus:
             connect=connect,
             security=security,
             connect_timeout_s=connect_timeout_s,
+            mode=mode,
         )
         try:
             self.session = zenoh.open(conf)
@@ -455,30 +553,17 @@ class Bus:
         mode: Literal["latest", "fifo"] = "latest",
         depth: int = 64,
         on_message: Callable[[Any], None] | None = None,
+        on_malformed: Callable[[str], Any] | None = None,
     ) -> Inbox[Any]:
-        """Decode every sample on `topic` into an inbox (or hand it to `on_message`)."""
+        """Decode every sample on `topic` into an inbox (or hand it to `on_message`).
+
+        `on_malformed(reason)`: see `delivery`; by default a bad sample is only counted.
+        """
         inbox: Inbox[Any] = Inbox(mode, depth, self.wake)
-        label = topic.suffix
-        deliver = on_message or inbox.put
-        decode: Callable[[bytes], Any] = codec.decoder_for(topic.type)
-        stats = self.stats
-        tick = stats.rate("in", label).tick
-        monotonic = time.monotonic
+        handle = delivery(topic, self.stats, on_message or inbox.put, on_malformed)
 
         def callback(sample: zenoh.Sample) -> None:
-            try:
-                msg: Any = decode(sample.payload.to_bytes())
-            except codec.DecodeError as exc:
-                stats.dropped(label, "malformed", str(exc))
-                return
-            except Exception as exc:  # never let a bad sample kill Zenoh's thread
-                stats.dropped(label, "error", f"{type(exc).__name__}: {exc}")
-                return
-            tick(monotonic())
-            try:
-                deliver(msg)
-            except Exception as exc:
-                self.stats.dropped(label, "handler", f"{type(exc).__name__}: {exc}")
+            handle(sample.payload.to_bytes())
 
         sub = self.session.declare_subscriber(keys.key(self.team, topic), callback)
         self._declared.append(sub)

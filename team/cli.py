@@ -229,7 +229,8 @@ def _dispatch(args: argparse.Namespace) -> int:
             raise ConfigError(f"{team.source}: no agent named {args.agent!r} (agents: {known})")
         connect = _endpoints(args.connect)
         listen = _endpoints(args.listen)
-        if connect is not None and listen is None and not args.child:
+        peer = team.zenoh.agent_mode == "peer"
+        if connect is not None and listen is None and not args.child and peer:
             # Alone on another host: be reachable by the peers the team gossips about.
             listen = ("tcp/0.0.0.0:0",)
         if listen is not None and connect is None:
@@ -322,6 +323,7 @@ def _client_bus(team: TeamConfig, connect: tuple[str, ...] | None) -> Any:
         connect=connect or team.zenoh.agent_connect,
         security=session_security(team, CLI),
         connect_timeout_s=TOOL_CONNECT_TIMEOUT_S,
+        mode="client",  # the team's router answers it for every agent at once
     )
 
 

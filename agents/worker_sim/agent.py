@@ -12,23 +12,24 @@ class moves messages between the bus and it and paces it to real time.
 from __future__ import annotations
 
 import collections
+import threading
 import time
 from dataclasses import dataclass
 from typing import Any
-
-import zenoh
 
 from agents.worker_sim.camera import CameraModel, rgbd_frame
 from agents.worker_sim.config import CameraSettings, WorkerSimConfig
 from agents.worker_sim.scenario import ScenarioSpec, load_scenario, resolve
 from agents.worker_sim.site import LOCAL, WIDE, CameraConfig, Site, SiteConfig
-from team import codec, keys
+from team import keys
 from team.agent import Agent
 from team.bus import Inbox
 from team.messages import LocalBaseCommand, SimClock, WorkerCommand
 
 #: The agent kinds that watch the site: the first episode waits for them (hold_until_monitors).
 MONITOR_KINDS = frozenset({"wide_view", "local_view"})
+#: How often the held simulator asks who has announced itself (s).
+HOLD_POLL_S = 0.2
 
 
 @dataclass(frozen=True, slots=True)
@@ -87,28 +88,38 @@ class WorkerSim(Agent[WorkerSimConfig]):
         self.lock_step_timeouts = 0
         self.holding: set[str] = set()  # monitors the first episode still waits for
         self._hold_deadline = 0.0
-        self._presence: Any = None
+        self._presence: threading.Thread | None = None
+        self._stop_watching = threading.Event()
         if c.hold_until_monitors:
             self._hold_for_monitors()
 
     def _hold_for_monitors(self) -> None:
-        """Wait, before the first step, until the team file's monitors have announced
-        themselves (their liveliness tokens: they are set up and listening)."""
+        """Hold the first step until the team file's monitors have announced themselves
+        (their liveliness tokens: they are set up and listening)."""
         monitors = {n for n, s in self.team.agents.items() if s.enabled and s.kind in MONITOR_KINDS}
         if not monitors:
             return
         self.holding = set(monitors)
         self._hold_deadline = time.monotonic() + self.config.hold_timeout_s
-        prefix = keys.agent_token(self.team.team, "")
-
-        def on_presence(sample: zenoh.Sample) -> None:  # on Zenoh's thread: set.discard only
-            if sample.kind == zenoh.SampleKind.PUT:
-                self.holding.discard(str(sample.key_expr)[len(prefix) :])
-
-        self._presence = self.bus.session.liveliness().declare_subscriber(
-            f"{prefix}*", on_presence, history=True
+        # The query blocks, so it runs beside the loop; the loop only reads `holding`.
+        self._presence = threading.Thread(
+            target=self._watch_presence, name=f"{self.name}-hold", daemon=True
         )
+        self._presence.start()
         self.log.info("holding the first episode until %s announce", ", ".join(sorted(monitors)))
+
+    def _watch_presence(self) -> None:
+        prefix = keys.agent_token(self.team.team, "")
+        while self.holding and not self._stop_watching.is_set():
+            try:
+                alive = {key[len(prefix) :] for key in self.bus.alive(f"{prefix}*", 0.5)}
+            except Exception as exc:  # no route yet, session going down: ask again
+                self.log.debug("presence query failed (%s: %s)", type(exc).__name__, exc)
+                alive = set()
+            self.holding = self.holding - alive
+            if self.holding:
+                self._stop_watching.wait(HOLD_POLL_S)
+        self.bus.wake.set()
 
     def _held(self) -> bool:
         """True while the first episode still waits for a monitor."""
@@ -125,9 +136,9 @@ class WorkerSim(Agent[WorkerSimConfig]):
         return False
 
     def _release(self) -> None:
-        """The monitors are there: the episode's clock starts now."""
+        """The monitors are there (or the wait timed out): the episode's clock starts now."""
         if self._presence is not None:
-            self._presence.undeclare()
+            self._stop_watching.set()
             self._presence = None
             self.log.info("every monitor announced itself: the first episode starts")
             self._wall0, self._sim0 = time.monotonic(), self.site.time
@@ -137,26 +148,14 @@ class WorkerSim(Agent[WorkerSimConfig]):
         return Site(layout, self.site_config, episode=self.episode)
 
     def _commands(self, topic: keys.Topic) -> Inbox[Any]:
-        inbox: Inbox[Any] = Inbox("fifo", 16, self.bus.wake)
-        stats = self.bus.stats
+        """Commands in order; a malformed one arrives as `Rejected` (the robot stops)."""
         label = topic.suffix
-
-        def callback(sample: zenoh.Sample) -> None:
-            try:
-                msg: Any = codec.decode_as(topic.type, sample.payload.to_bytes())
-            except codec.DecodeError as exc:
-                stats.dropped(label, "malformed", str(exc))
-                inbox.put(Rejected(f"{label}: {exc}"))
-                return
-            except Exception as exc:  # never let a bad sample kill Zenoh's thread
-                stats.dropped(label, "error", f"{type(exc).__name__}: {exc}")
-                inbox.put(Rejected(f"{label}: {type(exc).__name__}"))
-                return
-            stats.received(label)
-            inbox.put(msg)
-
-        self.bus.subscribe_raw(keys.key(self.team.team, topic), callback)
-        return inbox
+        return self.bus.subscribe(
+            topic,
+            mode="fifo",
+            depth=16,
+            on_malformed=lambda reason: Rejected(f"{label}: {reason}"),
+        )
 
     # --- the loop ---------------------------------------------------------------
 
@@ -278,9 +277,9 @@ class WorkerSim(Agent[WorkerSimConfig]):
         }
 
     def teardown(self) -> None:
-        presence = getattr(self, "_presence", None)
-        if presence is not None:
-            presence.undeclare()
+        stop_watching = getattr(self, "_stop_watching", None)
+        if stop_watching is not None:
+            stop_watching.set()
         site = getattr(self, "site", None)
         if site is not None:
             site.close()

@@ -23,6 +23,7 @@ import zenoh
 
 from team import codec, keys
 from team.agent import Agent
+from team.bus import Bus
 from team.messages import RgbdFrame, SimClock, SimTruth
 from team.recording.mcap_file import COMPRESSIONS, RecordingWriter
 
@@ -158,9 +159,11 @@ class BusRecorder(Agent[RecorderConfig]):
         self._max_backlog = int(cfg.max_backlog_mb * 1024 * 1024)
         self.dropped_backlog = 0
         self._next_flush = time.monotonic() + cfg.flush_period_s
+        bus = self.bus
+        assert isinstance(bus, Bus), "the recorder records raw Zenoh samples: it needs a Bus"
         for expr in cfg.keys or ("**",):
             full = expr if expr.startswith("team/") else f"{prefix}/{expr}"
-            self.bus.subscribe_raw(full, self._on_sample)
+            bus.subscribe_raw(full, self._on_sample)
         print(f"recorder: recording {', '.join(cfg.keys) or 'every key'} to {target}", flush=True)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
