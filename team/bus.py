@@ -23,8 +23,10 @@ from typing import Any, Generic, Literal, Protocol, TypeVar
 
 import zenoh
 
-from team import codec, keys
+from team import codec, frame_ring, keys
 from team.config import ConfigError, ZenohConfig
+from team.frame_ring import FrameRing, frame_encoder
+from team.messages import RgbdFrame
 from team.security import SessionSecurity, secure_endpoint
 
 M = TypeVar("M")
@@ -308,6 +310,9 @@ class Publisher(Generic[M]):
         self._rate = bus.stats.rate("out", topic.suffix)
         self._type = topic.type
         self._encode = codec.encoder_for(topic.type)
+        self._ring: FrameRing | None = None
+        if bus.settings.frame_ring and topic.type is RgbdFrame:
+            self._encode, self._ring = frame_encoder(f"{bus.team}-{topic.suffix}")
         self._publisher = bus.session.declare_publisher(
             self.key,
             encoding=zenoh.Encoding.APPLICATION_OCTET_STREAM.with_schema(
@@ -342,6 +347,8 @@ class Publisher(Generic[M]):
     def undeclare(self) -> None:
         self._matching.undeclare()
         self._publisher.undeclare()
+        if self._ring is not None:
+            self._ring.close()
 
 
 class RawPublisher:
@@ -434,7 +441,7 @@ def delivery(
     place (the simulator's `Rejected`, which stops the robot as a bad command must).
     """
     label = topic.suffix
-    decode: Callable[[bytes], Any] = codec.decoder_for(topic.type)
+    decode: Callable[[bytes], Any] = frame_ring.decoder_for(topic.type)
     tick = stats.rate("in", label).tick
     monotonic = time.monotonic
 

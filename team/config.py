@@ -78,6 +78,10 @@ class ZenohConfig:
     # Each process's shared-memory pool: 7 frames of 640x480 in flight. Larger pools
     # measured slower here (more pages to keep warm).
     shm_pool_mb: int = 16
+    # Camera frames on one host with one copy (team.frame_ring): the pixels go once into a
+    # ring in /dev/shm and the camera key carries where. Only for a team on one host (or
+    # hosts sharing /dev/shm): a subscriber elsewhere cannot read the ring.
+    frame_ring: bool = False
     # "mtls": every session on tls/ links, both ends show a certificate of the team's CA,
     # and access rules from the key-space table apply (DESIGN §10). Off for `make up`.
     security: Literal["off", "mtls"] = "off"

@@ -24,6 +24,7 @@ import zenoh
 from team import codec, keys
 from team.agent import Agent
 from team.bus import Bus
+from team.frame_ring import RgbdFrameInRing, RingReader
 from team.messages import RgbdFrame, SimClock, SimTruth
 from team.recording.mcap_file import COMPRESSIONS, RecordingWriter
 
@@ -85,6 +86,9 @@ def free_path(path: Path) -> Path:
         n += 1
 
 
+_RING = RingReader()
+
+
 class SampleWriter:
     """Validates received samples and writes them; no Zenoh here (tests feed it directly)."""
 
@@ -102,6 +106,9 @@ class SampleWriter:
         """Write one sample; a line saying why when it is not written (first time per key)."""
         try:
             msg = codec.decode(payload)
+            if isinstance(msg, RgbdFrameInRing):  # pixels in this host's ring: record them
+                msg = _RING.frame(msg)
+                payload = codec.encode(msg)
         except codec.DecodeError as exc:
             self.rejected[key] += 1
             if key in self._reported:
