@@ -6,9 +6,11 @@ frame through it is copied three times (the arrays into the encoded message, the
 into a shared-memory chunk, the chunk out again on the receiving side). With
 `zenoh.frame_ring` on, a camera publisher instead copies the colour and depth arrays once
 into the next slot of a ring file in /dev/shm and puts a small `RgbdFrameInRing` on the
-camera's own key (DESIGN §2's key space is unchanged): stamp, pose, intrinsics, and where
-the pixels are. A subscriber on the same host maps the ring read-only and gets an
-`RgbdFrame` whose arrays are views on the slot: no copy at all.
+camera's own key (DESIGN §2's key space is unchanged): the stamp, the sequence numbers and
+where the frame is; the slot holds the intrinsics, the pose and the depth range beside the
+pixels, so the message stays a few scalars to encode and validate. A subscriber on the
+same host maps the ring read-only and gets an `RgbdFrame` whose arrays are views on the
+slot: no copy at all.
 
 What must stay true:
 - A slot's header carries the frame's sequence number, written after the pixels (and
@@ -25,6 +27,7 @@ What must stay true:
 from __future__ import annotations
 
 import contextlib
+import math
 import mmap
 import os
 import struct
@@ -38,7 +41,7 @@ import numpy as np
 
 from team import codec
 from team.codec import message
-from team.messages import Matrix3, Matrix4, RgbdFrame, Vec2
+from team.messages import RgbdFrame
 
 __all__ = ["FrameRing", "RgbdFrameInRing", "RingReader", "decoder_for", "frame_encoder"]
 
@@ -49,6 +52,9 @@ RING_SLOTS = 24
 # Slot header: the frame's slot sequence number (0 while the slot is being written).
 _HEADER = struct.Struct("<Q")
 _ALIGN = 64
+# After the header: K (9), world_T_camera (16) and depth_range (2) as float64.
+_META_FLOATS = 9 + 16 + 2
+_META_OFFSET = _ALIGN
 # A message smaller than this may be a reference; inline frames are far larger.
 _REFERENCE_MAX_BYTES = 4096
 
@@ -75,9 +81,6 @@ class RgbdFrameInRing:
     camera: str
     stamp: float
     seq: int
-    K: Matrix3
-    world_T_camera: Matrix4
-    depth_range: Vec2
     sent_wall: float
     host: str  # the boot id of the host whose /dev/shm holds the ring
     ring: str  # file name in /dev/shm
@@ -103,7 +106,7 @@ class _Layout:
 
     @property
     def rgb_offset(self) -> int:
-        return _ALIGN  # after the header
+        return _META_OFFSET + _aligned(_META_FLOATS * 8)  # after the header and the metadata
 
     @property
     def depth_offset(self) -> int:
@@ -158,6 +161,10 @@ class FrameRing:
         base = slot * layout.slot_bytes
         buffer = self._map
         _HEADER.pack_into(buffer, base, 0)  # being written: no reader takes it now
+        meta = np.frombuffer(buffer, np.float64, _META_FLOATS, base + _META_OFFSET)
+        meta[:9] = frame.K.ravel()
+        meta[9:25] = frame.world_T_camera.ravel()
+        meta[25:] = frame.depth_range
         rgb = np.frombuffer(buffer, np.uint8, layout.rgb_bytes, base + layout.rgb_offset)
         np.copyto(rgb.reshape(h, w, 3), frame.rgb, casting="no")
         depth = np.frombuffer(buffer, np.float32, h * w, base + layout.depth_offset)
@@ -167,9 +174,6 @@ class FrameRing:
             camera=frame.camera,
             stamp=frame.stamp,
             seq=frame.seq,
-            K=frame.K,
-            world_T_camera=frame.world_T_camera,
-            depth_range=frame.depth_range,
             sent_wall=frame.sent_wall,
             host=BOOT_ID,
             ring=self._path.name,
@@ -240,17 +244,20 @@ class RingReader:
         if _HEADER.unpack_from(view, base)[0] != ref.slot_seq:
             raise codec.DecodeError("frame overwritten in its ring before it was read")
         h, w = ref.height, ref.width
+        meta = np.frombuffer(view, np.float64, _META_FLOATS, base + _META_OFFSET)
+        if not math.isfinite(float(meta.sum())):  # a sum of finite values is finite
+            raise codec.DecodeError("frame ring slot: non-finite K, pose or depth range")
         rgb = np.frombuffer(view, np.uint8, layout.rgb_bytes, base + layout.rgb_offset)
         depth = np.frombuffer(view, np.float32, h * w, base + layout.depth_offset)
         frame = RgbdFrame(
             camera=ref.camera,
             stamp=ref.stamp,
             seq=ref.seq,
-            K=ref.K,
-            world_T_camera=ref.world_T_camera,
+            K=meta[:9].reshape(3, 3),
+            world_T_camera=meta[9:25].reshape(4, 4),
             rgb=rgb.reshape(h, w, 3),
             depth=depth.reshape(h, w),
-            depth_range=ref.depth_range,
+            depth_range=(float(meta[25]), float(meta[26])),
             sent_wall=ref.sent_wall,
         )
         # The pixels were read while the writer may have begun the slot again: check.
@@ -279,14 +286,13 @@ def decoder_for(cls: type[Any]) -> Callable[[bytes | bytearray | memoryview], An
     if cls is not RgbdFrame:
         return decode
 
+    decode_ref = codec.decoder_for(RgbdFrameInRing)
+    marker = RgbdFrameInRing.SCHEMA.encode()  # type: ignore[attr-defined]
+
     def decode_frame(payload: bytes | bytearray | memoryview) -> Any:
-        if len(payload) >= _REFERENCE_MAX_BYTES:
-            return decode(payload)  # inline: the codec's fast path
-        msg = codec.decode(payload)  # a reference, or a tiny inline frame
-        if isinstance(msg, RgbdFrameInRing):
-            return _READER.frame(msg)
-        if isinstance(msg, RgbdFrame):
-            return msg
-        raise codec.DecodeError(f"expected rgbd_frame, got {type(msg).__name__}")
+        # A reference names its schema (a few hundred bytes in all); the rest is inline.
+        if len(payload) < _REFERENCE_MAX_BYTES and marker in bytes(payload):
+            return _READER.frame(decode_ref(payload))
+        return decode(payload)
 
     return decode_frame

@@ -94,7 +94,7 @@ def receive(args: argparse.Namespace) -> None:
 
     Results per kind: [seq, latency_s, arrival_wall] for every sample received.
     """
-    settings = ZenohConfig(shared_memory=not args.no_shm)
+    settings = ZenohConfig(shared_memory=not args.no_shm, frame_ring=args.ring)
     records: dict[str, list[tuple[int, float, float]]] = {"raw": [], "typed": []}
     done = threading.Event()
     total = args.n
@@ -133,22 +133,26 @@ def _percentiles(latencies: list[float]) -> dict[str, float]:
     }
 
 
-def _run_pair(case: str, samples: int, shared_memory: bool) -> dict[str, Any]:
+def _run_pair(
+    case: str, samples: int, shared_memory: bool, frame_ring: bool = False
+) -> dict[str, Any]:
     """One repetition: raw and typed interleaved through one pair of fresh processes."""
     port = _free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
-    settings = ZenohConfig(shared_memory=shared_memory)
+    settings = ZenohConfig(shared_memory=shared_memory, frame_ring=frame_ring)
     burst = min(samples, FRAME_BURST) if case.startswith("rgbd") else samples
     spaced = WARMUP + samples
     receiver = subprocess.Popen(
         [sys.executable, "-m", "lab.bench.bus", "receive", case, endpoint]
         + ["--n", str(spaced + burst), "--timeout", "120"]
-        + ([] if shared_memory else ["--no-shm"]),
+        + ([] if shared_memory else ["--no-shm"])
+        + (["--ring"] if frame_ring else []),
         stdout=subprocess.PIPE,
         text=True,
     )
     assert receiver.stdout is not None
     prepared = [make_message(case, i) for i in range(4)]
+    # The raw side carries the whole frame's bytes, however the typed side carries it.
     payload_bytes = len(codec.encode(prepared[0]))
     filler = bytes(max(payload_bytes - _RAW_HEADER.size, 0))
     burst_start: dict[str, float] = {}
@@ -272,24 +276,38 @@ def _targets(cases: dict[str, Any]) -> dict[str, Any]:
     return targets
 
 
-def bench_bus(*, samples: int = 300, shared_memory: bool = True, repeat: int = 3) -> dict[str, Any]:
+def bench_bus(
+    *,
+    samples: int = 300,
+    shared_memory: bool = True,
+    repeat: int = 3,
+    cases: tuple[str, ...] = CASES,
+    transports: tuple[str, ...] = ("shm", "tcp", "ring"),
+) -> dict[str, Any]:
     """Every case over the team's transport (and plain TCP), `repeat` times, interleaved."""
-    transports = {"shm": True, "tcp": False} if shared_memory else {"tcp": False}
+    # `ring`: frames also through the one-copy ring (zenoh.frame_ring); its raw frames still
+    # go through Zenoh's shared memory, the typed ones by reference.
+    chosen = {"shm": True, "tcp": False} if shared_memory else {"tcp": False}
+    chosen = {name: shm for name, shm in chosen.items() if name in transports}
+    ring = "ring" if shared_memory and "ring" in transports else None
     report: dict[str, Any] = {
         "samples": samples,
         "warmup": WARMUP,
         "pacing_ms": PACING_S * 1e3,
         "repeat": repeat,
         "shared_memory": shared_memory,
+        "transports": list(transports),
         "load_avg_start": [round(x, 2) for x in os.getloadavg()],
         "cpus": os.cpu_count(),
         "cases": {},
     }
-    for case in CASES:
-        runs: dict[str, list[dict[str, Any]]] = {name: [] for name in transports}
-        for _ in range(repeat):  # transports alternate, so both meet the same drift in load
-            for name, shm in transports.items():
-                runs[name].append(_run_pair(case, samples, shm))
+    for case in cases:
+        names = [*chosen, *([ring] if ring and case.startswith("rgbd") else [])]
+        runs: dict[str, list[dict[str, Any]]] = {name: [] for name in names}
+        for _ in range(repeat):  # transports alternate, so all meet the same drift in load
+            for name in names:
+                shm = chosen.get(name, True)
+                runs[name].append(_run_pair(case, samples, shm, frame_ring=name == ring))
         report["cases"][case] = {name: _summarise(reps) for name, reps in runs.items()}
         for name, result in report["cases"][case].items():
             print(
@@ -311,6 +329,7 @@ def _main() -> None:
     rec.add_argument("--n", type=int, required=True)
     rec.add_argument("--timeout", type=float, default=60.0)
     rec.add_argument("--no-shm", action="store_true")
+    rec.add_argument("--ring", action="store_true", help="frames through team.frame_ring")
     receive(parser.parse_args())
 
 

@@ -121,3 +121,15 @@ def test_frames_through_the_ring_between_two_sessions(port: int) -> None:
         assert got, "no frame arrived"
         _same(sent, got[0])
         assert receiver.stats.counters.get("dropped", 0) == 0
+
+
+def test_a_slot_with_a_non_finite_pose_is_dropped() -> None:
+    ring = FrameRing("test")
+    try:
+        pose = np.eye(4)
+        pose[0, 3] = np.nan
+        ref = ring.write(dataclasses.replace(_frame(1), world_T_camera=pose))
+        with pytest.raises(codec.DecodeError, match="non-finite"):
+            RingReader().frame(ref)
+    finally:
+        ring.close()
