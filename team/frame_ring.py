@@ -134,6 +134,7 @@ class FrameRing:
 
     def _open(self, height: int, width: int) -> _Layout:
         self.close()
+        remove_orphans()
         layout = _Layout(height, width, self._slots)
         name = f"gestalt-ring-{self._label}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
         path = SHM_DIR / name
@@ -196,6 +197,24 @@ class FrameRing:
         self._layout = None
 
 
+def remove_orphans() -> int:
+    """Remove the rings of writers that died without closing them (a SIGKILL); how many."""
+    removed = 0
+    for path in SHM_DIR.glob("gestalt-ring-*"):
+        try:
+            pid = int(path.name.rsplit("-", 2)[-2])
+            os.kill(pid, 0)
+        except ValueError:
+            continue
+        except ProcessLookupError:
+            with contextlib.suppress(FileNotFoundError):
+                path.unlink()
+                removed += 1
+        except PermissionError:  # alive, someone else's
+            continue
+    return removed
+
+
 class RingReader:
     """The reading end: rings mapped read-only once each, frames as views on their slots."""
 
@@ -253,8 +272,9 @@ class RingReader:
             camera=ref.camera,
             stamp=ref.stamp,
             seq=ref.seq,
-            K=meta[:9].reshape(3, 3),
-            world_T_camera=meta[9:25].reshape(4, 4),
+            # Copies (25 numbers): whoever keeps a frame's geometry keeps it whole.
+            K=meta[:9].reshape(3, 3).copy(),
+            world_T_camera=meta[9:25].reshape(4, 4).copy(),
             rgb=rgb.reshape(h, w, 3),
             depth=depth.reshape(h, w),
             depth_range=(float(meta[25]), float(meta[26])),

@@ -36,6 +36,7 @@ import zenoh
 from team import codec, keys
 from team.bus import Bus, zenoh_config
 from team.config import ZenohConfig
+from team.frame_ring import RING_SLOTS
 from team.messages import Probe, RgbdFrame
 
 CASES = ("64B", "4KB", "rgbd_320x240", "rgbd_640x480")
@@ -141,6 +142,8 @@ def _run_pair(
     endpoint = f"tcp/127.0.0.1:{port}"
     settings = ZenohConfig(shared_memory=shared_memory, frame_ring=frame_ring)
     burst = min(samples, FRAME_BURST) if case.startswith("rgbd") else samples
+    if frame_ring:  # a burst longer than the ring overwrites frames before they are read
+        burst = min(burst, RING_SLOTS)
     spaced = WARMUP + samples
     receiver = subprocess.Popen(
         [sys.executable, "-m", "lab.bench.bus", "receive", case, endpoint]

@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
+import os
+import subprocess
+import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -133,3 +137,18 @@ def test_a_slot_with_a_non_finite_pose_is_dropped() -> None:
             RingReader().frame(ref)
     finally:
         ring.close()
+
+
+def test_rings_of_dead_writers_are_removed_when_a_ring_opens(tmp_path: Path) -> None:
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    orphan = frame_ring.SHM_DIR / f"gestalt-ring-test-{dead.pid}-deadbeef"
+    orphan.write_bytes(b"x")
+    ring = FrameRing("test")
+    try:
+        ring.write(_frame(1))
+        assert not orphan.exists()
+        assert ring.write(_frame(2)).ring.startswith(f"gestalt-ring-test-{os.getpid()}-")
+    finally:
+        ring.close()
+        orphan.unlink(missing_ok=True)
