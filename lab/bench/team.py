@@ -285,6 +285,11 @@ def bench_team(
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
     agents = summarise(window, team)
+    played = sim_clock["played"]
+    for row in agents.values():  # less sensitive to load: CPU per second the site played
+        row["cpu_s_per_sim_s"] = (
+            round(row["cpu_cores"] * duration_s / played, 3) if played else None
+        )
     launcher_cores = None
     if "launcher" in window.start and "launcher" in window.end:
         a, b = window.start["launcher"], window.end["launcher"]

@@ -140,8 +140,11 @@ def compare(samples: int = 200, repeat: int = 3) -> dict[str, Any]:
         row: dict[str, Any] = {"p50_us": medians, "p50_us_each": each}
         if "dora" in medians:
             for name in ("typed_shm", "typed_ring"):
-                if name in medians:
-                    row[f"{name}_over_dora"] = round(medians[name] / medians["dora"], 3)
+                if name in medians and len(each[name]) == len(each["dora"]):
+                    pairs = [t / d for t, d in zip(each[name], each["dora"], strict=True)]
+                    # the median of paired ratios: both of a pair met the same load
+                    row[f"{name}_over_dora"] = round(statistics.median(pairs), 3)
+                    row[f"{name}_over_dora_each"] = [round(r, 3) for r in pairs]
         report["cases"][case] = row
     report["load_avg_end"] = [round(x, 2) for x in os.getloadavg()]
     return report
