@@ -284,6 +284,9 @@ def bench_team(
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
+        reader.join(timeout=5)
+        if proc.stdout is not None:
+            proc.stdout.close()
     agents = summarise(window, team)
     played = sim_clock["played"]
     for row in agents.values():  # less sensitive to load: CPU per second the site played

@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import os
 import time
+from pathlib import Path
 
-from lab.bench.team import Snapshot, Window, cpu_seconds, rss_mb, summarise
+import pytest
+
+from lab.bench.team import Snapshot, Window, bench_team, cpu_seconds, rss_mb, summarise
 from team.config import load_team_config
 from team.messages import AgentStatus
+from tests.conftest import FIXTURES
 
 
 def _status(name: str, kind: str, *, steps: int, info: dict[str, str]) -> AgentStatus:
@@ -83,3 +87,30 @@ def test_proc_readers_see_this_process_work() -> None:
         pass
     assert cpu_seconds(os.getpid()) - before >= 0.1
     assert 10 < rss_mb(os.getpid()) < 10_000
+
+
+@pytest.mark.slow  # a whole team up and down: ~15 s here
+def test_the_bench_runs_a_team_and_reports_every_key(
+    tmp_path: Path, child_env: dict[str, str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The runtime's small test team (no simulator, so no frames and no warnings): what
+    # it reports is start-up, and per agent its CPU, memory and loop rate.
+    monkeypatch.chdir(tmp_path)
+    for key, value in child_env.items():
+        monkeypatch.setenv(key, value)
+    report = bench_team(
+        duration_s=2.0,
+        warmup_s=0.5,
+        config=str(FIXTURES / "test_team.toml"),
+        overrides=(f'launcher.runs_dir="{tmp_path / "runs"}"',),
+    )
+    assert set(report["agents"]) == {"pinger", "echo"}
+    for row in report["agents"].values():
+        assert {"cpu_cores", "rss_mb", "rate_hz", "configured_rate_hz", "frames_dropped_frac"} <= (
+            row.keys()
+        )
+        assert row["cpu_cores"] >= 0 and row["rss_mb"] > 10
+    assert report["agents"]["pinger"]["rate_hz"] > 5  # its loop runs at 20 Hz, a loaded 2 cores
+    assert 0 < report["startup_s"] < 60
+    assert report["cpu_cores_total"] >= report["cpu_cores_agents"]
+    assert set(report["e2e"]) >= {"warnings"}
