@@ -24,7 +24,6 @@ from agents.relations import (
     RelationParams,
     check_factors,
     expected_semantic_relation,
-    relation_params_of,
     relations_for_objects,
     select_roi,
 )
@@ -305,10 +304,6 @@ class WideViewPipeline:
         ]
 
 
-def relation_params(config: WideViewConfig) -> RelationParams:
-    return relation_params_of(config)
-
-
 def build_pipeline(
     config: WideViewConfig, *, situation: SituationModel | SituationConfig | None = None
 ) -> WideViewPipeline:
@@ -336,11 +331,11 @@ def build_pipeline(
         situation = SituationModel.load(model_dir / SITUATION_DIR)
     # Once, here, not in the loop: the classes' similarities to the tools, from the table on
     # disk when it has them (WordNet itself takes seconds to load, tens on a busy machine).
-    warm_path_lengths(perception.classifier.classes, config.tool_names)
+    warm_path_lengths(perception.classifier.classes, config.relations.tool_names)
     return WideViewPipeline(
         perception,
         situation if isinstance(situation, SituationModel) else None,
-        params=relation_params(config),
+        params=config.relations,
         warning_valid_s=config.warning_valid_s,
         situation_config=situation if isinstance(situation, SituationConfig) else None,
     )

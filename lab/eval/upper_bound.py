@@ -132,7 +132,7 @@ class UpperBoundJudge:
         self.cell_m = cell_m
         self.max_renders = max_renders
         self.visibility = visibility or VisibilityParams()
-        x0, y0, x1, y1 = config.site
+        x0, y0, x1, y1 = config.viewpoint.site
         inset = config.footprint_radius
         xs = np.arange(x0 + inset, x1 - inset + 1e-9, cell_m)
         ys = np.arange(y0 + inset, y1 - inset + 1e-9, cell_m)
