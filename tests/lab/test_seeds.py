@@ -38,7 +38,7 @@ def _variants() -> list[argparse.Namespace]:
 
 #: Entries that play no simulator episode and render no random scene (bus and team benches,
 #: the wide bench's analytic frames).
-NO_EPISODES = {("bench", "bus"), ("bench", "e2e"), ("bench", "wide")}
+NO_EPISODES = {("bench", "bus"), ("bench", "e2e"), ("bench", "team"), ("bench", "wide")}
 
 
 @pytest.mark.parametrize(
