@@ -34,6 +34,8 @@ from team.recording.mcap_file import ROLE_KEY, ChannelInfo, RecordedSample, Reco
 LOCKSTEP_ANSWERS: dict[str, str] = {keys.WIDE_OBJECTS.suffix: keys.CAM_WIDE.suffix}
 # How long a lock-step replay waits for the live agent to subscribe before it starts anyway.
 SUBSCRIBER_WAIT_S = 60.0
+# How long a replay waits for the agents named in `wait_for` to announce themselves.
+AGENT_WAIT_S = 600.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -48,6 +50,9 @@ class ReplayOptions:
     lockstep: str | None = None
     # Wall seconds to wait for one answer before going on without it.
     lockstep_timeout_s: float = 10.0
+    # Agents (by name) that must have announced themselves before the first sample: an
+    # agent announces itself once set up, so none of the first frames is lost to its start.
+    wait_for: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if not 0 < self.rate <= 1000:
@@ -88,6 +93,8 @@ class _Route:
     suffix: str
     publisher: RawPublisher | None
     decode: Callable[[bytes], Any] | None
+    # Not replayed because it cannot be (counted as skipped), not because it was left out.
+    unreplayable: bool = False
 
 
 def message_type(schema: str) -> Any:
@@ -175,15 +182,14 @@ class Replayer:
         return route
 
     def _new_route(self, channel: ChannelInfo) -> _Route:
-        none = _Route(channel.topic, None, None)
         if channel.role != ROLE_KEY:
-            return none  # the recorder's own annotations (episodes)
+            return _Route(channel.topic, None, None)  # the recorder's own annotations (episodes)
         prefix = self._recorded_prefix
         if prefix is None:
             prefix = self._recorded_prefix = self._prefix_of(channel.topic)
         if not channel.topic.startswith(prefix + "/"):
             self._once(f"{self.recording.path}: {channel.topic} is outside team {prefix}: skipped")
-            return none
+            return _Route(channel.topic, None, None, unreplayable=True)
         suffix = channel.topic[len(prefix) + 1 :]
         if suffix.startswith("agents/"):
             return _Route(suffix, None, None)
@@ -193,13 +199,13 @@ class Replayer:
                 f"{self.recording.path}: {channel.topic} carries {channel.schema!r} "
                 f"({channel.message_encoding}), which this build does not know: skipped"
             )
-            return _Route(suffix, None, None)
+            return _Route(suffix, None, None, unreplayable=True)
         if channel.version != cls.VERSION:
             self._once(
                 f"{self.recording.path}: {channel.topic} carries {channel.schema} version "
                 f"{channel.version}, this build reads version {cls.VERSION}: skipped"
             )
-            return _Route(suffix, None, None)
+            return _Route(suffix, None, None, unreplayable=True)
         live_key = f"{keys.prefix(self.bus.team)}/{suffix}"
         if suffix == self.options.lockstep:
             self._once(f"lock-step: not replaying {suffix}, the live agents answer on it")
@@ -282,8 +288,26 @@ class Replayer:
             self.say(f"lock-step: the recording holds no {output.suffix}; replaying every frame")
         return answered
 
+    def _wait_for_agents(self) -> None:
+        names = self.options.wait_for
+        if not names:
+            return
+        token = keys.agent_token(self.bus.team, "")
+        missing = set(names)
+        self.say(f"waiting for {', '.join(sorted(missing))} to announce themselves")
+        deadline = time.monotonic() + AGENT_WAIT_S
+        while not self.stop.is_set():
+            missing -= {k[len(token) :] for k in self.bus.alive(f"{token}*", timeout_s=0.5)}
+            if not missing:
+                return
+            if time.monotonic() > deadline:
+                self.say(f"{', '.join(sorted(missing))} never announced; replaying anyway")
+                return
+            self.stop.wait(0.5)
+
     def run(self) -> ReplayResult:
         started = time.monotonic()
+        self._wait_for_agents()
         self._prepare_lockstep()
         passes = 0
         while not self.stop.is_set():
@@ -312,7 +336,7 @@ class Replayer:
                 break
             route = self._route(sample.channel)
             if route.publisher is None or route.decode is None:
-                if sample.channel.role == ROLE_KEY:
+                if route.unreplayable:
                     self.skipped[route.suffix] += 1
                 continue
             msg = self._decoded(sample, route)
