@@ -332,6 +332,7 @@ def _client_bus(team: TeamConfig, connect: tuple[str, ...] | None) -> Any:
         mode="client",
         security=session_security(team, CLI),
         connect_timeout_s=TOOL_CONNECT_TIMEOUT_S,
+        mode="client",  # the team's router answers it for every agent at once
     )
 
 

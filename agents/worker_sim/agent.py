@@ -12,6 +12,7 @@ class moves messages between the bus and it and paces it to real time.
 from __future__ import annotations
 
 import collections
+import threading
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -24,6 +25,11 @@ from team import keys
 from team.agent import Agent
 from team.bus import Inbox
 from team.messages import LocalBaseCommand, SimClock, WorkerCommand
+
+#: The agent kinds that watch the site: the first episode waits for them (hold_until_monitors).
+MONITOR_KINDS = frozenset({"wide_view", "local_view"})
+#: How often the held simulator asks who has announced itself (s).
+HOLD_POLL_S = 0.2
 
 
 @dataclass(frozen=True, slots=True)
@@ -80,6 +86,62 @@ class WorkerSim(Agent[WorkerSimConfig]):
         self.acks = bus.subscribe(keys.WIDE_OBJECTS, mode="latest") if c.lock_step else None
         self.awaiting: tuple[int, float] | None = None  # (wide frame seq, wall deadline)
         self.lock_step_timeouts = 0
+        self.holding: set[str] = set()  # monitors the first episode still waits for
+        self._hold_deadline = 0.0
+        self._presence: threading.Thread | None = None
+        self._stop_watching = threading.Event()
+        if c.hold_until_monitors:
+            self._hold_for_monitors()
+
+    def _hold_for_monitors(self) -> None:
+        """Hold the first step until the team file's monitors have announced themselves
+        (their liveliness tokens: they are set up and listening)."""
+        monitors = {n for n, s in self.team.agents.items() if s.enabled and s.kind in MONITOR_KINDS}
+        if not monitors:
+            return
+        self.holding = set(monitors)
+        self._hold_deadline = time.monotonic() + self.config.hold_timeout_s
+        # The query blocks, so it runs beside the loop; the loop only reads `holding`.
+        self._presence = threading.Thread(
+            target=self._watch_presence, name=f"{self.name}-hold", daemon=True
+        )
+        self._presence.start()
+        self.log.info("holding the first episode until %s announce", ", ".join(sorted(monitors)))
+
+    def _watch_presence(self) -> None:
+        prefix = keys.agent_token(self.team.team, "")
+        while self.holding and not self._stop_watching.is_set():
+            try:
+                alive = {key[len(prefix) :] for key in self.bus.alive(f"{prefix}*", 0.5)}
+            except Exception as exc:  # no route yet, session going down: ask again
+                self.log.debug("presence query failed (%s: %s)", type(exc).__name__, exc)
+                alive = set()
+            self.holding = self.holding - alive
+            if self.holding:
+                self._stop_watching.wait(HOLD_POLL_S)
+        self.bus.wake.set()
+
+    def _held(self) -> bool:
+        """True while the first episode still waits for a monitor."""
+        if not self.holding:
+            return False
+        if time.monotonic() < self._hold_deadline:
+            return True
+        self.log.warning(
+            "starting the first episode without %s: not announced within %.0f s",
+            ", ".join(sorted(self.holding)),
+            self.config.hold_timeout_s,
+        )
+        self.holding = set()
+        return False
+
+    def _release(self) -> None:
+        """The monitors are there (or the wait timed out): the episode's clock starts now."""
+        if self._presence is not None:
+            self._stop_watching.set()
+            self._presence = None
+            self.log.info("every monitor announced itself: the first episode starts")
+            self._wall0, self._sim0 = time.monotonic(), self.site.time
 
     def _new_site(self) -> Site:
         layout = resolve(self.spec, self.episode)
@@ -113,6 +175,10 @@ class WorkerSim(Agent[WorkerSimConfig]):
         return True
 
     def step(self) -> None:
+        if self._held():
+            return
+        if self._presence is not None:
+            self._release()
         if self._waiting_for_monitors():
             return
         site = self.site
@@ -207,9 +273,13 @@ class WorkerSim(Agent[WorkerSimConfig]):
             "last_rejection": site.last_rejection,
             "frames": ", ".join(f"{k}:{v}" for k, v in sorted(self.frame_seq.items())),
             "lock_step": f"on, {self.lock_step_timeouts} timeouts" if self.acks else "off",
+            "holding_for": ", ".join(sorted(self.holding)),
         }
 
     def teardown(self) -> None:
+        stop_watching = getattr(self, "_stop_watching", None)
+        if stop_watching is not None:
+            stop_watching.set()
         site = getattr(self, "site", None)
         if site is not None:
             site.close()

@@ -29,6 +29,7 @@ import sys
 import tempfile
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
@@ -39,6 +40,7 @@ from team import access, codec, keys
 from team import security as security_module
 from team.bus import Bus, zenoh_config
 from team.config import ZenohConfig
+from team.frame_ring import RING_SLOTS
 from team.messages import Probe, RgbdFrame
 from team.security import SessionSecurity
 
@@ -114,8 +116,10 @@ def _bench_security(certs: Path | None, name: str) -> SessionSecurity | None:
     return SessionSecurity(name, certs / security_module.CA_CERT, cert, key, rules)
 
 
-def _settings(shared_memory: bool, secure: bool) -> ZenohConfig:
-    return ZenohConfig(shared_memory=shared_memory, security="mtls" if secure else "off")
+def _settings(shared_memory: bool, secure: bool, *, ring: bool = False) -> ZenohConfig:
+    return ZenohConfig(
+        shared_memory=shared_memory, security="mtls" if secure else "off", frame_ring=ring
+    )
 
 
 def receive(args: argparse.Namespace) -> None:
@@ -124,7 +128,7 @@ def receive(args: argparse.Namespace) -> None:
     Results per kind: [seq, latency_s, arrival_wall] for every sample received.
     """
     certs = Path(args.certs) if args.certs else None
-    settings = _settings(not args.no_shm, certs is not None)
+    settings = _settings(not args.no_shm, certs is not None, ring=args.ring)
     records: dict[str, list[tuple[int, float, float]]] = {"raw": [], "typed": []}
     done = threading.Event()
     total = args.n
@@ -165,27 +169,36 @@ def _percentiles(latencies: list[float]) -> dict[str, float]:
 
 
 def _run_pair(
-    case: str, samples: int, shared_memory: bool, certs: Path | None = None
+    case: str,
+    samples: int,
+    shared_memory: bool,
+    certs: Path | None = None,
+    frame_ring: bool = False,
 ) -> dict[str, Any]:
     """One repetition: raw and typed interleaved through one pair of fresh processes.
 
-    With `certs`, both sessions run under mutual TLS with access rules (zenoh.security).
+    With `certs`, both sessions run under mutual TLS with access rules (zenoh.security);
+    with `frame_ring`, frames go through the one-copy ring (zenoh.frame_ring).
     """
     port = _free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
-    settings = _settings(shared_memory, certs is not None)
+    settings = _settings(shared_memory, certs is not None, ring=frame_ring)
     burst = min(samples, FRAME_BURST) if case.startswith("rgbd") else samples
+    if frame_ring:  # a burst longer than the ring overwrites frames before they are read
+        burst = min(burst, RING_SLOTS)
     spaced = WARMUP + samples
     receiver = subprocess.Popen(
         [sys.executable, "-m", "lab.bench.bus", "receive", case, endpoint]
         + ["--n", str(spaced + burst), "--timeout", "120"]
         + ([] if shared_memory else ["--no-shm"])
-        + ([] if certs is None else ["--certs", str(certs)]),
+        + ([] if certs is None else ["--certs", str(certs)])
+        + (["--ring"] if frame_ring else []),
         stdout=subprocess.PIPE,
         text=True,
     )
     assert receiver.stdout is not None
     prepared = [make_message(case, i) for i in range(4)]
+    # The raw side carries the whole frame's bytes, however the typed side carries it.
     payload_bytes = len(codec.encode(prepared[0]))
     filler = bytes(max(payload_bytes - _RAW_HEADER.size, 0))
     burst_start: dict[str, float] = {}
@@ -316,13 +329,18 @@ def bench_bus(
     shared_memory: bool = True,
     repeat: int = 3,
     security: Literal["off", "mtls"] = "off",
+    cases: tuple[str, ...] = CASES,
+    transports: tuple[str, ...] = ("shm", "tcp", "ring"),
 ) -> dict[str, Any]:
     """Every case over the team's transport (and plain TCP), `repeat` times, interleaved.
 
-    `security="mtls"` runs each transport a second time under mutual TLS with access
-    rules ("shm_mtls", "tls"), interleaved with the plain runs, and reports the cost.
+    `ring`: frames also through the one-copy ring (zenoh.frame_ring); its raw frames still
+    go through Zenoh's shared memory, the typed ones by reference. `security="mtls"` runs
+    each Zenoh transport a second time under mutual TLS with access rules ("shm_mtls",
+    "tls"), interleaved with the plain runs, and reports the cost.
     """
-    transports = {"shm": True, "tcp": False} if shared_memory else {"tcp": False}
+    chosen = {"shm": True, "tcp": False} if shared_memory else {"tcp": False}
+    chosen = {name: shm for name, shm in chosen.items() if name in transports}
     secure = {"shm": "shm_mtls", "tcp": "tls"}
     with tempfile.TemporaryDirectory(prefix="bench-certs-") as tmp:
         certs: Path | None = None
@@ -331,19 +349,28 @@ def bench_bus(
             security_module.make_certificates(
                 certs, [BENCH_SENDER, BENCH_RECEIVER], team=BENCH_TEAM
             )
-        runs_of: dict[str, tuple[bool, Path | None]] = {
-            name: (shm, None) for name, shm in transports.items()
-        }
+        runs_of: dict[str, _Run] = {name: _Run(shm) for name, shm in chosen.items()}
         if certs is not None:
-            runs_of |= {secure[name]: (shm, certs) for name, shm in transports.items()}
-        report = _bench_bus(samples, shared_memory, repeat, runs_of)
+            runs_of |= {secure[name]: _Run(shm, certs) for name, shm in chosen.items()}
+        if shared_memory and "ring" in transports:
+            runs_of["ring"] = _Run(True, frame_ring=True)
+        report = _bench_bus(samples, shared_memory, repeat, runs_of, cases)
     report["security"] = security
     if security == "mtls":
         report["mtls_over_plain"] = {
-            case: {secure[name]: _cost(by[name], by[secure[name]]) for name in transports}
+            case: {secure[name]: _cost(by[name], by[secure[name]]) for name in chosen}
             for case, by in report["cases"].items()
         }
     return report
+
+
+@dataclass(frozen=True)
+class _Run:
+    """One way of sending: Zenoh's shared memory or not, under mtls or not, or the ring."""
+
+    shared_memory: bool
+    certs: Path | None = None
+    frame_ring: bool = False
 
 
 def _cost(plain: dict[str, Any], secured: dict[str, Any]) -> dict[str, Any]:
@@ -361,7 +388,8 @@ def _bench_bus(
     samples: int,
     shared_memory: bool,
     repeat: int,
-    runs_of: dict[str, tuple[bool, Path | None]],
+    runs_of: dict[str, _Run],
+    cases: tuple[str, ...],
 ) -> dict[str, Any]:
     report: dict[str, Any] = {
         "samples": samples,
@@ -369,15 +397,21 @@ def _bench_bus(
         "pacing_ms": PACING_S * 1e3,
         "repeat": repeat,
         "shared_memory": shared_memory,
+        "transports": list(runs_of),
         "load_avg_start": [round(x, 2) for x in os.getloadavg()],
         "cpus": os.cpu_count(),
         "cases": {},
     }
-    for case in CASES:
-        runs: dict[str, list[dict[str, Any]]] = {name: [] for name in runs_of}
-        for _ in range(repeat):  # transports alternate, so both meet the same drift in load
-            for name, (shm, certs) in runs_of.items():
-                runs[name].append(_run_pair(case, samples, shm, certs))
+    for case in cases:
+        # the ring carries frames only
+        names = [n for n, run in runs_of.items() if case.startswith("rgbd") or not run.frame_ring]
+        runs: dict[str, list[dict[str, Any]]] = {name: [] for name in names}
+        for _ in range(repeat):  # transports alternate, so all meet the same drift in load
+            for name in names:
+                run = runs_of[name]
+                runs[name].append(
+                    _run_pair(case, samples, run.shared_memory, run.certs, run.frame_ring)
+                )
         report["cases"][case] = {name: _summarise(reps) for name, reps in runs.items()}
         for name, result in report["cases"][case].items():
             print(
@@ -400,6 +434,7 @@ def _main() -> None:
     rec.add_argument("--timeout", type=float, default=60.0)
     rec.add_argument("--no-shm", action="store_true")
     rec.add_argument("--certs", help="run under mtls with the bench certificates here")
+    rec.add_argument("--ring", action="store_true", help="frames through team.frame_ring")
     receive(parser.parse_args())
 
 

@@ -26,6 +26,7 @@ import zenoh
 from team import codec, keys
 from team.agent import Agent
 from team.bus import Bus
+from team.frame_ring import RgbdFrameInRing, RingReader
 from team.messages import RgbdFrame, SimClock, SimTruth
 from team.recording.mcap_file import COMPRESSIONS, RecordingWriter
 
@@ -91,6 +92,9 @@ def free_path(path: Path) -> Path:
         n += 1
 
 
+_RING = RingReader()
+
+
 class SampleWriter:
     """Validates received samples and writes them; no Zenoh here (tests feed it directly)."""
 
@@ -107,6 +111,9 @@ class SampleWriter:
         """Write one sample; None, or why it is not written (it does not decode)."""
         try:
             msg = codec.decode(payload)
+            if isinstance(msg, RgbdFrameInRing):  # pixels in this host's ring: record them
+                msg = _RING.frame(msg)
+                payload = codec.encode(msg)
         except codec.DecodeError as exc:
             self.rejected[key] += 1
             return str(exc)
