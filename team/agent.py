@@ -25,7 +25,7 @@ from collections.abc import Callable, Iterator
 from typing import Any, ClassVar, Generic, NoReturn, TypeVar
 
 from team import codec, keys
-from team.bus import Bus, BusLike
+from team.bus import Bus, BusLike, UnreachableError
 from team.config import AgentSpec, ConfigError, TeamConfig
 from team.messages import AgentStatus
 from team.security import session_security
@@ -35,6 +35,8 @@ __all__ = ["Agent", "SectionTimer", "announce", "exit_promptly", "run_agent", "s
 VERSION = "0.1.0"
 C = TypeVar("C")
 
+# A client that no router lets in tries again this often (s).
+JOIN_RETRY_S = 0.5
 # A clean stop must finish within this; past it the process exits hard (code 1).
 STOP_DEADLINE_S = 2.0
 # Exit codes the launcher tells apart: a refusal a restart can fix (a model still
@@ -213,14 +215,32 @@ def serve_agent(
     mode = "peer" if listen is not None or not connect else team.zenoh.agent_mode
     if mode == "peer" and listen is None:
         listen = team.zenoh.agent_listen
-    bus = Bus(
-        team.team,
-        team.zenoh,
-        listen=listen or (),
-        connect=connect,
-        mode=mode,
-        security=session_security(team, spec.name),
-    )
+    security = session_security(team, spec.name)
+    deadline = None if duration_s is None else started + duration_s
+    said_unreachable = False
+    while True:
+        try:
+            bus = Bus(
+                team.team,
+                team.zenoh,
+                listen=listen or (),
+                connect=connect,
+                mode=mode,
+                security=security,
+            )
+            break
+        except Exception:
+            # A client opens only once a router lets it in (a peer keeps trying inside
+            # Zenoh): wait for the team, say so once, stop when told to or at the duration.
+            if mode != "client":
+                raise
+            if not said_unreachable:
+                log.warning("%s; still trying", UnreachableError(connect, security))
+                said_unreachable = True
+            if deadline is not None and time.monotonic() >= deadline:
+                print(f"agent {spec.name} stopped before it joined a team", flush=True)
+                return 0
+            time.sleep(JOIN_RETRY_S)
     agent: Agent[Any] = agent_cls(spec.name, spec.settings, bus, team)
     try:
         agent.setup()

@@ -324,12 +324,10 @@ def _client_bus(team: TeamConfig, connect: tuple[str, ...] | None) -> Any:
     from team.bus import Bus
     from team.security import session_security
 
-    # A client: the team's router answers it for every agent at once.
     return Bus(
         team.team,
         team.zenoh,
         connect=connect or team.zenoh.agent_connect,
-        mode="client",
         security=session_security(team, CLI),
         connect_timeout_s=TOOL_CONNECT_TIMEOUT_S,
         mode="client",  # the team's router answers it for every agent at once

@@ -112,35 +112,25 @@ def test_agents_on_two_hosts_exchange_messages(
         deadline = time.monotonic() + 40
         pongs = 0
         status: dict[str, object] = {}
+        # Under mtls a peer relays nothing for a client (only the launcher's router may,
+        # DESIGN §10), so the tool on host A asks each host's agent over the link itself.
+        ends = [ADDR_A] + ([ADDR_B] if security == "mtls" else [])
         while time.monotonic() < deadline and pongs < 10:
             time.sleep(1.0)
-            proc = subprocess.run(
-                [
-                    "ip",
-                    "netns",
-                    "exec",
-                    ns_a,
-                    sys.executable,
-                    "-m",
-                    "team.cli",
-                    "status",
-                    "--config",
-                    str(CONFIG),
-                    "--connect",
-                    f"tcp/{ADDR_A}:{port}",
-                    "--json",
-                    *extra,
-                ],
-                capture_output=True,
-                text=True,
-                env=child_env,
-                timeout=60,
-            )
-            if proc.returncode == 0:
-                status = json.loads(proc.stdout)["status"]
-                pinger_status = status.get("pinger")
-                if isinstance(pinger_status, dict):
-                    pongs = int(pinger_status["info"]["pongs"])
+            for addr in ends:
+                proc = subprocess.run(
+                    [
+                        "ip", "netns", "exec", ns_a, sys.executable, "-m", "team.cli", "status",
+                        "--config", str(CONFIG), "--connect", f"tcp/{addr}:{port}", "--json",
+                        *extra,
+                    ],
+                    capture_output=True, text=True, env=child_env, timeout=60,
+                )  # fmt: skip
+                if proc.returncode == 0:
+                    status.update(json.loads(proc.stdout)["status"])
+            pinger_status = status.get("pinger")
+            if isinstance(pinger_status, dict):
+                pongs = int(pinger_status["info"]["pongs"])
         assert pongs >= 10, status
         # Both agents were seen from host A, each on its own host's address space.
         assert {"pinger", "echo"} <= set(status)

@@ -149,7 +149,9 @@ def test_the_test_team_runs_under_mtls_and_refuses_who_has_no_team_certificate(
         assert heard == []
         # the first three never got a link; the intruder did (the team's CA signed its
         # certificate) but no rule names it: default deny
-        assert [len(s.info.peers_zid()) > 0 for s in strangers] == [False, False, False, True]
+        # (the launcher is a router: a link to it shows among the routers)
+        linked = [len(s.info.peers_zid()) + len(s.info.routers_zid()) > 0 for s in strangers]
+        assert linked == [False, False, False, True]
 
         _out, err = refused.communicate(timeout=60)
         assert refused.returncode == 1
@@ -398,7 +400,7 @@ def test_a_bus_under_mtls_that_nobody_lets_in_raises_one_clear_error(tmp_path: P
 
 
 def test_the_bus_bench_runs_its_cases_through_mtls(tmp_path: Path) -> None:
-    from team import bench
+    from lab.bench import bus as bench
 
     make_certificates(tmp_path, [bench.BENCH_SENDER, bench.BENCH_RECEIVER], team="bench")
     report = bench._run_pair("4KB", 40, False, tmp_path)
