@@ -53,10 +53,18 @@ class SituationConfig:
     # 0.3 m/s is on it from about 1.2 m (2 s before contact), while the careful 0.15 m/s
     # approach to a pick or a destination stays above it (team train situation, model card).
     ttc_short_s: float = 4.0
+    # ... and only while closing in at least this fast (m/s). An operator inches up to what
+    # the robot is to handle (the scripted pick creeps in at 0.1-0.15 m/s, 0.45 m from the
+    # pipe's centre: 3 s "to contact"), and drives at an obstacle it does not see at speed.
+    fast_approach_speed: float = 0.2
     # From the working robot's centre (the detector's position) to its front bumper (m): half
     # the cart's 0.6 m plus the bumper. The wide view knows the robot it watches; the time to
     # contact it reports counts from there to the object's face.
     robot_front_m: float = 0.33
+    # A track whose centre lies this close to the robot's (m) is inside the cart's 0.6 x 0.4 m
+    # footprint: a piece of the robot or its arm that perception split off, not an object.
+    # Taken for a carried object it would prefix every word of the frame with "carrying_".
+    robot_body_m: float = 0.2
     # Robot speed falling at least this fast (m/s²): "robot_slowing". An operator slows for a
     # destination and does not for an obstacle it is about to hit.
     slowing: float = 0.15

@@ -26,7 +26,9 @@ Every threshold lives in SituationConfig. The words:
   path, close": avoidance also comes close (off the path) and also starts with an obstacle on
   the path (still far). A bag of separate words loses which of them came together.
 - leaving_path: Φ rises fast while the robot moves: it steers away from or passes the object.
-- ttc_short: approaching and distance / closing speed < ttc_short_s. An approach without a
+- ttc_short: approaching at fast_approach_speed or more and distance / closing speed <
+  ttc_short_s. The closing speed comes from the tracked velocities (GestaltSample), so the
+  word comes as soon as the robot is fast, not half a window later. An approach without a
   short time to contact is a word of its own, `approach_slow_<zone>`: an operator brings the
   robot slowly to what it is about to handle, and an obstacle it does not see is approached
   at speed. LDA explains each word by one topic, so a shared `approach_on_path_close` would
@@ -249,7 +251,10 @@ def build_sentence(
         if trend is Trend.APPROACH and closing_speed is not None and closing_speed > 0:
             # The word keeps to centre distances (what the thresholds were set on); the
             # operator is told the time until the robot's front reaches the object's face.
-            ttc_short = distance / closing_speed < config.ttc_short_s
+            ttc_short = (
+                distance / closing_speed < config.ttc_short_s
+                and closing_speed >= config.fast_approach_speed
+            )
             radius = statistics.median(s.object_radius for s in recent)
             gap = max(distance - config.robot_front_m - radius, 0.0)
             time_to_contact = gap / closing_speed

@@ -83,10 +83,12 @@ class SituationTracker:
     ) -> dict[int, ObjectDocument]:
         """Add one frame; returns the document of every object in it.
 
+        Tracks inside the robot's footprint (robot_body_m) are left out: they are the robot.
         The frame sets `robot_carrying` on all its samples when any object has common fate.
         Objects absent for forget_after_s (either way in time: a clock reset) are dropped.
         """
         names = names or {}
+        samples = {i: s for i, s in samples.items() if s.distance >= self.config.robot_body_m}
         carrying = any(s.common_fate or s.robot_carrying for s in samples.values())
         out: dict[int, ObjectDocument] = {}
         for object_id, sample in samples.items():
@@ -123,6 +125,7 @@ class ObjectSituation:
     sentence: Sentence
     theta: dict[Situation, float]  # probability of each situation, sums to 1
     level: Level  # from θ of collision
+    relation_value: float = 0.0  # E of its newest sample (DESIGN §5)
 
 
 @dataclass(frozen=True, slots=True)
@@ -171,6 +174,7 @@ def assess_frame(
             sentence=d.sentence,
             theta=theta,
             level=danger_level(theta[Situation.COLLISION]),
+            relation_value=d.relation_value,
         )
         for d, theta in zip(ordered, thetas, strict=True)
     }

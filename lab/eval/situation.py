@@ -66,6 +66,7 @@ from agents.situation import (
     train_situation_model,
     warned_fraction,
 )
+from agents.situation.sentence import APPROACH_SLOW
 from agents.wide_view.config import WideViewConfig
 from agents.wide_view.pipeline import resolve_model_dir
 from agents.worker_sim.scenario import load_scenario
@@ -182,7 +183,14 @@ def replayed_situation(recording: EpisodeRecording, model: SituationModel) -> Ep
     )
     for frame in replay(recording, model.config, model):
         result.frames.append(
-            FrameSituation(frame.stamp, frame.theta, frame.level, frame.theta_all, frame.red)
+            FrameSituation(
+                frame.stamp,
+                frame.theta,
+                frame.level,
+                frame.theta_all,
+                frame.red,
+                frame.theta_roi_mean,
+            )
         )
     return result
 
@@ -194,6 +202,16 @@ def hit_object(first_contact: Mapping[int, float], target_id: int | None) -> int
     if not first_contact:
         return None
     return min(first_contact, key=lambda i: (first_contact[i], i))
+
+
+#: Label the hit object collision only on a collision course (below) before the contact.
+COLLISION_COURSE_ONLY = True
+
+
+def on_collision_course(tokens: Sequence[str]) -> bool:
+    """Every approach in the document has a short time to contact (no `approach_slow_*`):
+    the robot drives at the object too fast to stop, not as it comes to what it handles."""
+    return not any(t.startswith(APPROACH_SLOW) for t in tokens)
 
 
 def labelled_documents(
@@ -224,7 +242,10 @@ def labelled_documents(
                 if after_contact:
                     continue
                 own = Situation.AVOIDANCE
-            elif label is Situation.COLLISION and not obj.document.sentence.robot_moving:
+            elif label is Situation.COLLISION and not (
+                obj.document.sentence.robot_moving
+                and (after_contact or not COLLISION_COURSE_ONLY or on_collision_course(tokens))
+            ):
                 continue
             out.append((tokens, own))
     return out
@@ -253,6 +274,25 @@ class FrameSituation:
     theta_all: dict[Situation, float] | None = None  # E-weighted over every object
     # ground-truth ids of the objects red in the frame's warning, most dangerous first
     red: tuple[int, ...] = ()
+    theta_roi_mean: dict[Situation, float] | None = None  # the mean over the ROI members
+
+
+def lead_theta(
+    assessment: FrameAssessment, members: Iterable[int]
+) -> dict[Situation, float] | None:
+    """The frame's situation: that of the ROI member the robot relates to most (largest E,
+    DESIGN §5; ties to the lower id). What the robot does to the obstacle it drives at is the
+    frame's situation, whatever it does to the bystanders beside it, which a mean over the
+    ROI let outvote the obstacle. Without a member with a document, every object competes.
+    None for a frame without objects."""
+    roi = set(members)
+    candidates = [o for i, o in assessment.objects.items() if i in roi] or list(
+        assessment.objects.values()
+    )
+    if not candidates:
+        return None
+    lead = max(candidates, key=lambda o: (o.relation_value, -o.object_id))
+    return dict(lead.theta)
 
 
 def roi_theta(assessment: FrameAssessment, members: Iterable[int]) -> dict[Situation, float] | None:
@@ -350,8 +390,16 @@ def summarise(episodes: Sequence[EpisodeSituation]) -> dict[str, Any]:
             for e, w in zip(touched, warnings, strict=True)
         ],
     }
+    # the frame's θ as other aggregations of the same objects' θ would give it, beside
     out["e_weighted"] = _scores(
-        (e.situation, f.theta_all) for e in episodes for f in e.frames if f.theta_all is not None
+        (e.situation, f.theta_all if f.theta_all is not None else NO_THETA)
+        for e in episodes
+        for f in e.situation_frames()
+    )
+    out["roi_mean"] = _scores(
+        (e.situation, f.theta_roi_mean if f.theta_roi_mean is not None else NO_THETA)
+        for e in episodes
+        for f in e.situation_frames()
     )
     out["frames"] = {s.value: sum(1 for label, _ in frames if label is s) for s in SITUATIONS}
     out["frames_without_theta"] = sum(
@@ -582,7 +630,7 @@ def situation_episode(job: SituationJob) -> EpisodeSituation:
         if out is None or out.roi is None or assessment is None or warning is None:
             result.frames.append(FrameSituation(record.frame.stamp, None, level))
             continue
-        theta = roi_theta(assessment, (m.id for m in out.roi.members))
+        members = [m.id for m in out.roi.members]
         truth_of_track = associate_tracks(out.objects.objects, record.truth)
         red = tuple(
             truth_of_track[o.id]
@@ -590,7 +638,14 @@ def situation_episode(job: SituationJob) -> EpisodeSituation:
             if o.theta_collision >= RED_THRESHOLD and o.id in truth_of_track
         )
         result.frames.append(
-            FrameSituation(record.frame.stamp, theta, level, assessment.theta, red)
+            FrameSituation(
+                record.frame.stamp,
+                lead_theta(assessment, members),
+                level,
+                assessment.theta,
+                red,
+                roi_theta(assessment, members),
+            )
         )
     result.first_contact = dict(run.stats.first_contact)
     result.stats = run.stats

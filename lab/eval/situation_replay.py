@@ -260,10 +260,11 @@ class ReplayedFrame:
     stamp: float
     objects: tuple[ReplayedObject, ...]  # empty when the frame had no robot or was rejected
     roi: frozenset[int]
-    theta: dict[Situation, float] | None  # the ROI's θ (None: no model, or nothing assessed)
-    theta_all: dict[Situation, float] | None  # E-weighted over every object
-    level: Level  # stale when the frame gave no warning
-    red: tuple[int, ...]  # ground-truth ids of the objects red in the warning, worst first
+    theta: dict[Situation, float] | None = None  # the frame's θ (lead_theta); None: nothing
+    theta_all: dict[Situation, float] | None = None  # E-weighted over every object
+    theta_roi_mean: dict[Situation, float] | None = None  # the mean over the ROI members
+    level: Level = Level.STALE  # stale when the frame gave no warning
+    red: tuple[int, ...] = ()  # ground-truth ids of the objects red in the warning, worst first
     red_names: tuple[str, ...] = ()  # the warning's red objects as the wide view named them
     time_to_contact: float | None = None  # the worst object's, as the warning carries it
 
@@ -274,7 +275,7 @@ def replay(
     model: SituationModel | None = None,
 ) -> list[ReplayedFrame]:
     """The episode's frames as the pipeline (with `model`, or without one) made them."""
-    from lab.eval.situation import roi_theta
+    from lab.eval.situation import lead_theta, roi_theta
 
     tracker = SituationTracker(config)
     out: list[ReplayedFrame] = []
@@ -282,9 +283,7 @@ def replay(
         objects = frame.objects
         relations = frame.relations
         if objects is None or relations is None or objects.robot is None:
-            out.append(
-                ReplayedFrame(frame.index, frame.stamp, (), frame.roi, None, None, Level.STALE, ())
-            )
+            out.append(ReplayedFrame(frame.index, frame.stamp, (), frame.roi))
             continue
         own = [o for o in objects.objects if o.source != "local"]
         samples = gestalt_samples(frame.stamp, own, objects.robot, relations)
@@ -294,18 +293,7 @@ def replay(
             for track_id, doc in documents.items()
         )
         if model is None:
-            out.append(
-                ReplayedFrame(
-                    frame.index,
-                    frame.stamp,
-                    replayed,
-                    frame.roi,
-                    None,
-                    None,
-                    Level.STALE,
-                    (),
-                )
-            )
+            out.append(ReplayedFrame(frame.index, frame.stamp, replayed, frame.roi))
             continue
         assessment = assess_frame(model, documents, stamp=frame.stamp, now=0.0)
         warning = assessment.warning
@@ -316,12 +304,13 @@ def replay(
                 frame.stamp,
                 replayed,
                 frame.roi,
-                roi_theta(assessment, frame.roi),
-                assessment.theta,
-                warning.level,
-                tuple(frame.truth_of_track[o.id] for o in red if o.id in frame.truth_of_track),
-                tuple(o.name for o in red),
-                warning.dangerous[0].time_to_contact if warning.dangerous else None,
+                theta=lead_theta(assessment, frame.roi),
+                theta_all=assessment.theta,
+                theta_roi_mean=roi_theta(assessment, frame.roi),
+                level=warning.level,
+                red=tuple(frame.truth_of_track[o.id] for o in red if o.id in frame.truth_of_track),
+                red_names=tuple(o.name for o in red),
+                time_to_contact=warning.dangerous[0].time_to_contact if warning.dangerous else None,
             )
         )
     return out
@@ -341,9 +330,7 @@ def _jobs(
 ) -> list[RecordJob]:
     from lab import seeds
 
-    ranges = {"train": seeds.TRAIN, "tune": seeds.TUNE}
-    if purpose not in ranges:
-        raise SystemExit(f"recordings are for training and tuning only, not {purpose!r}")
+    ranges = {"train": seeds.TRAIN, "tune": seeds.TUNE, "eval": seeds.EVAL}
     return [
         RecordJob(name, e, setup) for name in names for e in ranges[purpose].episodes(count, offset)
     ]
@@ -354,9 +341,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     from lab.eval import situation as sit
 
     parser = argparse.ArgumentParser(prog="python -m lab.eval.situation_replay")
-    parser.add_argument("action", choices=("record", "train", "score"))
+    parser.add_argument("action", choices=("record", "train", "score", "eval"))
     parser.add_argument("--cache", default="runs/situation-recordings", help="recordings here")
-    parser.add_argument("--range", default="tune", choices=("train", "tune"))
+    parser.add_argument("--range", default="tune", choices=("train", "tune"), help="record, score")
     parser.add_argument("--episodes", type=int, default=2, help="per scenario (record, score)")
     parser.add_argument("--seed", type=int, default=0, help="start this far into the range")
     parser.add_argument("--scenario", action="append", help="repeatable; default: all")
@@ -378,7 +365,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(json.dumps(result, default=str))
         return 0
     names = args.scenario or [*sit.SITUATION_SCENARIOS, "unlearned"]
-    episodes = recordings(_jobs(names, args.range, args.episodes, setup, args.seed), cache)
+    # eval: fresh episodes of the eval range, recorded once and scored with the finished
+    # model, the numbers `team eval situation` gives (it runs these calls in the pipeline)
+    purpose = "eval" if args.action == "eval" else args.range
+    episodes = recordings(_jobs(names, purpose, args.episodes, setup, args.seed), cache)
+    if args.action == "eval" and args.model is None:
+        print(json.dumps({"recordings": len(episodes), "cache": str(cache)}))
+        return 0
     model = SituationModel.load(resolve_model_dir(args.model or sit.DEFAULT_OUT))
     summary = sit.summarise([sit.replayed_situation(r, model) for r in episodes])
     print(json.dumps(_rounded(summary)))

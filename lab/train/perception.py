@@ -1077,9 +1077,7 @@ def eval_detector(
             continue
         # What the wide view publishes: its robot's box, or nothing when it has no robot.
         published = (
-            [RobotDetection(per.robot.box, per.robot.score)]
-            if per.robot is not None
-            else []
+            [RobotDetection(per.robot.box, per.robot.score)] if per.robot is not None else []
         )
         refined.append((published, gt))
     min_score = PerceptionParams().robot_min_score  # the pipeline takes its best box above this
