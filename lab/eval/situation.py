@@ -244,7 +244,7 @@ def labelled_documents(
                 own = Situation.AVOIDANCE
             elif label is Situation.COLLISION and not (
                 obj.document.sentence.robot_moving
-                and (after_contact or not COLLISION_COURSE_ONLY or on_collision_course(tokens))
+                and (not COLLISION_COURSE_ONLY or on_collision_course(tokens))
             ):
                 continue
             out.append((tokens, own))
@@ -467,7 +467,13 @@ def _train_jobs(args: argparse.Namespace) -> tuple[list[RecordJob], list[RecordJ
         if quick
         else _train_episode_counts(situations, TRAIN_EPISODES_PER_SITUATION)
     )
-    held_out_count = 1 if quick else HELD_OUT_EPISODES_PER_SCENARIO
+    # episodes per scenario asked for by name (lab.eval.situation_replay train --count)
+    train_counts.update(
+        {k: v for k, v in (getattr(args, "train_counts", None) or {}).items() if k in situations}
+    )
+    held_out_count = getattr(args, "held_out", None) or (
+        1 if quick else HELD_OUT_EPISODES_PER_SCENARIO
+    )
     jobs = [
         RecordJob(name, e, setup, limit)
         for name, count in train_counts.items()

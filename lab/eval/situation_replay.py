@@ -350,6 +350,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--model", help="score: the model directory (default models/situation)")
     parser.add_argument("--out", default=sit.DEFAULT_OUT, help="train: where the model goes")
     parser.add_argument("--config", help="the team file")
+    parser.add_argument(
+        "--count",
+        action="append",
+        default=[],
+        metavar="SCENARIO=N",
+        help="train: episodes of a scenario (default: 20 per situation, DESIGN §6)",
+    )
+    parser.add_argument("--held-out", type=int, help="train: tune episodes per scenario")
     args = parser.parse_args(argv)
     setup = TeamSetup.load(args.config)
     cache = Path(args.cache)
@@ -359,8 +367,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(json.dumps({"recordings": len(found), "cache": str(cache)}))
         return 0
     if args.action == "train":
+        counts = {}
+        for item in args.count:
+            name, _, number = item.partition("=")
+            if not number.isdigit():
+                parser.error(f"--count wants SCENARIO=N, got {item!r}")
+            counts[name] = int(number)
         result = sit.train_situation(
-            argparse.Namespace(out=args.out, seed=args.seed, config=args.config, cache=str(cache))
+            argparse.Namespace(
+                out=args.out,
+                seed=args.seed,
+                config=args.config,
+                cache=str(cache),
+                train_counts=counts,
+                held_out=args.held_out,
+            )
         )
         print(json.dumps(result, default=str))
         return 0
