@@ -175,7 +175,8 @@ def test_continuity_is_twice_the_bearing(
     # object off the heading, so Φ = (2θ / (π/2))² in front, 4 behind, 0 when standing.
     speed = math.hypot(*v)
     rx, ry = obj[0] - robot[0], obj[1] - robot[1]
-    if speed < 0.05 or (rx == 0.0 and ry == 0.0):
+    # an offset whose square rounds to 0 (1e-283 m) is the robot's own point: on its path
+    if speed < 0.05 or rx * rx + ry * ry == 0.0:
         expected = 0.0
     elif v[0] * rx + v[1] * ry < 0.0:
         expected = 4.0
