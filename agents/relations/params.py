@@ -8,6 +8,9 @@ from dataclasses import dataclass
 from typing import Final, Literal, get_args
 
 Factor = Literal["common_fate", "proximity", "continuity", "similarity"]
+#: "paper": DESIGN §5's four factors and Otsu, exactly; "team": the path and the task
+#: (agents.relations.team), the default.
+RelationModel = Literal["team", "paper"]
 
 #: The four gestalt factors of DESIGN §5, in the order the paper introduces them.
 FACTORS: Final[tuple[Factor, ...]] = get_args(Factor)
@@ -35,17 +38,65 @@ class RelationParams:
     # default: the default team's gripper carries the transportation scenario's pipe.
     tool_names: tuple[str, ...] = ("pipe",)
 
+    # --- the team model (agents.relations.team); `paper` reads none of these ---------------
+    model: RelationModel = "team"
+    # Where what the gripper handles goes, "carried:destination" (the goal factor's partners).
+    partners: tuple[str, ...] = ("pipe:valve", "pencil:holder")
+    # The robot's footprint: a capsule of this radius (m) around its spine, which reaches
+    # this far ahead of (gripper included) and behind the tracked position.
+    robot_radius: float = 0.22
+    robot_front: float = 0.25
+    robot_back: float = 0.1
+    # Clearance: footprints this close now count half (m).
+    near_margin: float = 0.5
+    # Sweep: footprints this close along the path count half (m), over this horizon (s),
+    # sampled every sweep_step_s.
+    path_margin: float = 0.3
+    sweep_horizon_s: float = 2.0
+    sweep_step_s: float = 0.1
+    # Goal: the goal counts half at this gap (m); only names at least this similar count.
+    goal_reach_m: float = 1.5
+    goal_similarity_floor: float = 0.8
+    # The yaw rate's smoothing time constant (s).
+    yaw_rate_tau_s: float = 0.4
+    # A member stays while E is at least this (it entered at 1/2).
+    stay_threshold: float = 0.35
+
     def __post_init__(self) -> None:
         positive = {
             "delta": self.delta,
             "v_min": self.v_min,
             "eps_cf": self.eps_cf,
             "d_max": self.d_max,
+            "robot_radius": self.robot_radius,
+            "near_margin": self.near_margin,
+            "path_margin": self.path_margin,
+            "sweep_horizon_s": self.sweep_horizon_s,
+            "sweep_step_s": self.sweep_step_s,
+            "goal_reach_m": self.goal_reach_m,
+            "yaw_rate_tau_s": self.yaw_rate_tau_s,
         }
         for name, value in positive.items():
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {value!r}")
-        for name, value in {"lambda_g": self.lambda_g, "lam": self.lam}.items():
+        for name, value in {"robot_front": self.robot_front, "robot_back": self.robot_back}.items():
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
+        if self.model not in get_args(RelationModel):
+            raise ValueError(f"model must be one of {get_args(RelationModel)}, got {self.model!r}")
+        for pair in self.partners:
+            carried, sep, partner = str(pair).partition(":")
+            if not sep or not carried.strip() or not partner.strip():
+                raise ValueError(f"partners take 'carried:destination', got {pair!r}")
+        checks = {
+            "lambda_g": self.lambda_g,
+            "lam": self.lam,
+            "goal_similarity_floor": self.goal_similarity_floor,
+            "stay_threshold": self.stay_threshold,
+        }
+        if not self.goal_similarity_floor < 1.0:
+            raise ValueError("goal_similarity_floor must be < 1")
+        for name, value in checks.items():
             if not (math.isfinite(value) and 0.0 <= value <= 1.0):
                 raise ValueError(f"{name} must lie in [0, 1], got {value!r}")
         if (

@@ -11,22 +11,32 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 import numpy as np
 
 from agents.model_files import SITUATION_DIR, resolve_model_dir
 from agents.relations import (
-    ALL_FACTORS,
+    FACTORS,
     CommonFateLatch,
-    Factor,
     RelationParams,
     check_factors,
     expected_semantic_relation,
     load_wordnet,
     relations_for_objects,
     select_roi,
+)
+from agents.relations.params import RelationModel
+from agents.relations.team import (
+    TEAM_FACTORS,
+    Motion,
+    MotionEstimate,
+    check_team_factors,
+    parse_partners,
+    partner_names,
+    select_with_hysteresis,
+    team_relations,
 )
 from agents.situation import (
     FrameAssessment,
@@ -55,6 +65,8 @@ from team.messages import (
     WideObjects,
 )
 
+#: The team model's ROI takes objects in at E >= 1/2, every factor's margin.
+TEAM_ENTER = 0.5
 #: s of sim time between the teammate's odometry and a frame beyond which it is not used
 TEAMMATE_MAX_AGE_S = 0.5
 
@@ -91,14 +103,20 @@ class WideViewPipeline:
         situation_model: SituationModel | None,
         *,
         params: RelationParams | None = None,
-        factors: frozenset[Factor] = ALL_FACTORS,
+        factors: Iterable[str] | None = None,
         warning_valid_s: float = 0.5,
         situation_config: SituationConfig | None = None,
     ) -> None:
         self.perception = perception
         self.situation_model = situation_model
         self.params = params or RelationParams()
-        self.factors = factors
+        # The relation model's factors (all of them unless an ablation says otherwise).
+        self.factors = self.check(factors if factors is not None else self.model_factors())
+        self.motion = MotionEstimate(self.params.v_min, self.params.yaw_rate_tau_s)
+        self._motion = Motion(0.0, 0.0, 0.0)
+        self._partners = parse_partners(self.params.partners)
+        # The team model's last members, per factor set (hysteresis; ablations keep their own).
+        self._members: dict[frozenset[str], frozenset[int]] = {}
         self.warning_valid_s = warning_valid_s
         self.latch: CommonFateLatch[int] = CommonFateLatch.from_params(self.params)
         if situation_model is not None:
@@ -113,7 +131,19 @@ class WideViewPipeline:
         self.last_assessment: FrameAssessment | None = None
         # The common fate the last frame latched, per track id: `relate` reuses it.
         self._common_fate: dict[int, bool] = {}
-        self._semantic_cache: dict[tuple[tuple[str, float], ...], float] = {}
+        self._semantic_cache: dict[
+            tuple[tuple[tuple[str, float], ...], tuple[str, ...]], float
+        ] = {}
+
+    def model_factors(self, model: RelationModel | None = None) -> tuple[str, ...]:
+        """The factors of a relation model (default: this pipeline's), for the ablation."""
+        return TEAM_FACTORS if (model or self.params.model) == "team" else FACTORS
+
+    def check(self, factors: Iterable[str], model: RelationModel | None = None) -> frozenset[str]:
+        """A valid non-empty subset of a model's factors, or ValueError."""
+        if (model or self.params.model) == "team":
+            return frozenset(check_team_factors(factors))
+        return frozenset(check_factors(factors))
 
     def on_teammate(self, odometry: LocalOdometry) -> None:
         """The local monitoring robot's odometry: where it stands is no object of the site."""
@@ -125,15 +155,17 @@ class WideViewPipeline:
             return []
         return [(odometry.pose[0], odometry.pose[1])]
 
-    def semantic(self, obj: TrackedObject) -> float:
-        """E_s of an object's top-k names (cached: names change slowly)."""
-        key = tuple((n.name, round(n.probability, 2)) for n in obj.names)
+    def semantic(self, obj: TrackedObject, tools: Sequence[str] | None = None) -> float:
+        """E_s of an object's top-k names against `tools` (default: the tool names; cached:
+        names change slowly)."""
+        tools = tuple(tools) if tools is not None else self.params.tool_names
+        candidates = tuple((n.name, round(n.probability, 2)) for n in obj.names)
+        key = (candidates, tools)
         value = self._semantic_cache.get(key)
         if value is None:
             if len(self._semantic_cache) > 4096:
                 self._semantic_cache.clear()
-            candidates = [(name, p) for name, p in key]
-            value = expected_semantic_relation(candidates, self.params.tool_names)
+            value = expected_semantic_relation(list(candidates), tools)
             self._semantic_cache[key] = value
         return value
 
@@ -169,16 +201,20 @@ class WideViewPipeline:
         frame: RgbdFrame,
         objects: Sequence[TrackedObject],
         robot: RobotTrack,
-        factors: Iterable[Factor],
+        factors: Iterable[str],
+        model: RelationModel | None = None,
     ) -> tuple[Relations, RoiProposal]:
-        """This frame's relations and ROI with only `factors` kept (the ablation of §9).
+        """This frame's relations and ROI of `model` (default: the pipeline's) with only
+        `factors` kept (the ablation of §9; `paper` beside the team's model).
 
-        Call it after `process` on the same frame's objects: it takes the common fate that
-        frame latched and steps no state (latch, roi_seq, situations), so any number of
+        Call it after `process` on the same frame's objects: it takes the common fate and
+        the robot's motion that frame estimated and steps no shared state (latch, motion,
+        roi_seq, situations; each factor set keeps its own hysteresis), so any number of
         factor subsets can be scored on one perception result.
         """
+        model = model or self.params.model
         cf = np.array([self._common_fate.get(o.id, False) for o in objects], dtype=np.bool_)
-        return self._relations(frame, objects, robot, cf, check_factors(factors))
+        return self._relations(frame, objects, robot, cf, self.check(factors, model), model)
 
     def relate_given(
         self, frame: RgbdFrame, objects: Sequence[TrackedObject], robot: RobotTrack
@@ -199,8 +235,9 @@ class WideViewPipeline:
         self.latch.retain(set(ids))
         cf = self.latch.update_many(ids, robot_xy, robot_v, xy, v) if ids else np.zeros(0, bool)
         self._common_fate = {i: bool(c) for i, c in zip(ids, cf, strict=True)}
+        self._motion = self.motion.update(frame.stamp, robot.velocity[:2])
         self.roi_seq += 1
-        return self._relations(frame, objects, robot, cf, self.factors)
+        return self._relations(frame, objects, robot, cf, self.factors, self.params.model)
 
     def _relations(
         self,
@@ -208,15 +245,19 @@ class WideViewPipeline:
         objects: Sequence[TrackedObject],
         robot: RobotTrack,
         cf: np.ndarray,
-        factors: frozenset[Factor],
+        factors: frozenset[str],
+        model: RelationModel,
     ) -> tuple[Relations, RoiProposal]:
+        """The published relations are always the paper's factors (the situation model reads
+        them); the ROI, its threshold and its members' E are the model's."""
         p = self.params
         robot_xy = np.array(robot.position[:2])
         robot_v = np.array(robot.velocity[:2])
         xy = np.array([o.position[:2] for o in objects], dtype=np.float64).reshape(-1, 2)
         v = np.array([o.velocity[:2] for o in objects], dtype=np.float64).reshape(-1, 2)
         e_s = np.array([self.semantic(o) for o in objects], dtype=np.float64)
-        table = relations_for_objects(robot_xy, robot_v, xy, v, cf, e_s, p, kept=factors)
+        paper_factors = check_factors(factors) if model == "paper" else frozenset(FACTORS)
+        table = relations_for_objects(robot_xy, robot_v, xy, v, cf, e_s, p, kept=paper_factors)
         entries = [
             RelationEntry(
                 id=o.id,
@@ -230,7 +271,18 @@ class WideViewPipeline:
             )
             for i, o in enumerate(objects)
         ]
-        members, threshold = select_roi({e.id: e.value for e in entries})
+        published = entries
+        if model == "paper":
+            members, threshold = select_roi({e.id: e.value for e in entries})
+        else:
+            team_e = self._team_values(objects, robot, cf, factors)
+            previous = self._members.get(factors, frozenset())
+            members = select_with_hysteresis(
+                team_e, previous, enter=TEAM_ENTER, stay=p.stay_threshold
+            )
+            self._members[factors] = members
+            threshold = TEAM_ENTER
+            entries = [replace(e, value=team_e[e.id]) for e in entries]
         by_id = {o.id: o for o in objects}
         roi = RoiProposal(
             roi_seq=self.roi_seq,
@@ -245,8 +297,29 @@ class WideViewPipeline:
             robot=robot,
             sent_wall=frame.sent_wall,
         )
-        relations = Relations(frame.stamp, frame.seq, threshold, entries)
+        relations = Relations(frame.stamp, frame.seq, threshold, published)
         return relations, roi
+
+    def _team_values(
+        self,
+        objects: Sequence[TrackedObject],
+        robot: RobotTrack,
+        cf: np.ndarray,
+        factors: frozenset[str],
+    ) -> dict[int, float]:
+        """E of the team model (agents.relations.team) per object id."""
+        p = self.params
+        if not objects:
+            return {}
+        xy = np.array([o.position[:2] for o in objects], dtype=np.float64).reshape(-1, 2)
+        radius = np.array([planar_radius(o.size) for o in objects], dtype=np.float64)
+        carried = [o.name for o, c in zip(objects, cf, strict=True) if c]
+        goals = (*p.tool_names, *partner_names(carried, p.tool_names, self._partners))
+        similarity = np.array([self.semantic(o, goals) for o in objects], dtype=np.float64)
+        table = team_relations(
+            robot.position[:2], self._motion, xy, radius, cf, similarity, p, kept=factors
+        )
+        return {o.id: float(e) for o, e in zip(objects, table.e, strict=True)}
 
     def _interpret(
         self,

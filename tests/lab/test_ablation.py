@@ -62,7 +62,7 @@ def test_relate_with_all_factors_is_what_process_published_and_steps_nothing() -
     pipeline = WideViewPipeline(
         tracks,
         None,
-        params=RelationParams(tool_names=("pipe",)),
+        params=RelationParams(tool_names=("pipe",), model="paper"),
         situation_config=SituationConfig(),
     )
     for seq in range(5):
