@@ -45,18 +45,20 @@ class RelationParams:
     # The robot's footprint: a capsule of this radius (m) around its spine, which reaches
     # this far ahead of (gripper included) and behind the tracked position.
     robot_radius: float = 0.22
-    robot_front: float = 0.25
+    robot_front: float = 0.45
     robot_back: float = 0.1
     # Clearance: footprints this close now count half (m).
     near_margin: float = 0.5
     # Sweep: footprints this close along the path count half (m), over this horizon (s),
     # sampled every sweep_step_s.
     path_margin: float = 0.3
-    sweep_horizon_s: float = 2.0
+    sweep_horizon_s: float = 2.5
     sweep_step_s: float = 0.1
     # Goal: the goal counts half at this gap (m); only names at least this similar count.
     goal_reach_m: float = 1.5
     goal_similarity_floor: float = 0.8
+    # ... and, while the robot moves, only within this cosine of its heading.
+    goal_heading_cos: float = 0.8
     # The yaw rate's smoothing time constant (s).
     yaw_rate_tau_s: float = 0.4
     # A member stays while E is at least this (it entered at 1/2).

@@ -24,7 +24,7 @@ the horizon H. A robot slower than v_min has no path.
 C_i = 2^(−(g_i⁰ / m_n)²), g_i⁰ = gap(i, P(0)), m_n = 0.5 m.
 
 **Sweep** (what they are about to reach along the tracked motion):
-S_i = max over t_k ∈ (0, H] of 2^(−(gap(i, P(t_k)) / m_p)²), m_p = 0.3 m, H = 2 s. The first
+S_i = max over t_k ∈ (0, H] of 2^(−(gap(i, P(t_k)) / m_p)²), m_p = 0.3 m, H = 2.5 s. The first
 t_k with gap ≤ m_p is the object's time to reach τ_i (reported as `time_to_reach`); S_i ≥ 1/2
 exactly when τ_i ≤ H. Objects behind the robot or off its path are never swept: they enter
 only through clearance.
@@ -36,7 +36,9 @@ objects' names (`partners`, configured pairs such as pipe → valve: the WordNet
 finds the valve whatever the classifier's top-k spread); made sharp,
 ĝ_i = clip((σ_i − σ_0)/(1 − σ_0), 0, 1), σ_0 = 0.8, so that only an object named like the
 goal counts;
-G_i = ĝ_i · 2^(−(g_i⁰ / R_g)²), R_g = 1.5 m: the goal once it is near, not across the site.
+G_i = ĝ_i · 2^(−(g_i⁰ / R_g)²) · [v < v_min or cos β_i ≥ c_g], R_g = 1.5 m, β_i the bearing of
+O_i off the heading, c_g = 0.8: the goal once it is near and the robot heads for it, not one
+across the site or one it drives past.
 
 **Common fate**: CF_i as DESIGN §5 (latched), worth 1.
 
@@ -256,6 +258,11 @@ def team_relations(
         time_to_reach = np.full(n, np.inf)
     sharp = goal_sharpness(goal_similarity, params.goal_similarity_floor)
     goal = sharp * margin_value(gaps[0], params.goal_reach_m)
+    if moving:  # a goal counts once the robot heads for it (within the heading cone)
+        rx, ry = xy[:, 0] - float(robot_xy[0]), xy[:, 1] - float(robot_xy[1])
+        d = np.sqrt(rx * rx + ry * ry)
+        cos_bearing = np.divide(c0 * rx + s0 * ry, d, out=np.ones(n), where=d > 0.0)
+        goal = np.where(cos_bearing >= params.goal_heading_cos, goal, 0.0)
     e = np.zeros(n)
     if "common_fate" in factors:
         e = np.maximum(e, cf.astype(np.float64))

@@ -314,7 +314,10 @@ class WideViewPipeline:
         xy = np.array([o.position[:2] for o in objects], dtype=np.float64).reshape(-1, 2)
         radius = np.array([planar_radius(o.size) for o in objects], dtype=np.float64)
         carried = [o.name for o, c in zip(objects, cf, strict=True) if c]
-        goals = (*p.tool_names, *partner_names(carried, p.tool_names, self._partners))
+        # What the gripper handles (the tools, and the carried side of each partner pair),
+        # and where each goes: the goal factor's names.
+        handled = (*p.tool_names, *self._partners)
+        goals = (*handled, *partner_names(carried, handled, self._partners))
         similarity = np.array([self.semantic(o, goals) for o in objects], dtype=np.float64)
         table = team_relations(
             robot.position[:2], self._motion, xy, radius, cf, similarity, p, kept=factors

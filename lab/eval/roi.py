@@ -15,9 +15,13 @@ objects, names, velocities and robot) instead of perception: the method's own ce
 against this reference, which no perception work can lift.
 
 The ablation (DESIGN §9, the paper's factor study) scores the same frames with each of the
-15 non-empty subsets of the four factors: perception and the common-fate latch run once
-per frame, the relations and the Otsu split once per subset (`WideViewPipeline.relate`);
-each subset's P is the panel's mean, as the headline.
+15 non-empty subsets of the default (team) model's four factors, and `paper.ablation` with
+each subset of the paper's: perception, the common-fate latch and the robot's motion
+estimate run once per frame, the relations and the ROI rule once per subset
+(`WideViewPipeline.relate`); each subset's P is the panel's mean, as the headline.
+`paper` scores the paper's model (DESIGN §5 exactly, Otsu) on the same frames, through
+perception and fed ground truth. `member_changes_per_s`: ROI members in plus out per second
+of sim time (flicker), of the default model and of `paper`.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from agents.relations import FACTORS, UNKNOWN, Factor
+from agents.relations.team import TEAM_FACTORS
 from agents.wide_view.config import WideViewConfig
 from agents.wide_view.pipeline import WideViewPipeline
 from agents.worker_sim.reference_roi import ANNOTATORS
@@ -52,10 +57,35 @@ QUICK_EPISODES = 1
 QUICK_TIME_LIMIT_S = 6.0
 
 
-def subset_key(factors: Iterable[Factor]) -> str:
-    """ "proximity+continuity": the factors in FACTORS order, joined by "+"."""
+def subset_key(factors: Iterable[str], order: Iterable[str] = FACTORS) -> str:
+    """ "proximity+continuity": the factors in FACTORS (or `order`) order, joined by "+"."""
     kept = set(factors)
-    return "+".join(f for f in FACTORS if f in kept)
+    return "+".join(f for f in order if f in kept)
+
+
+@dataclass(slots=True)
+class MemberChanges:
+    """ROI members in plus out between consecutive frames, over sim time."""
+
+    changes: int = 0
+    seconds: float = 0.0
+    _last: frozenset[int] | None = None
+    _stamp: float | None = None
+
+    def add(self, stamp: float, members: Iterable[int]) -> None:
+        now = frozenset(members)
+        if self._last is not None and self._stamp is not None:
+            self.changes += len(now ^ self._last)
+            self.seconds += max(0.0, stamp - self._stamp)
+        self._last, self._stamp = now, stamp
+
+    def merge(self, other: MemberChanges) -> None:
+        self.changes += other.changes
+        self.seconds += other.seconds
+
+    @property
+    def per_s(self) -> float | None:
+        return round(self.changes / self.seconds, 3) if self.seconds > 0 else None
 
 
 def roi_agreement(
@@ -192,6 +222,12 @@ class RoiEpisode:
     disagreements: Counter[str] = field(default_factory=Counter)
     # The same relations and ROI rule fed the ground truth instead of perception.
     truth_inputs: PanelAgreement = field(default_factory=PanelAgreement)
+    # The paper's model on the same frames: through perception, fed ground truth, ablated.
+    paper: PanelAgreement = field(default_factory=PanelAgreement)
+    paper_truth_inputs: PanelAgreement = field(default_factory=PanelAgreement)
+    paper_subsets: dict[str, PanelAgreement] = field(default_factory=dict)
+    changes: MemberChanges = field(default_factory=MemberChanges)
+    paper_changes: MemberChanges = field(default_factory=MemberChanges)
     stats: EpisodeStats | None = None
 
 
@@ -205,16 +241,22 @@ def roi_episode(job: RoiJob) -> RoiEpisode:
         job.scenario, job.episode, pipeline, setup=job.setup, time_limit_s=job.time_limit_s
     )
     result = RoiEpisode(job.scenario, job.episode)
-    subsets = FACTOR_SUBSETS if job.ablation else ()
-    for key in map(subset_key, subsets):
-        result.subsets[key] = PanelAgreement()
+    team_order = pipeline.model_factors()
+    subsets = _subsets(team_order) if job.ablation else []
+    paper_subsets = FACTOR_SUBSETS if job.ablation else ()
+    for subset in subsets:
+        result.subsets[subset_key(subset, team_order)] = PanelAgreement()
+    for key in map(subset_key, paper_subsets):
+        result.paper_subsets[key] = PanelAgreement()
     # its own latch, following the true objects
     on_truth = pipeline_factory(job.config, situation=SituationConfig())()
     for record in run.frames():
         result.frames += 1
         truth = record.truth
         visible = visible_objects(truth)
-        _truth_inputs_agreement(on_truth, record.frame, truth, visible, result.truth_inputs)
+        _truth_inputs_agreement(
+            on_truth, record.frame, truth, visible, result.truth_inputs, result.paper_truth_inputs
+        )
         out = record.output
         tracks = [o for o in out.objects.objects if o.source != "local"] if out else []
         association = associate_tracks(tracks, truth)
@@ -222,16 +264,32 @@ def roi_episode(job: RoiJob) -> RoiEpisode:
         if out is None or out.roi is None or robot is None:
             # rejected, or no robot in view: the wide view publishes no ROI
             result.frames_without_roi += 1
-            result.full.add((), association, truth, visible)
-            for agreement in result.subsets.values():
+            for agreement in (
+                result.full,
+                result.paper,
+                *result.subsets.values(),
+                *result.paper_subsets.values(),
+            ):
                 agreement.add((), association, truth, visible)
+            result.changes.add(truth.stamp, ())
+            result.paper_changes.add(truth.stamp, ())
             continue
         members = [m.id for m in out.roi.members]
         result.full.add(members, association, truth, visible)
+        result.changes.add(truth.stamp, members)
         result.disagreements.update(roi_disagreements(members, association, truth, visible))
+        _, paper_roi = pipeline.relate(record.frame, tracks, robot, FACTORS, "paper")
+        paper_members = [m.id for m in paper_roi.members]
+        result.paper.add(paper_members, association, truth, visible)
+        result.paper_changes.add(truth.stamp, paper_members)
         for subset in subsets:
             _, roi = pipeline.relate(record.frame, tracks, robot, subset)
-            result.subsets[subset_key(subset)].add(
+            result.subsets[subset_key(subset, team_order)].add(
+                [m.id for m in roi.members], association, truth, visible
+            )
+        for paper_subset in paper_subsets:
+            _, roi = pipeline.relate(record.frame, tracks, robot, paper_subset, "paper")
+            result.paper_subsets[subset_key(paper_subset)].add(
                 [m.id for m in roi.members], association, truth, visible
             )
     result.stats = run.stats
@@ -244,10 +302,12 @@ def _truth_inputs_agreement(
     truth: SimTruth,
     visible: set[int],
     into: PanelAgreement,
+    paper_into: PanelAgreement | None = None,
 ) -> None:
     """Agreement of the ROI the relations pick from the true objects the camera shows
     (their true class, `unknown` for unlearned ones; true positions and velocities) and
-    the true robot: what perfect perception would give, the method's own ceiling."""
+    the true robot: what perfect perception would give, the method's own ceiling.
+    `paper_into`: the same for the paper's model (DESIGN §5) on the same inputs."""
     objects = [
         TrackedObject(
             id=o.id,
@@ -267,9 +327,14 @@ def _truth_inputs_agreement(
     ids = [o.id for o in objects]
     if not ids:
         into.add((), {}, truth, visible)
+        if paper_into is not None:
+            paper_into.add((), {}, truth, visible)
         return
     _, roi = pipeline.relate_given(frame, objects, robot)
     into.add([m.id for m in roi.members], {i: i for i in ids}, truth, visible)
+    if paper_into is not None:
+        _, paper_roi = pipeline.relate(frame, objects, robot, FACTORS, "paper")
+        paper_into.add([m.id for m in paper_roi.members], {i: i for i in ids}, truth, visible)
 
 
 def plan_eval(
@@ -303,9 +368,15 @@ def eval_roi(args: argparse.Namespace) -> dict[str, Any]:
     ]
     started = time.perf_counter()
     per_scenario = {name: PanelAgreement() for name in names}
+    paper_per_scenario = {name: PanelAgreement() for name in names}
+    changes_per_scenario = {name: MemberChanges() for name in names}
     overall = PanelAgreement()
     truth_inputs = PanelAgreement()
-    ablation = {subset_key(s): PanelAgreement() for s in FACTOR_SUBSETS}
+    paper, paper_truth_inputs = PanelAgreement(), PanelAgreement()
+    changes, paper_changes = MemberChanges(), MemberChanges()
+    team_order = TEAM_FACTORS if config.relations.model == "team" else FACTORS
+    ablation = {subset_key(s, team_order): PanelAgreement() for s in _subsets(team_order)}
+    paper_ablation = {subset_key(s): PanelAgreement() for s in FACTOR_SUBSETS}
     frames = frames_without_roi = 0
     disagreements: Counter[str] = Counter()
     runs: list[EpisodeStats] = []
@@ -316,6 +387,14 @@ def eval_roi(args: argparse.Namespace) -> dict[str, Any]:
             truth_inputs.merge(result.truth_inputs)
             for key, agreement in result.subsets.items():
                 ablation[key].merge(agreement)
+            for key, agreement in result.paper_subsets.items():
+                paper_ablation[key].merge(agreement)
+            paper.merge(result.paper)
+            paper_per_scenario[result.scenario].merge(result.paper)
+            paper_truth_inputs.merge(result.paper_truth_inputs)
+            changes.merge(result.changes)
+            paper_changes.merge(result.paper_changes)
+            changes_per_scenario[result.scenario].merge(result.changes)
             frames += result.frames
             frames_without_roi += result.frames_without_roi
             disagreements.update(result.disagreements)
@@ -327,10 +406,28 @@ def eval_roi(args: argparse.Namespace) -> dict[str, Any]:
         "false_members_per_frame": overall.false_members / overall.frames
         if overall.frames
         else None,
-        "per_scenario": {name: a.P for name, a in per_scenario.items()},
+        "per_scenario": {
+            name: {
+                "P": a.P,
+                "P_by_annotator": a.P_by_annotator(),
+                "paper_P": paper_per_scenario[name].P,
+                "member_changes_per_s": changes_per_scenario[name].per_s,
+            }
+            for name, a in per_scenario.items()
+        },
+        "model": config.relations.model,
         "ablation": {key: a.P for key, a in ablation.items()},
-        # The paper's own model: its four factors, nothing added (DESIGN §5).
-        "P_paper_model": ablation[subset_key(FACTORS)].P,
+        "member_changes_per_s": changes.per_s,
+        # The paper's own model: its four factors and Otsu, nothing added (DESIGN §5).
+        "paper": {
+            "P": paper.P,
+            "P_by_annotator": paper.P_by_annotator(),
+            "P_truth_inputs": paper_truth_inputs.P,
+            "P_truth_inputs_by_annotator": paper_truth_inputs.P_by_annotator(),
+            "member_changes_per_s": paper_changes.per_s,
+            "ablation": {key: a.P for key, a in paper_ablation.items()},
+        },
+        "P_paper_model": paper.P,
         # The relations and ROI rule fed ground truth instead of perception: the part
         # of 1 - P that better perception cannot remove.
         "P_truth_inputs": truth_inputs.P,
@@ -344,6 +441,10 @@ def eval_roi(args: argparse.Namespace) -> dict[str, Any]:
         "episode_wall_s_median": _median([r.wall_s for r in runs]),
         "wall_s": round(time.perf_counter() - started, 1),
     }
+
+
+def _subsets(order: tuple[str, ...]) -> list[tuple[str, ...]]:
+    return [c for size in range(1, len(order) + 1) for c in itertools.combinations(order, size)]
 
 
 def _median(values: list[float]) -> float | None:
