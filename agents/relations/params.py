@@ -96,6 +96,8 @@ class RelationParams:
             "goal_similarity_floor": self.goal_similarity_floor,
             "stay_threshold": self.stay_threshold,
         }
+        if not (math.isfinite(self.goal_heading_cos) and -1.0 <= self.goal_heading_cos <= 1.0):
+            raise ValueError(f"goal_heading_cos must lie in [-1, 1], got {self.goal_heading_cos!r}")
         if not self.goal_similarity_floor < 1.0:
             raise ValueError("goal_similarity_floor must be < 1")
         for name, value in checks.items():
