@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
@@ -156,10 +156,14 @@ class WideViewPipeline:
         return [(odometry.pose[0], odometry.pose[1])]
 
     def semantic(self, obj: TrackedObject, tools: Sequence[str] | None = None) -> float:
-        """E_s of an object's top-k names against `tools` (default: the tool names; cached:
-        names change slowly)."""
+        """E_s of an object's top-k names against `tools` (default: the tool names)."""
+        return self._semantic_of(_candidates(obj), tools)
+
+    def _semantic_of(
+        self, candidates: tuple[tuple[str, float], ...], tools: Sequence[str] | None = None
+    ) -> float:
+        """E_s of top-k candidates (cached: names change slowly)."""
         tools = tuple(tools) if tools is not None else self.params.tool_names
-        candidates = tuple((n.name, round(n.probability, 2)) for n in obj.names)
         key = (candidates, tools)
         value = self._semantic_cache.get(key)
         if value is None:
@@ -255,7 +259,8 @@ class WideViewPipeline:
         robot_v = np.array(robot.velocity[:2])
         xy = np.array([o.position[:2] for o in objects], dtype=np.float64).reshape(-1, 2)
         v = np.array([o.velocity[:2] for o in objects], dtype=np.float64).reshape(-1, 2)
-        e_s = np.array([self.semantic(o) for o in objects], dtype=np.float64)
+        candidates = [_candidates(o) for o in objects]
+        e_s = np.array([self._semantic_of(c) for c in candidates], dtype=np.float64)
         paper_factors = check_factors(factors) if model == "paper" else frozenset(FACTORS)
         table = relations_for_objects(robot_xy, robot_v, xy, v, cf, e_s, p, kept=paper_factors)
         entries = [
@@ -275,14 +280,26 @@ class WideViewPipeline:
         if model == "paper":
             members, threshold = select_roi({e.id: e.value for e in entries})
         else:
-            team_e = self._team_values(objects, robot, cf, factors)
+            team_e = self._team_values(objects, candidates, robot, cf, factors)
             previous = self._members.get(factors, frozenset())
             members = select_with_hysteresis(
                 team_e, previous, enter=TEAM_ENTER, stay=p.stay_threshold
             )
             self._members[factors] = members
             threshold = TEAM_ENTER
-            entries = [replace(e, value=team_e[e.id]) for e in entries]
+            entries = [
+                RelationEntry(
+                    e.id,
+                    e.name,
+                    e.common_fate,
+                    e.proximity,
+                    e.continuity,
+                    e.geometric,
+                    e.semantic,
+                    team_e[e.id],
+                )
+                for e in entries
+            ]
         by_id = {o.id: o for o in objects}
         roi = RoiProposal(
             roi_seq=self.roi_seq,
@@ -303,6 +320,7 @@ class WideViewPipeline:
     def _team_values(
         self,
         objects: Sequence[TrackedObject],
+        candidates: Sequence[tuple[tuple[str, float], ...]],
         robot: RobotTrack,
         cf: np.ndarray,
         factors: frozenset[str],
@@ -318,7 +336,7 @@ class WideViewPipeline:
         # and where each goes: the goal factor's names.
         handled = (*p.tool_names, *self._partners)
         goals = (*handled, *partner_names(carried, handled, self._partners))
-        similarity = np.array([self.semantic(o, goals) for o in objects], dtype=np.float64)
+        similarity = np.array([self._semantic_of(c, goals) for c in candidates], dtype=np.float64)
         table = team_relations(
             robot.position[:2], self._motion, xy, radius, cf, similarity, p, kept=factors
         )
@@ -407,6 +425,11 @@ def gestalt_samples(
             object_radius=planar_radius(obj.size),
         )
     return samples
+
+
+def _candidates(obj: TrackedObject) -> tuple[tuple[str, float], ...]:
+    """An object's top-k names as E_s's cache key (probabilities to two decimals)."""
+    return tuple((n.name, round(n.probability, 2)) for n in obj.names)
 
 
 def planar_radius(size: Sequence[float]) -> float:
