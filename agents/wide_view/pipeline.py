@@ -190,6 +190,7 @@ class WideViewPipeline:
             # Nothing to relate to: no ROI and no fresh warning, so receivers go stale.
             self.latch.retain({o.id for o in objects})
             self._common_fate = {}
+            self._members = {}  # no ROI was published: nothing to hold on to
             self.last_documents = {}
             self.last_assessment = None
             return WideViewOutput(reported, None, None, None, None, timings)
