@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from team import codec, keys
-from team.config import ConfigError, TeamConfig, check_endpoint, load_team_config
+from team.config import ConfigError, TeamConfig, endpoints_from_cli, load_team_config
 
 log = logging.getLogger("team")
 
@@ -35,17 +35,6 @@ def _add_config_args(p: argparse.ArgumentParser) -> None:
         default=[],
         help="override a config key, e.g. --set zenoh.shared_memory=false (repeatable)",
     )
-
-
-def _endpoints(values: Sequence[str] | None) -> tuple[str, ...] | None:
-    if not values:
-        return None
-    for value in values:
-        try:
-            check_endpoint(value)
-        except ValueError as exc:
-            raise ConfigError(f"endpoint: {exc}") from None
-    return tuple(values)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -234,8 +223,8 @@ def _dispatch(args: argparse.Namespace) -> int:
         if spec is None:
             known = ", ".join(team.agents) or "none"
             raise ConfigError(f"{team.source}: no agent named {args.agent!r} (agents: {known})")
-        connect = _endpoints(args.connect)
-        listen = _endpoints(args.listen)
+        connect = endpoints_from_cli(args.connect)
+        listen = endpoints_from_cli(args.listen)
         peer = team.zenoh.agent_mode == "peer"
         if connect is not None and listen is None and not args.child and peer:
             # Alone on another host: be reachable by the peers the team gossips about.
@@ -245,12 +234,12 @@ def _dispatch(args: argparse.Namespace) -> int:
 
         return run_agent(spec, team, listen=listen, connect=connect, duration_s=args.duration)
     if args.command == "status":
-        return cmd_status(_load(args), _endpoints(args.connect), as_json=args.json)
+        return cmd_status(_load(args), endpoints_from_cli(args.connect), as_json=args.json)
     if args.command == "echo":
         return cmd_echo(
             _load(args),
             args.key,
-            _endpoints(args.connect),
+            endpoints_from_cli(args.connect),
             count=args.count,
             timeout_s=args.timeout,
             full=args.full,

@@ -105,6 +105,18 @@ class ZenohConfig:
         return self.connect or tuple(e for e in self.listen if not e.endswith(":0"))
 
 
+def endpoints_from_cli(values: Sequence[str] | None) -> tuple[str, ...] | None:
+    """`--connect` / `--listen` values checked as endpoints; None when none were given."""
+    if not values:
+        return None
+    for value in values:
+        try:
+            check_endpoint(value)
+        except ValueError as exc:
+            raise ConfigError(f"endpoint: {exc}") from None
+    return tuple(values)
+
+
 def check_endpoint(endpoint: str) -> None:
     """A Zenoh locator `proto/host:port` with a port in range; raises ValueError."""
     proto, sep, address = endpoint.partition("/")

@@ -12,11 +12,10 @@ import json
 import signal
 import sys
 import threading
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from team.config import AgentSpec, ConfigError, TeamConfig, check_endpoint
+from team.config import AgentSpec, ConfigError, TeamConfig, endpoints_from_cli
 
 RECORD_HELP = (
     "record the team's keys into FILE.mcap (all keys, or the KEYs given); "
@@ -79,17 +78,6 @@ def add_parsers(sub: Any, add_config_args: Any) -> None:
     )
 
 
-def _endpoints(values: Sequence[str] | None) -> tuple[str, ...] | None:
-    if not values:
-        return None
-    for value in values:
-        try:
-            check_endpoint(value)
-        except ValueError as exc:
-            raise ConfigError(f"endpoint: {exc}") from None
-    return tuple(values)
-
-
 def dispatch(args: argparse.Namespace, team: TeamConfig) -> int:
     if args.command == "record" and args.file == "info":
         if len(args.keys) != 1:
@@ -120,8 +108,8 @@ def record(args: argparse.Namespace, team: TeamConfig) -> int:
         )
     except ValueError as exc:
         raise ConfigError(f"team record: {exc}") from None
-    connect = _endpoints(args.connect)
-    listen = _endpoints(args.listen)
+    connect = endpoints_from_cli(args.connect)
+    listen = endpoints_from_cli(args.listen)
     if listen is not None and connect is None:
         connect = ()
     spec = AgentSpec("recorder", RECORDER_KIND, settings=settings)
@@ -166,8 +154,8 @@ def replay(args: argparse.Namespace, team: TeamConfig) -> int:
     except RecordingError as exc:
         say(str(exc))
         return 1
-    connect = _endpoints(args.connect)
-    listen = _endpoints(args.listen)
+    connect = endpoints_from_cli(args.connect)
+    listen = endpoints_from_cli(args.listen)
     if listen is not None and connect is None:
         connect = ()
     stop = threading.Event()
