@@ -603,7 +603,7 @@ def _episode_table(runs: Sequence[EpisodeRecording]) -> dict[str, Any]:
 def _plain(config: WideViewConfig) -> dict[str, Any]:
     import dataclasses
 
-    return {f.name: getattr(config, f.name) for f in dataclasses.fields(config)}
+    return dataclasses.asdict(config)  # nested settings (relations) as plain tables too
 
 
 # --- team eval situation ---------------------------------------------------------------

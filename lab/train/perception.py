@@ -702,8 +702,10 @@ def _score(
         learned_rej += int(r.is_object and r.names[0][0] == UNKNOWN)
         for k in range(3):
             hits[k] += int(name in top[: k + 1])
-        per_class[name][0] += int(bool(top) and top[0] == name)
-        per_class[name][1] += 1
+        # a class the network was not trained on (a smoke run's subset) scores as a miss
+        counts = per_class.setdefault(name, [0, 0])
+        counts[0] += int(bool(top) and top[0] == name)
+        counts[1] += 1
     n = max(n_learned, 1)
     exposed = set(clf.card.get("open_set", {}).get("outlier_classes", []))
     held = [v for c, v in per_unknown.items() if c not in exposed]
