@@ -41,7 +41,7 @@ class LocalView(Agent[LocalViewConfig]):
                 model_dir = REPO_ROOT / model_dir
             own = local_perception(model_dir)  # WeightsError: refuse to start
             # once, here, not in the loop; from the table on disk when it has every pair
-            warm_path_lengths(own.classifier.classes, c.relations.tool_names)
+            warm_path_lengths(own.classifier.classes, c.relations.semantic_targets)
             perception = own
         self.core = LocalViewCore(c, perception)
         self.frames = self.bus.subscribe(keys.CAM_LOCAL, mode="latest")

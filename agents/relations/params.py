@@ -64,6 +64,16 @@ class RelationParams:
     # A member stays while E is at least this (it entered at 1/2).
     stay_threshold: float = 0.35
 
+    @property
+    def semantic_targets(self) -> tuple[str, ...]:
+        """Every name E_s is taken against: the tools and both sides of each partner pair
+        (what a monitor warms its WordNet path table with before its loop starts)."""
+        names = list(self.tool_names)
+        for pair in self.partners:
+            carried, _, partner = str(pair).partition(":")
+            names += [carried.strip(), partner.strip()]
+        return tuple(dict.fromkeys(n for n in names if n))
+
     def __post_init__(self) -> None:
         positive = {
             "delta": self.delta,

@@ -464,7 +464,7 @@ def build_pipeline(
         situation = SituationModel.load(model_dir / SITUATION_DIR)
     # Once, here, not in the loop: the classes' similarities to the tools, from the table on
     # disk when it has them (WordNet itself takes seconds to load, tens on a busy machine).
-    warm_path_lengths(perception.classifier.classes, config.relations.tool_names)
+    warm_path_lengths(perception.classifier.classes, config.relations.semantic_targets)
     return WideViewPipeline(
         perception,
         situation if isinstance(situation, SituationModel) else None,

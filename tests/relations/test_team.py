@@ -171,3 +171,10 @@ def test_the_model_is_a_setting_and_paper_stays_selectable() -> None:
         load_dataclass(WideViewConfig, {"relations": {"model": "x"}}, source="t.toml", where="s")
     with pytest.raises(ValueError, match="unknown team factors"):
         check_team_factors(["proximity"])
+
+
+def test_semantic_targets_are_the_tools_and_both_sides_of_each_partner_pair() -> None:
+    # The monitors warm their WordNet path table with these before the loop starts: a name
+    # missing here loads WordNet inside a step (seconds, and a stop waiting on it).
+    params = RelationParams(tool_names=("pipe",), partners=("pipe:valve", "pencil:holder"))
+    assert params.semantic_targets == ("pipe", "valve", "pencil", "holder")
