@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Final, Literal, get_args
+from typing import Final, Literal, TypeVar, get_args
 
 Factor = Literal["common_fate", "proximity", "continuity", "similarity"]
 #: "paper": DESIGN §5's four factors and Otsu, exactly; "team": the path and the task
@@ -121,15 +121,23 @@ class RelationParams:
             raise ValueError(f"tool_names must name at least one tool, got {self.tool_names!r}")
 
 
+F = TypeVar("F", bound=str)
+
+
+def kept_subset(kept: Iterable[str], factors: tuple[F, ...], what: str) -> frozenset[F]:
+    """A non-empty subset of `factors` (a model's factor names), or one clear error."""
+    kept_set = frozenset(kept)
+    unknown = sorted(kept_set - frozenset(factors))
+    if unknown:
+        raise ValueError(f"unknown {what} {unknown}; expected a subset of {factors}")
+    if not kept_set:
+        raise ValueError(f"keep at least one of {factors}")
+    return frozenset(factor for factor in factors if factor in kept_set)
+
+
 def check_factors(kept: Iterable[str]) -> frozenset[Factor]:
     """Validate a set of kept factors: a non-empty subset of FACTORS."""
-    kept_set = frozenset(kept)
-    unknown = sorted(kept_set - ALL_FACTORS)
-    if unknown:
-        raise ValueError(f"unknown gestalt factors {unknown}; expected a subset of {FACTORS}")
-    if not kept_set:
-        raise ValueError(f"keep at least one of {FACTORS}")
-    return frozenset(factor for factor in FACTORS if factor in kept_set)
+    return kept_subset(kept, FACTORS, "gestalt factors")
 
 
 @dataclass(frozen=True)

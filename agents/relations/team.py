@@ -60,7 +60,7 @@ from typing import Final, Literal, TypeVar, get_args
 import numpy as np
 import numpy.typing as npt
 
-from agents.relations.params import RelationParams
+from agents.relations.params import RelationParams, kept_subset
 
 TeamFactor = Literal["common_fate", "clearance", "sweep", "goal"]
 #: The team model's factors, in the order the module's docstring introduces them.
@@ -75,13 +75,7 @@ K = TypeVar("K", bound=Hashable)
 
 def check_team_factors(kept: Iterable[str]) -> frozenset[TeamFactor]:
     """A non-empty subset of TEAM_FACTORS, or one clear error."""
-    kept_set = frozenset(kept)
-    unknown = sorted(kept_set - ALL_TEAM_FACTORS)
-    if unknown:
-        raise ValueError(f"unknown team factors {unknown}; expected a subset of {TEAM_FACTORS}")
-    if not kept_set:
-        raise ValueError(f"keep at least one of {TEAM_FACTORS}")
-    return frozenset(f for f in TEAM_FACTORS if f in kept_set)
+    return kept_subset(kept, TEAM_FACTORS, "team factors")
 
 
 def margin_value(gap: npt.ArrayLike, margin: float) -> FloatArray:
