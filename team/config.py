@@ -247,6 +247,9 @@ def team_config_from_table(raw: Mapping[str, Any], source: str) -> TeamConfig:
             config_cls, settings_raw, source=source, where=f"{where}.settings"
         )
         agents[name] = AgentSpec(name, spec.kind, spec.enabled, spec.restart, settings)
+    from team.monitors import check_monitor_names
+
+    check_monitor_names(agents, source)  # each local monitor's name is its own key segment
     return TeamConfig(
         team=base.team,
         zenoh=base.zenoh,

@@ -35,6 +35,7 @@ WIDE_SITUATION = Topic("wide/situation", m.SituationReport)
 WARNING = Topic("warning", m.DangerWarning)
 LOCAL_VIEWPOINT = Topic("local/viewpoint", m.Viewpoint)
 LOCAL_OVERRIDE = Topic("local/override", m.LocalOverride)
+LOCAL_COVERAGE = Topic("local/coverage", m.Coverage)
 
 ALL_TOPICS = (
     SIM_CLOCK,
@@ -53,7 +54,29 @@ ALL_TOPICS = (
     WARNING,
     LOCAL_VIEWPOINT,
     LOCAL_OVERRIDE,
+    LOCAL_COVERAGE,
 )
+
+#: The first local monitor's topics, which `for_monitor` renames for monitor m.
+MONITOR_TOPICS = (
+    CAM_LOCAL,
+    LOCAL_BASE_CMD,
+    LOCAL_ODOM,
+    LOCAL_ROI,
+    LOCAL_VIEWPOINT,
+    LOCAL_OVERRIDE,
+    LOCAL_COVERAGE,
+)
+
+
+def for_monitor(topic: Topic, monitor: str) -> Topic:
+    """Local monitor m's own version of one of the first monitor's topics (DESIGN §2:
+    `P/<m>/...` and `P/cam/<m>/rgbd`); the first monitor, `local`, keeps them as they are."""
+    if topic not in MONITOR_TOPICS:
+        raise ValueError(f"{topic.suffix} is not a local monitor's key")
+    if topic.suffix.startswith("cam/local/"):
+        return Topic(topic.suffix.replace("cam/local/", f"cam/{monitor}/", 1), topic.type)
+    return Topic(f"{monitor}/{topic.suffix.partition('/')[2]}", topic.type)
 
 
 def prefix(team: str) -> str:
@@ -73,8 +96,17 @@ def agent_status(team: str, agent: str) -> str:
 
 
 def topic_for_key(team: str, key_expr: str) -> Topic | None:
-    """The topic whose key is `key_expr`, or None (agents' keys included elsewhere)."""
+    """The topic whose key is `key_expr`, or None (agents' keys included elsewhere). A key
+    of another local monitor (`P/local2/roi`) is that monitor's version of the topic."""
     for topic in ALL_TOPICS:
         if key(team, topic) == key_expr:
             return topic
+    rest = key_expr.removeprefix(f"{prefix(team)}/")
+    if rest == key_expr:
+        return None
+    parts = rest.split("/")
+    monitor = parts[1] if parts[0] == "cam" and len(parts) == 3 else parts[0]
+    for topic in MONITOR_TOPICS:
+        if for_monitor(topic, monitor).suffix == rest:
+            return for_monitor(topic, monitor)
     return None

@@ -133,6 +133,8 @@ class SimTruth:
     local_mask_ids: dict[str, int] = field(default_factory=dict)  # camera -> its segmentation value
     # DESIGN §8's panel of reference annotators: name (near, task, plan) -> object ids.
     reference_panel: dict[str, list[int]] = field(default_factory=dict)
+    # Every local monitor's base pose, by its name (DESIGN §2); `local_pose` is the first's.
+    monitor_poses: dict[str, Pose2] = field(default_factory=dict)
 
 
 # --- working robot -----------------------------------------------------------
@@ -376,6 +378,24 @@ class Viewpoint:
     score: float
     breakdown: dict[str, float]
     candidates: list[ViewCandidate]
+
+
+@message("coverage", 1)
+@dataclass(frozen=True, slots=True)
+class Coverage:
+    """What local monitor `monitor` undertakes to show (DESIGN §7, several local monitors):
+    the ROI members (wide-view ids of proposal `based_on`) and the base pose it goes to, until
+    `expires_wall`; its teammates re-cover what it showed once that passes unrenewed."""
+
+    monitor: str
+    stamp: float  # sim time of the odometry it was decided on
+    based_on: int  # the roi_seq whose members it names; -1 when none
+    members: list[int]
+    target: Pose2  # where its base goes to show them
+    pose: Pose2  # where its base stands now
+    expires_wall: float  # wall clock; after it, what it undertook is nobody's
+    main: bool = False  # the operator's main view
+    sent_wall: float = 0.0
 
 
 # --- presence --------------------------------------------------------------------

@@ -21,6 +21,7 @@ from team.agent import Agent
 from team.bus import Inbox
 from team.config import REPO_ROOT
 from team.messages import RgbdFrame, RoiProposal
+from team.monitors import FIRST_MONITOR, local_monitors
 
 
 class LocalView(Agent[LocalViewConfig]):
@@ -44,14 +45,22 @@ class LocalView(Agent[LocalViewConfig]):
             warm_path_lengths(own.classifier.classes, c.relations.semantic_targets)
             perception = own
         self.core = LocalViewCore(c, perception)
-        self.frames = self.bus.subscribe(keys.CAM_LOCAL, mode="latest")
-        self.odom = self.bus.subscribe(keys.LOCAL_ODOM, mode="latest")
+        # Which monitor this agent is (DESIGN §2): `local` for the team file's first.
+        entries = {e.agent: e for e in local_monitors(self.team.agents)}
+        me = entries.get(self.name)
+        self.monitor = me.monitor if me is not None else FIRST_MONITOR
+
+        def own(topic: keys.Topic) -> keys.Topic:
+            return keys.for_monitor(topic, self.monitor)
+
+        self.frames = self.bus.subscribe(own(keys.CAM_LOCAL), mode="latest")
+        self.odom = self.bus.subscribe(own(keys.LOCAL_ODOM), mode="latest")
         self.proposals = self.bus.subscribe(keys.WIDE_ROI, mode="latest")
         self.wide_objects = self.bus.subscribe(keys.WIDE_OBJECTS, mode="latest")
-        self.overrides = self.bus.subscribe(keys.LOCAL_OVERRIDE, mode="latest")
-        self.pub_roi = self.bus.publisher(keys.LOCAL_ROI)
-        self.pub_viewpoint = self.bus.publisher(keys.LOCAL_VIEWPOINT)
-        self.pub_cmd = self.bus.publisher(keys.LOCAL_BASE_CMD)
+        self.overrides = self.bus.subscribe(own(keys.LOCAL_OVERRIDE), mode="latest")
+        self.pub_roi = self.bus.publisher(own(keys.LOCAL_ROI))
+        self.pub_viewpoint = self.bus.publisher(own(keys.LOCAL_VIEWPOINT))
+        self.pub_cmd = self.bus.publisher(own(keys.LOCAL_BASE_CMD))
         self.frames_rejected = 0
         self.fetched = 0
         # DESIGN §7.1, late joiner: ask for the latest proposal now, and again every few
@@ -136,7 +145,7 @@ class LocalView(Agent[LocalViewConfig]):
             self.core.on_frame(frame, now)
         except FrameRejected as exc:
             self.frames_rejected += 1
-            self.bus.stats.dropped("cam/local/rgbd", "frame_rejected", str(exc))
+            self.bus.stats.dropped(f"cam/{self.monitor}/rgbd", "frame_rejected", str(exc))
 
     def info(self) -> dict[str, str]:
         core = self.core

@@ -1,7 +1,7 @@
 """The wide-view monitor: RGB-D frames in; objects, relations, ROI, situation, warnings out.
 
 Subscribes P/cam/wide/rgbd (latest only: a late frame is worth nothing), P/local/roi and
-P/local/base/odom (the local monitor is no object of the site); publishes P/wide/objects,
+P/<m>/base/odom of every local monitor (they are no objects of the site); publishes P/wide/objects,
 P/wide/relations, P/wide/roi (and answers queries for the latest proposal, for a local
 view that joins late), P/wide/situation and P/warning. When frames stop it publishes
 `stale`, never a silent green.
@@ -18,6 +18,7 @@ from team import codec, keys
 from team.agent import Agent
 from team.config import ConfigError
 from team.messages import DangerWarning, RgbdFrame, RoiProposal, WarningLevel
+from team.monitors import FIRST_MONITOR, local_monitors, main_monitor
 
 
 class ModelMissing(ConfigError):  # noqa: N818 - reads as the condition it reports
@@ -34,9 +35,16 @@ class WideView(Agent[WideViewConfig]):
         except SituationModelError as exc:
             raise ModelMissing(f"{exc} (make it with `team train situation`)") from None
         self.frames = self.bus.subscribe(keys.CAM_WIDE, mode="latest")
-        self.merged = self.bus.subscribe(keys.LOCAL_ROI, mode="latest")
-        # the local monitor's pose: the wide camera sees it, and it is no object of the site
-        self.teammate = self.bus.subscribe(keys.LOCAL_ODOM, mode="latest")
+        monitors = [e.monitor for e in local_monitors(self.team.agents)] or [FIRST_MONITOR]
+        # The main monitor's merged ROI: the operator's main view (DESIGN §7).
+        main = main_monitor(self.team.agents) or FIRST_MONITOR
+        self.merged = self.bus.subscribe(keys.for_monitor(keys.LOCAL_ROI, main), mode="latest")
+        # Every local monitor's pose: the wide camera sees them, and they are no objects of
+        # the site (DESIGN §7, several local monitors).
+        self.teammates = {
+            m: self.bus.subscribe(keys.for_monitor(keys.LOCAL_ODOM, m), mode="latest")
+            for m in monitors
+        }
         self.pub_objects = self.bus.publisher(keys.WIDE_OBJECTS)
         self.pub_relations = self.bus.publisher(keys.WIDE_RELATIONS)
         self.pub_roi = self.bus.publisher(keys.WIDE_ROI)
@@ -59,9 +67,10 @@ class WideView(Agent[WideViewConfig]):
         merged = self.merged.take()
         if merged is not None:
             self.pipeline.merged = merged
-        odometry = self.teammate.take()
-        if odometry is not None:
-            self.pipeline.on_teammate(odometry)
+        for monitor, inbox in self.teammates.items():
+            odometry = inbox.take()
+            if odometry is not None:
+                self.pipeline.on_teammate(odometry, monitor)
         frame: RgbdFrame | None = self.frames.take()
         now = time.time()
         if frame is None:

@@ -123,7 +123,8 @@ class WideViewPipeline:
         self.situations = SituationTracker(situation_config or SituationConfig())
         self.roi_seq = 0
         self.merged: MergedRoi | None = None
-        self.teammate: LocalOdometry | None = None
+        # The latest odometry of each local monitor, by its name (DESIGN §2, `P/<m>/base/odom`).
+        self.teammates: dict[str, LocalOdometry] = {}
         # The documents of the last frame's objects (tokens the model read), for training.
         self.last_documents: dict[int, ObjectDocument] = {}
         # The last frame's assessment (θ per object and of the frame), for the evaluations.
@@ -144,15 +145,17 @@ class WideViewPipeline:
             return frozenset(check_team_factors(factors))
         return frozenset(check_factors(factors))
 
-    def on_teammate(self, odometry: LocalOdometry) -> None:
-        """The local monitoring robot's odometry: where it stands is no object of the site."""
-        self.teammate = odometry
+    def on_teammate(self, odometry: LocalOdometry, monitor: str = "local") -> None:
+        """A local monitoring robot's odometry: where it stands is no object of the site,
+        whichever of the team's monitors it is."""
+        self.teammates[monitor] = odometry
 
     def _teammates(self, stamp: float) -> list[tuple[float, float]]:
-        odometry = self.teammate
-        if odometry is None or abs(odometry.stamp - stamp) > TEAMMATE_MAX_AGE_S:
-            return []
-        return [(odometry.pose[0], odometry.pose[1])]
+        return [
+            (odometry.pose[0], odometry.pose[1])
+            for _, odometry in sorted(self.teammates.items())
+            if abs(odometry.stamp - stamp) <= TEAMMATE_MAX_AGE_S
+        ]
 
     def semantic(self, obj: TrackedObject, tools: Sequence[str] | None = None) -> float:
         """E_s of an object's top-k names against `tools` (default: the tool names)."""

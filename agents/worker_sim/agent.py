@@ -1,8 +1,9 @@
 """The simulator agent: the site on the bus, publishing what real sensors and drivers would.
 
-Publishes P/cam/wide/rgbd and P/cam/local/rgbd (colour, depth, K, pose: nothing
-else), P/worker/state, P/local/base/odom, P/sim/clock, and P/sim/truth (for
-evaluation and the console only). Obeys P/worker/cmd and P/local/base/cmd:
+Publishes P/cam/wide/rgbd and P/cam/<m>/rgbd (colour, depth, K, pose: nothing
+else), P/worker/state, P/<m>/base/odom, P/sim/clock, and P/sim/truth (for
+evaluation and the console only), for every local monitor m of the team file (one omni
+base and camera each; `local` alone by default). Obeys P/worker/cmd and P/<m>/base/cmd:
 every command is checked by the site (NaN, absurd magnitudes, wrong arm size);
 a sample that does not even decode is a rejected command too. Either way the
 robot stops and the rejection is counted and logged. The work is `Site`; this
@@ -14,6 +15,7 @@ from __future__ import annotations
 import collections
 import threading
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,7 +26,9 @@ from agents.worker_sim.site import LOCAL, WIDE, CameraConfig, Site, SiteConfig
 from team import keys
 from team.agent import Agent
 from team.bus import Inbox
+from team.config import TeamConfig
 from team.messages import LocalBaseCommand, SimClock, WorkerCommand
+from team.monitors import local_monitors
 
 #: The agent kinds that watch the site: the first episode waits for them (hold_until_monitors).
 MONITOR_KINDS = frozenset({"wide_view", "local_view"})
@@ -39,7 +43,9 @@ class Rejected:
     reason: str
 
 
-def site_config(c: WorkerSimConfig) -> SiteConfig:
+def site_config(c: WorkerSimConfig, monitors: Sequence[str] = (LOCAL,)) -> SiteConfig:
+    """The site of these settings with one omni base and local camera per monitor."""
+
     def camera(s: CameraSettings) -> CameraConfig:
         return CameraConfig(CameraModel(s.width, s.height, depth_noise=s.depth_noise), s.rate_hz)
 
@@ -47,10 +53,21 @@ def site_config(c: WorkerSimConfig) -> SiteConfig:
     if c.wide.enabled:
         cameras[WIDE] = camera(c.wide)
     if c.local.enabled:
-        cameras[LOCAL] = camera(c.local)
+        for monitor in monitors:
+            cameras[monitor] = camera(c.local)
     return SiteConfig(
-        physics_hz=c.physics_hz, control_hz=c.control_hz, deadman_s=c.deadman_s, cameras=cameras
+        physics_hz=c.physics_hz,
+        control_hz=c.control_hz,
+        deadman_s=c.deadman_s,
+        cameras=cameras,
+        monitors=tuple(monitors),
     )
+
+
+def team_monitors(team: TeamConfig) -> tuple[str, ...]:
+    """The local monitors the site must hold: every one the team file lists, enabled here
+    or not (one may run on another host); `local` alone in a team without any."""
+    return tuple(e.monitor for e in local_monitors(team.agents)) or (LOCAL,)
 
 
 class WorkerSim(Agent[WorkerSimConfig]):
@@ -60,7 +77,8 @@ class WorkerSim(Agent[WorkerSimConfig]):
         c = self.config
         self.spec: ScenarioSpec = load_scenario(c.scenario or self.team.scenario)  # or refuse
         self.rate_hz = c.control_hz * c.real_time_factor
-        self.site_config = site_config(c)
+        self.monitors = team_monitors(self.team)
+        self.site_config = site_config(c, self.monitors)
         self.episode = c.first_episode
         self.site = self._new_site()
         self.frame_seq: collections.Counter[str] = collections.Counter()
@@ -72,17 +90,21 @@ class WorkerSim(Agent[WorkerSimConfig]):
         self.measured_rtf = c.real_time_factor
 
         bus = self.bus
-        self.pub_frame = {
-            WIDE: bus.publisher(keys.CAM_WIDE, compress=c.compress),
-            LOCAL: bus.publisher(keys.CAM_LOCAL, compress=c.compress),
-        }
+        self.pub_frame = {WIDE: bus.publisher(keys.CAM_WIDE, compress=c.compress)}
+        for m in self.monitors:
+            cam = keys.for_monitor(keys.CAM_LOCAL, m)
+            self.pub_frame[m] = bus.publisher(cam, compress=c.compress)
         self.pub_clock = bus.publisher(keys.SIM_CLOCK)
         self.pub_truth = bus.publisher(keys.SIM_TRUTH)
         self.pub_state = bus.publisher(keys.WORKER_STATE)
-        self.pub_odom = bus.publisher(keys.LOCAL_ODOM)
+        self.pub_odom = {
+            m: bus.publisher(keys.for_monitor(keys.LOCAL_ODOM, m)) for m in self.monitors
+        }
         # FIFO, not latest: a malformed sample between two good ones must still stop the robot.
         self.worker_cmds: Inbox[WorkerCommand | Rejected] = self._commands(keys.WORKER_CMD)
-        self.local_cmds: Inbox[LocalBaseCommand | Rejected] = self._commands(keys.LOCAL_BASE_CMD)
+        self.local_cmds: dict[str, Inbox[LocalBaseCommand | Rejected]] = {
+            m: self._commands(keys.for_monitor(keys.LOCAL_BASE_CMD, m)) for m in self.monitors
+        }
         self.acks = bus.subscribe(keys.WIDE_OBJECTS, mode="latest") if c.lock_step else None
         self.awaiting: tuple[int, float] | None = None  # (wide frame seq, wall deadline)
         self.lock_step_timeouts = 0
@@ -188,17 +210,19 @@ class WorkerSim(Agent[WorkerSimConfig]):
                     self._reject(cmd)
                 elif not site.apply_worker_command(cmd):
                     self.log.warning("rejected a worker command: %s", site.last_rejection)
-            for lcmd in self.local_cmds.drain():
-                if isinstance(lcmd, Rejected):
-                    self._reject(lcmd)
-                elif not site.apply_local_command(lcmd):
-                    self.log.warning("rejected a local base command: %s", site.last_rejection)
+            for monitor, inbox in self.local_cmds.items():
+                for lcmd in inbox.drain():
+                    if isinstance(lcmd, Rejected):
+                        self._reject(lcmd)
+                    elif not site.apply_local_command(lcmd, monitor):
+                        self.log.warning("rejected a base command: %s", site.last_rejection)
         with self.sections.section("physics"):
             site.step()
         with self.sections.section("publish_state"):
             self._measure_rtf()
             self.pub_state.put(site.worker_state())
-            self.pub_odom.put(site.local_odometry())
+            for monitor, pub in self.pub_odom.items():
+                pub.put(site.local_odometry(monitor))
             self.pub_clock.put(
                 SimClock(
                     stamp=site.time,

@@ -65,6 +65,30 @@ from team.messages import (
 WIDE = "wide"
 LOCAL = "local"
 
+#: Where the second, third, ... local monitor start (x, y, yaw): corners beyond the working
+#: floor (2.6 m x 3.0 m), facing its centre, so no layout's object stands there. The first
+#: starts where the scenario says.
+EXTRA_MONITOR_STARTS: tuple[tuple[float, float, float], ...] = (
+    (-1.9, -1.95, math.atan2(1.95, 1.9)),
+    (1.9, 1.95, math.atan2(-1.95, -1.9)),
+    (-1.9, 1.95, math.atan2(-1.95, 1.9)),
+    (1.9, -1.95, math.atan2(1.95, -1.9)),
+)
+
+
+def monitor_starts(first: Sequence[float], count: int) -> list[tuple[float, float, float]]:
+    """Start poses of `count` local monitors: the scenario's for the first, then the
+    corners farthest from those already taken (deterministic: ties go to the list's order)."""
+    starts = [(float(first[0]), float(first[1]), float(first[2]))]
+    free = list(EXTRA_MONITOR_STARTS)
+    while len(starts) < count:
+        if not free:
+            raise ValueError(f"at most {1 + len(EXTRA_MONITOR_STARTS)} local monitors fit the site")
+        best = max(free, key=lambda c: min(math.dist(c[:2], s[:2]) for s in starts))
+        free.remove(best)
+        starts.append(best)
+    return starts
+
 
 @dataclass(frozen=True, slots=True)
 class CameraConfig:
@@ -82,6 +106,9 @@ class SiteConfig:
     cameras: dict[str, CameraConfig] = field(
         default_factory=lambda: {WIDE: CameraConfig(), LOCAL: CameraConfig()}
     )
+    # The local monitors, each an omni base with its own camera (named like the monitor,
+    # DESIGN §2); the first is the one a scenario places.
+    monitors: tuple[str, ...] = (LOCAL,)
     grasp_distance: float = 0.025  # object surface within this of the grasp point
     lighting: Lighting = field(default_factory=Lighting)
 
@@ -168,16 +195,27 @@ class Site:
             for j in range(p.getNumJoints(self.robot_uid, physicsClientId=c))
         }
         self._palm = self._joint["wrist_roll"]  # link index of the palm = its joint's index
-        self.local_uid = -1
+        self.monitors = cfg.monitors
+        self.local_uids: dict[str, int] = {}
         if layout.local_robot:
-            self.local_uid = self._load_urdf_text("local.urdf", rb.local_urdf(), fixed=True)
+            for name in self.monitors:
+                self.local_uids[name] = self._load_urdf_text(
+                    f"{name}.urdf", rb.local_urdf(), fixed=True
+                )
+        self.local_uid = self.local_uids.get(self.monitors[0], -1)
         self.objects: list[SimObject] = []
         for i, placed in enumerate(layout.objects):
             self.objects.append(self._spawn(i + 1, placed))
         self._by_uid = {o.uid: o for o in self.objects}
 
         self.worker = _Base(np.array(layout.robot_start, float), np.zeros(3), np.zeros(3))
-        self.local = _Base(np.array(layout.local_start, float), np.zeros(3), np.zeros(3))
+        self.bases = {
+            name: _Base(np.array(start, float), np.zeros(3), np.zeros(3))
+            for name, start in zip(
+                self.monitors, monitor_starts(layout.local_start, len(self.monitors)), strict=True
+            )
+        }
+        self.local = self.bases[self.monitors[0]]  # the first monitor's base
         self.arm = np.array(rb.stow_pose(), dtype=float)
         self.arm_target = self.arm.copy()
         self.gripper = 0.0
@@ -320,7 +358,8 @@ class Site:
         """A command that failed to decode (wrong schema, NaN): count it and stop both bases."""
         self._reject(reason)
         self._stop_worker()
-        self._stop_local()
+        for name in self.bases:
+            self._stop_local(name)
 
     def _stop_worker(self) -> None:
         self.worker.target[:] = 0.0
@@ -328,9 +367,10 @@ class Site:
         self.arm_target = self.arm.copy()
         self.gripper_target = self.gripper
 
-    def _stop_local(self) -> None:
-        self.local.target[:] = 0.0
-        self.local.last_command = -math.inf
+    def _stop_local(self, monitor: str | None = None) -> None:
+        base = self.bases[monitor or self.monitors[0]]
+        base.target[:] = 0.0
+        base.last_command = -math.inf
 
     def apply_worker_command(self, cmd: WorkerCommand) -> bool:
         """Take a driver command; an invalid one is rejected, counted, and stops the robot."""
@@ -362,7 +402,9 @@ class Site:
         w.last_command = self.time
         return True
 
-    def apply_local_command(self, cmd: LocalBaseCommand) -> bool:
+    def apply_local_command(self, cmd: LocalBaseCommand, monitor: str | None = None) -> bool:
+        """Take local monitor `monitor`'s base command (default: the first's)."""
+        monitor = monitor or self.monitors[0]
         lim = self.config.local
         values = [*cmd.twist, *cmd.wheels]
         reason = ""
@@ -379,18 +421,19 @@ class Site:
         else:
             reason = f"unknown mode {cmd.mode!r}"
         if reason:
-            self._stop_local()
-            return self._reject(f"local: {reason}")
+            self._stop_local(monitor)
+            return self._reject(f"{monitor}: {reason}")
         if cmd.mode == "wheels":
             wheels = np.clip(cmd.wheels, -lim.max_wheel_speed, lim.max_wheel_speed)
             twist = rb.wheels_to_twist((float(wheels[0]), float(wheels[1]), float(wheels[2])))
         else:
             twist = cmd.twist
-        t = self.local.target
+        base = self.bases[monitor]
+        t = base.target
         t[0] = min(max(twist[0], -lim.max_linear), lim.max_linear)
         t[1] = min(max(twist[1], -lim.max_linear), lim.max_linear)
         t[2] = min(max(twist[2], -lim.max_angular), lim.max_angular)
-        self.local.last_command = self.time
+        base.last_command = self.time
         return True
 
     # --- stepping -----------------------------------------------------------
@@ -398,7 +441,7 @@ class Site:
     def step(self) -> None:
         """Advance one control tick (several fixed physics steps)."""
         cfg = self.config
-        for base in (self.worker, self.local):
+        for base in (self.worker, *self.bases.values()):
             base.stopped = self.time - base.last_command > cfg.deadman_s
             if base.stopped:
                 base.target[:] = 0.0
@@ -425,7 +468,7 @@ class Site:
         wl, ll = self.config.worker, self.config.local
         for base, lin_a, ang_a in (
             (self.worker, wl.max_linear_accel, wl.max_angular_accel),
-            (self.local, ll.max_linear_accel, ll.max_angular_accel),
+            *((b, ll.max_linear_accel, ll.max_angular_accel) for b in self.bases.values()),
         ):
             v = base.velocity
             v[0] = _limit(v[0], base.target[0], lin_a * dt)
@@ -459,10 +502,10 @@ class Site:
         finger = self._finger()
         p.resetJointState(self.robot_uid, self._joint["finger_a"], finger, physicsClientId=c)
         p.resetJointState(self.robot_uid, self._joint["finger_b"], finger, physicsClientId=c)
-        if self.local_uid >= 0:
-            lx, ly, lyaw = self.local.pose
+        for name, uid in self.local_uids.items():
+            lx, ly, lyaw = self.bases[name].pose
             p.resetBasePositionAndOrientation(
-                self.local_uid, [lx, ly, 0.0], list(quat_from_yaw(lyaw)), physicsClientId=c
+                uid, [lx, ly, 0.0], list(quat_from_yaw(lyaw)), physicsClientId=c
             )
         self._pin_held(set_velocity=True)
 
@@ -584,9 +627,10 @@ class Site:
             self.gripper = self.gripper_target = float(gripper)
         self._place_robots()
 
-    def set_local(self, pose: Sequence[float]) -> None:
-        self.local.pose[:] = pose
-        self.local.velocity[:] = 0.0
+    def set_local(self, pose: Sequence[float], monitor: str | None = None) -> None:
+        base = self.bases[monitor or self.monitors[0]]
+        base.pose[:] = pose
+        base.velocity[:] = 0.0
         self._place_robots()
 
     def place_in_gripper(self, object_id: int) -> None:
@@ -612,7 +656,7 @@ class Site:
         """Cameras whose next frame is due at the current sim time (their configured rates)."""
         due = []
         for name, cam in self.config.cameras.items():
-            if name == LOCAL and self.local_uid < 0:
+            if name in self.bases and name not in self.local_uids:
                 continue
             if self.time + 1e-9 >= self._next_frame[name]:
                 due.append(name)
@@ -625,8 +669,8 @@ class Site:
     def camera_pose(self, name: str) -> np.ndarray:
         if name == WIDE:
             return wide_camera_pose()
-        if name == LOCAL:
-            x, y, yaw = self.local.pose
+        if name in self.bases:
+            x, y, yaw = self.bases[name].pose
             return rb.local_camera_pose((float(x), float(y), float(yaw)))
         raise KeyError(f"no camera {name!r}")
 
@@ -706,8 +750,9 @@ class Site:
             rejected_commands=self.rejected_commands,
         )
 
-    def local_odometry(self) -> LocalOdometry:
-        b = self.local
+    def local_odometry(self, monitor: str | None = None) -> LocalOdometry:
+        """Local monitor `monitor`'s odometry (default: the first's)."""
+        b = self.bases[monitor or self.monitors[0]]
         return LocalOdometry(
             stamp=self.time,
             pose=(float(b.pose[0]), float(b.pose[1]), float(b.pose[2])),
@@ -808,6 +853,10 @@ class Site:
             local_mask_ids=dict.fromkeys(self._last_seg, self.local_uid)
             if self.local_uid >= 0
             else {},
+            monitor_poses={
+                name: (float(b.pose[0]), float(b.pose[1]), float(b.pose[2]))
+                for name, b in self.bases.items()
+            },
         )
 
     def target_ids(self) -> list[int]:
