@@ -1,27 +1,31 @@
 """The local-view monitor (DESIGN §7): its own camera, the ROI merge, the viewpoint, the base.
 
-Subscribes P/cam/local/rgbd, P/local/base/odom, P/wide/roi, P/wide/objects and
-P/local/override (latest only: each is a state, the newest supersedes the rest); publishes
-P/local/roi, P/local/viewpoint and P/local/base/cmd. A local view that starts late asks the
-wide view's queryable for the latest proposal. The work itself is `LocalViewCore`; this class
-only moves messages between the bus and it, and times the loop.
-"""
+Local monitor m (`local` for the team file's first, DESIGN §2) subscribes P/cam/<m>/rgbd,
+P/<m>/base/odom, P/wide/roi, P/wide/objects and P/<m>/override (latest only: each is a state,
+the newest supersedes the rest); publishes P/<m>/roi, P/<m>/viewpoint and P/<m>/base/cmd. A
+local view that starts late asks the wide view's queryable for the latest proposal. In a team
+of several monitors it also hears its teammates' P/<m>/coverage and P/<m>/base/odom and their
+liveliness tokens, and publishes its own P/<m>/coverage: they share the ROI out (coverage.py).
+The work itself is `LocalViewCore`; this class only moves messages between the bus and it,
+and times the loop."""
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from pathlib import Path
 
 from agents.local_view.config import LocalViewConfig
 from agents.local_view.core import LocalViewCore
+from agents.local_view.coverage import CoverageParams
 from agents.local_view.own_view import PerceptionStep, local_perception
 from team import codec, keys
 from team.agent import Agent
 from team.bus import Inbox
 from team.config import REPO_ROOT
-from team.messages import RgbdFrame, RoiProposal
-from team.monitors import FIRST_MONITOR, local_monitors
+from team.messages import Coverage, LocalOdometry, RgbdFrame, RoiProposal
+from team.monitors import FIRST_MONITOR, local_monitors, main_monitor
 
 
 class LocalView(Agent[LocalViewConfig]):
@@ -61,6 +65,26 @@ class LocalView(Agent[LocalViewConfig]):
         self.pub_roi = self.bus.publisher(own(keys.LOCAL_ROI))
         self.pub_viewpoint = self.bus.publisher(own(keys.LOCAL_VIEWPOINT))
         self.pub_cmd = self.bus.publisher(own(keys.LOCAL_BASE_CMD))
+        # Several monitors (DESIGN §7): the teammates' coverage and odometry, ours out.
+        self.teammate_agents = {
+            e.agent: e.monitor for e in entries.values() if e.agent != self.name
+        }
+        self.coverage_in: dict[str, Inbox[Coverage]] = {}
+        self.teammate_odom: dict[str, Inbox[LocalOdometry]] = {}
+        self.pub_coverage = None
+        self._watcher: threading.Thread | None = None
+        if self.teammate_agents:
+            main = main_monitor(self.team.agents)
+            known = [e.monitor for e in entries.values()]
+            self.core.enable_coverage(self.monitor, known, main, coverage_params(c))
+            for m in self.teammate_agents.values():
+                self.coverage_in[m] = self.bus.subscribe(
+                    keys.for_monitor(keys.LOCAL_COVERAGE, m), mode="fifo", depth=8
+                )
+                self.teammate_odom[m] = self.bus.subscribe(
+                    keys.for_monitor(keys.LOCAL_ODOM, m), mode="latest"
+                )
+            self.pub_coverage = self.bus.publisher(own(keys.LOCAL_COVERAGE))
         self.frames_rejected = 0
         self.fetched = 0
         # DESIGN §7.1, late joiner: ask for the latest proposal now, and again every few
@@ -74,6 +98,26 @@ class LocalView(Agent[LocalViewConfig]):
             target=self._fetch_loop, name=f"{self.name}-fetch", daemon=True
         )
         self._fetcher.start()
+        # Liveliness: who of the teammates is there, asked beside the loop (the query blocks);
+        # a killed teammate's token goes with its session, before its coverage expires.
+        self._alive_monitors: list[str] | None = None
+        if self.teammate_agents:
+            self._watcher = threading.Thread(
+                target=self._watch_teammates, name=f"{self.name}-alive", daemon=True
+            )
+            self._watcher.start()
+
+    def _watch_teammates(self) -> None:
+        prefix = keys.agent_token(self.team.team, "")
+        period = self.core.coverage.params.liveliness_period_s if self.core.coverage else 0.5
+        while not self._stop_fetching.is_set():
+            try:
+                agents = {k[len(prefix) :] for k in self.bus.alive(f"{prefix}*", period)}
+                self._alive_monitors = [m for a, m in self.teammate_agents.items() if a in agents]
+                self.bus.wake.set()
+            except Exception as exc:  # no route yet, session going down: ask again
+                self.log.debug("liveliness query failed (%s: %s)", type(exc).__name__, exc)
+            self._stop_fetching.wait(period)
 
     def _fetch_loop(self) -> None:
         selector = keys.key(self.team.team, keys.WIDE_ROI)
@@ -98,6 +142,8 @@ class LocalView(Agent[LocalViewConfig]):
     def teardown(self) -> None:
         self._stop_fetching.set()
         self._fetcher.join(timeout=self.config.query_timeout_s + 0.5)
+        if self._watcher is not None:
+            self._watcher.join(timeout=1.5)
 
     def step(self) -> None:
         now = time.time()
@@ -121,6 +167,7 @@ class LocalView(Agent[LocalViewConfig]):
             frame = self.frames.take()
             if frame is not None:
                 self._on_frame(frame, now)
+            self._observe_teammates(now)
         with self.sections.section("think"):
             now = time.time()
             if self.core.proposal_fresh(now):
@@ -134,6 +181,23 @@ class LocalView(Agent[LocalViewConfig]):
             self.pub_roi.put(out.roi)
             if out.viewpoint is not None:
                 self.pub_viewpoint.put(out.viewpoint)
+            if out.coverage is not None and self.pub_coverage is not None:
+                self.pub_coverage.put(out.coverage)
+
+    def _observe_teammates(self, now: float) -> None:
+        alive, self._alive_monitors = self._alive_monitors, None
+        if alive is not None:
+            self.core.on_alive(alive)
+        for monitor, inbox in self.teammate_odom.items():
+            odom = inbox.take()
+            if odom is not None:
+                self.core.on_teammate_odometry(monitor, odom)
+        for monitor, inbox in self.coverage_in.items():
+            for msg in inbox.drain():
+                # A message on m's key in another's name is nobody's promise.
+                named = msg if msg.monitor == monitor else dataclasses.replace(msg, monitor="?")
+                if not self.core.on_coverage(named, now):
+                    self.bus.stats.count("coverage_ignored")
 
     def _on_frame(self, frame: RgbdFrame, now: float) -> None:
         if self.core.perception is None:
@@ -168,4 +232,20 @@ class LocalView(Agent[LocalViewConfig]):
             info["score"] = f"{selection.score:.3f}"
         if motion is not None:
             info["clearance_m"] = f"{motion.clearance_m:.2f}"
+        info["monitor"] = self.monitor
+        cov = core.coverage
+        if cov is not None:
+            info["covers"] = (
+                "all" if cov.assigned is None else ",".join(str(i) for i in sorted(cov.assigned))
+            )
+            info["main"] = str(cov.main)
+            info["teammates_heard"] = ",".join(sorted(cov.book.heard))
+            info["coverage_ignored"] = str(sum(cov.book.ignored.values()))
+            info["teammates_lost"] = str(cov.book.losses)
         return info
+
+
+def coverage_params(config: LocalViewConfig) -> CoverageParams:
+    """The coverage settings ([agents.<name>.settings.coverage]); the defaults without them."""
+    params = getattr(config, "coverage", None)
+    return params if isinstance(params, CoverageParams) else CoverageParams()

@@ -13,10 +13,18 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
 from agents.local_view.config import LocalViewConfig
+from agents.local_view.coverage import (
+    CoverageBook,
+    CoverageParams,
+    MemberSpot,
+    MonitorState,
+    assign_coverage,
+)
 from agents.local_view.kinematics import body_to_world, wheel_speeds, world_to_body
 from agents.local_view.merge import LocalObject, MergeResult, local_member_id, merge_roi
 from agents.local_view.motion import MotionCommand, MotionController, Obstacle, safety_filter
@@ -34,6 +42,7 @@ from agents.local_view.viewpoint import (
     roi_centroid,
 )
 from team.messages import (
+    Coverage,
     LocalBaseCommand,
     LocalOdometry,
     LocalOverride,
@@ -52,6 +61,32 @@ SELF_MARGIN_M = 0.15
 
 ViewpointMode = Literal["auto", "own_roi", "override", "idle"]
 
+#: A teammate's base as an obstacle and occluder (m): the simulated local robot's footprint
+#: (radius 0.18 m: a square of this side has it as its circumscribed circle) and its mast.
+TEAMMATE_SIZE = (0.18 * math.sqrt(2.0), 0.18 * math.sqrt(2.0), 0.95)
+#: A teammate's target spot: the base's footprint, so low it hides nothing.
+SPOT_HEIGHT_M = 0.02
+#: Scene ids of teammates' bases and of their target spots (no object's id comes near).
+TEAMMATE_ID0 = -10_000
+SPOT_ID0 = -20_000
+#: A teammate's odometry older than this (s, its stamp against ours) is not where it stands.
+TEAMMATE_ODOM_MAX_AGE_S = 1.0
+
+
+@dataclass(slots=True)
+class CoverageState:
+    """This monitor's side of the coverage protocol (DESIGN §7, several local monitors)."""
+
+    me: str
+    main: bool
+    params: CoverageParams
+    book: CoverageBook
+    # The teammates' latest odometry (their bases: obstacles and occluders), by name.
+    odometry: dict[str, LocalOdometry] = dataclasses.field(default_factory=dict)
+    published: Coverage | None = None  # what it undertook last
+    next_publish: float = -math.inf
+    assigned: frozenset[int] | None = None  # None: the whole ROI (alone, or no proposal)
+
 
 @dataclass(frozen=True, slots=True)
 class TickOutput:
@@ -60,6 +95,7 @@ class TickOutput:
     command: LocalBaseCommand | None  # None without odometry
     selection: Selection | None = None
     motion: MotionCommand | None = None
+    coverage: Coverage | None = None  # due to be published (several monitors only)
 
 
 class LocalViewCore:
@@ -92,6 +128,78 @@ class LocalViewCore:
         self._selected_ids: frozenset[int] = frozenset()
         self.last_motion: MotionCommand | None = None
         self.frames_seen = 0
+        self.coverage: CoverageState | None = None
+
+    # --- several monitors (DESIGN §7) -----------------------------------------
+
+    def enable_coverage(
+        self, me: str, monitors: Sequence[str], main: str, params: CoverageParams
+    ) -> None:
+        """Share the ROI out with the team's other local monitors (`monitors`, this one
+        included; `main` the operator's main view). Without it, this monitor shows it all."""
+        book = CoverageBook(me, frozenset(monitors))
+        self.coverage = CoverageState(me, me == main, params, book)
+
+    def on_coverage(self, msg: Coverage, now_wall: float) -> bool:
+        """A teammate's coverage message; False when it was ignored (counted in the book)."""
+        if self.coverage is None:
+            return False
+        return self.coverage.book.on_message(msg, now_wall, self._known_ids(now_wall))
+
+    def on_alive(self, monitors: Sequence[str]) -> None:
+        """The monitors whose liveliness tokens are there (a killed one's goes at once)."""
+        if self.coverage is not None:
+            self.coverage.book.on_alive(monitors)
+
+    def on_teammate_odometry(self, monitor: str, odom: LocalOdometry) -> None:
+        if self.coverage is not None and monitor != self.coverage.me:
+            self.coverage.odometry[monitor] = odom
+
+    def _known_ids(self, now_wall: float) -> frozenset[int] | None:
+        """The objects a teammate may name: the proposal's members and the wide view's tracks."""
+        if self.proposal is None and self.wide is None:
+            return None
+        ids = {m.id for m in self.proposal.members} if self.proposal is not None else set()
+        if self.wide is not None:
+            ids |= {o.id for o in self.wide.objects}
+        return frozenset(ids)
+
+    def _teammates(self) -> list[LocalOdometry]:
+        """Where the teammates' bases stand now (their own odometry, recent enough)."""
+        cov, odom = self.coverage, self.odom
+        if cov is None or odom is None:
+            return []
+        return [
+            o
+            for _, o in sorted(cov.odometry.items())
+            if abs(o.stamp - odom.stamp) <= TEAMMATE_ODOM_MAX_AGE_S
+        ]
+
+    def _share_out(
+        self, proposal: RoiProposal | None, merge: MergeResult, odom: LocalOdometry, now: float
+    ) -> tuple[frozenset[int] | None, list[Coverage]]:
+        """The members this monitor undertakes (None: all of them) and the teammates'
+        coverage that holds now, by the one rule every monitor computes alike."""
+        cov = self.coverage
+        if cov is None:
+            return None, []
+        live = cov.book.live(now)
+        if proposal is None or merge.mode != "merged":
+            cov.assigned = None  # no shared proposal to split: everyone shows what it can
+            return None, live
+        mine = cov.published
+        me = MonitorState(
+            cov.me,
+            mine.pose if mine is not None else odom.pose,
+            frozenset(mine.members) if mine is not None else frozenset(),
+            cov.main,
+        )
+        states = [me] + [
+            MonitorState(c.monitor, c.pose, frozenset(c.members), c.main) for c in live
+        ]
+        spots = [MemberSpot(m.id, (m.position[0], m.position[1])) for m in proposal.members]
+        cov.assigned = assign_coverage(spots, states, cov.params)[cov.me]
+        return cov.assigned, live
 
     # --- inputs -------------------------------------------------------------
 
@@ -245,6 +353,23 @@ class LocalViewCore:
         wide_box = {
             m.id: (m.position, m.size) for m in (proposal.members if proposal is not None else [])
         }
+        shared = proposal if merge.mode == "merged" else None  # the split's common input
+        assigned, live = self._share_out(shared, merge, odom, now_wall)
+        teammates = self._teammates()
+        # What stands where a teammate reports itself is that teammate, not an object.
+        wide_objects = [
+            o
+            for o in wide_objects
+            if not any(
+                math.dist(o.position[:2], t.pose[:2]) <= c.footprint_radius + SELF_MARGIN_M
+                for t in teammates
+            )
+        ]
+        # Several monitors: the viewpoint looks for what this one undertook (and for what
+        # only it sees); the rest of the ROI is the teammates' to show, an object here.
+        mine = [
+            m for m in merge.members if assigned is None or m.id in assigned or m.source == "local"
+        ]
         members = self.steady.update(
             [
                 SceneObject(
@@ -252,7 +377,7 @@ class LocalViewCore:
                     *wide_box.get(m.id, (m.position, m.size)),
                     velocity_of.get(m.id, (0.0, 0.0)),
                 )
-                for m in merge.members
+                for m in mine
             ],
             odom.stamp,
         )
@@ -260,6 +385,22 @@ class LocalViewCore:
         member_ids = {m.id for m in members}
         others = [
             SceneObject(o.id, o.position, o.size) for o in wide_objects if o.id not in member_ids
+        ]
+        known = member_ids | {o.id for o in others}
+        others += [
+            SceneObject(m.id, *wide_box.get(m.id, (m.position, m.size)))
+            for m in merge.members
+            if m.id not in known
+        ]
+        # The teammates' bases: kept clear of as any object, and they hide what lies behind.
+        others += [
+            SceneObject(
+                TEAMMATE_ID0 - k,
+                (t.pose[0], t.pose[1], 0.5 * TEAMMATE_SIZE[2]),
+                TEAMMATE_SIZE,
+                (t.velocity[0], t.velocity[1]),
+            )
+            for k, t in enumerate(teammates)
         ]
         # Of the local view's own objects only those the wide view does not have, and not the
         # pieces of the working robot its segmentation cuts out (inside the robot's circle).
@@ -286,7 +427,18 @@ class LocalViewCore:
             if working is not None and c.watch_horizon_s > 0.0
             else []
         )
-        scene = Scene(members=members, others=others, robot=working, watch=watch)
+        # The teammates' targets: spots a candidate keeps clear of, hiding nothing (viewpoint
+        # only: the base may pass a spot on its way; the motion keeps clear of bases).
+        spot = self.coverage.params.spot_radius_m * math.sqrt(2.0) if self.coverage else 0.0
+        spots = [
+            SceneObject(
+                SPOT_ID0 - k,
+                (t.target[0], t.target[1], 0.5 * SPOT_HEIGHT_M),
+                (spot, spot, SPOT_HEIGHT_M),
+            )
+            for k, t in enumerate(live)
+        ]
+        scene = Scene(members=members, others=[*others, *spots], robot=working, watch=watch)
         grow = self.config.obstacle_margin_m
         obstacles = [
             Obstacle(o.position[0], o.position[1], o.footprint_radius + grow)
@@ -337,7 +489,8 @@ class LocalViewCore:
             command = self._override_command(lease.twist, odom, obstacles, now_wall)
             self.motion.reset()  # autonomy resumes from wherever the operator left it
             self.last_motion = None
-            return TickOutput(roi_msg, viewpoint, command, selection, None)
+            coverage = self._coverage_due(shared, selection, odom, now_wall)
+            return TickOutput(roi_msg, viewpoint, command, selection, None, coverage)
         aim = None
         go_around = []
         if members:
@@ -366,7 +519,36 @@ class LocalViewCore:
             wheels=motion.wheels,
             source="local_view",
         )
-        return TickOutput(roi_msg, viewpoint, command, selection, motion)
+        coverage = self._coverage_due(shared, selection, odom, now_wall)
+        return TickOutput(roi_msg, viewpoint, command, selection, motion, coverage)
+
+    def _coverage_due(
+        self,
+        proposal: RoiProposal | None,
+        selection: Selection | None,
+        odom: LocalOdometry,
+        now_wall: float,
+    ) -> Coverage | None:
+        """This monitor's coverage message when one is due (every publish_period_s)."""
+        cov = self.coverage
+        if cov is None or now_wall < cov.next_publish:
+            return None
+        cov.next_publish = now_wall + cov.params.publish_period_s
+        shared = {m.id for m in proposal.members} if proposal is not None else set()
+        assigned = cov.assigned if cov.assigned is not None else frozenset(shared)
+        msg = Coverage(
+            monitor=cov.me,
+            stamp=odom.stamp,
+            based_on=proposal.roi_seq if proposal is not None else -1,
+            members=sorted(assigned & shared),
+            target=selection.target if selection is not None else odom.pose,
+            pose=odom.pose,
+            expires_wall=now_wall + cov.params.expiry_s,
+            main=cov.main,
+            sent_wall=now_wall,
+        )
+        cov.published = msg
+        return msg
 
     def _override_command(
         self,

@@ -16,7 +16,7 @@ what they covered) — with one deterministic rule, `assign_coverage`:
   a pose differ by a few millimetres still agree, and ties broken by name (the monitor
   first by name takes the group first by its smallest member id);
 - a monitor left without a group backs the main one up: it takes every member it can see,
-  from a spot of its own (teammates' targets are kept clear of, `spot_gap_m`);
+  from a spot of its own (teammates' targets are kept clear of, `spot_radius_m`);
 - a member only some monitors can see (`sees`) goes only to one of them.
 
 So every member is undertaken by the main monitor and, where the ROI spreads, by one other;
@@ -74,9 +74,9 @@ class CoverageParams:
     keep_bonus_m: float = 0.5
     # Costs are compared rounded to this (m), so copies of a pose a few mm apart agree.
     cost_quantum_m: float = 0.05
-    # Candidate viewpoints within this of a teammate's target are not taken (m): no two
-    # monitors chase the same spot. The safety distance to teammates' bases comes on top.
-    spot_gap_m: float = 0.6
+    # A teammate's target counts as a disc of this radius (m) that candidate viewpoints keep
+    # the safety distance from, as from its base: no two monitors chase the same spot.
+    spot_radius_m: float = 0.18
     # How often a monitor asks who is alive (liveliness tokens, s).
     liveliness_period_s: float = 0.5
 
@@ -91,7 +91,7 @@ class CoverageParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"coverage.{name} must be > 0, got {value!r}")
-        for name in ("keep_bonus_m", "spot_gap_m"):
+        for name in ("keep_bonus_m", "spot_radius_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"coverage.{name} must be >= 0, got {value!r}")

@@ -231,7 +231,9 @@ class Site:
             name: Renderer(c, cam.model, floor) for name, cam in self.config.cameras.items()
         }
         # The judges' camera (`render_from`): the local camera's model, wherever it is asked.
-        judge_model = self.config.cameras.get(LOCAL) or next(iter(self.config.cameras.values()))
+        judge_model = self.config.cameras.get(self.monitors[0]) or next(
+            iter(self.config.cameras.values()), CameraConfig()
+        )
         self._judge_renderer = Renderer(c, judge_model.model, floor)
         self._last_seg: dict[str, np.ndarray] = {}
         # cameras out of phase by a fraction of a period: their renders fall on different ticks

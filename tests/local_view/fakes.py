@@ -91,6 +91,8 @@ class FakeWideConfig:
     robot_position: tuple[float, float, float] = (0.0, 0.6, 0.0)
     # Other objects it tracks, each (id, x, y, z, size x, size y, size z).
     others: tuple[tuple[float, ...], ...] = ()
+    # More ROI members, each (id, x, y, z, size x, size y, size z), named "crate<id>".
+    more_members: tuple[tuple[float, ...], ...] = ()
     # First roi_seq; false: never publish, only answer queries.
     first_seq: int = 1
     publish: bool = True
@@ -115,7 +117,19 @@ class FakeWide(Agent[FakeWideConfig]):
         c = self.config
         relation = RelationEntry(c.member_id, c.member_name, False, 0.1, 0.0, 0.9, 0.7, 0.85)
         member = RoiMember(c.member_id, c.member_name, c.member_position, c.member_size, relation)
-        return RoiProposal(self.seq, 0.1 * self.seq, 0.5, [member], [], self.robot, time.time())
+        more = [
+            RoiMember(
+                int(o[0]),
+                f"crate{int(o[0])}",
+                (o[1], o[2], o[3]),
+                (o[4], o[5], o[6]),
+                RelationEntry(int(o[0]), f"crate{int(o[0])}", False, 0.1, 0.0, 0.9, 0.7, 0.85),
+            )
+            for o in c.more_members
+        ]
+        return RoiProposal(
+            self.seq, 0.1 * self.seq, 0.5, [member, *more], [], self.robot, time.time()
+        )
 
     def step(self) -> None:
         if not self.config.publish:
@@ -141,7 +155,7 @@ class FakeWide(Agent[FakeWideConfig]):
                 (o[4], o[5], o[6]),
                 (0.0, 0.0, 0.0, 0.0),
             )
-            for o in c.others
+            for o in (*c.others, *c.more_members)
         ]
         self.objects.put(
             WideObjects(self.latest.stamp, self.seq, [member, *others], self.robot, time.time())
