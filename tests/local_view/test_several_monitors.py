@@ -24,7 +24,7 @@ from pathlib import Path
 
 import pytest
 
-from team import codec, keys
+from team import codec
 from team.messages import Coverage
 from tests.team.harness import plain_session, start_team, team_status
 
