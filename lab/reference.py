@@ -66,8 +66,8 @@ def truth_scene(truth: SimTruth, config: LocalViewConfig) -> Scene | None:
     robot = WorkingRobot(
         (truth.robot_pose[0], truth.robot_pose[1]),
         (truth.robot_velocity[0], truth.robot_velocity[1]),
-        radius=config.robot_radius,
-        height=config.robot_height,
-        body_radius=config.robot_body_radius,
+        radius=config.robot.radius_m,
+        height=config.robot.height_m,
+        body_radius=config.robot.body_radius_m,
     )
     return Scene(members, [o for o in objects if o.id not in roi], robot)

@@ -71,11 +71,13 @@ class LocalView(Agent[LocalViewConfig]):
         while not self._stop_fetching.is_set():
             if self._want_proposal.is_set():
                 self._fetch_once(selector)
-            self._stop_fetching.wait(self.config.query_retry_s)
+            self._stop_fetching.wait(self.config.merge.query_retry_s)
 
     def _fetch_once(self, selector: str) -> None:
         try:
-            for _key, payload in self.bus.get(selector, timeout_s=self.config.query_timeout_s):
+            for _key, payload in self.bus.get(
+                selector, timeout_s=self.config.merge.query_timeout_s
+            ):
                 try:
                     proposal = codec.decode_as(RoiProposal, payload)
                 except codec.DecodeError as exc:
@@ -88,7 +90,7 @@ class LocalView(Agent[LocalViewConfig]):
 
     def teardown(self) -> None:
         self._stop_fetching.set()
-        self._fetcher.join(timeout=self.config.query_timeout_s + 0.5)
+        self._fetcher.join(timeout=self.config.merge.query_timeout_s + 0.5)
 
     def step(self) -> None:
         now = time.time()

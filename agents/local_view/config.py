@@ -1,14 +1,14 @@
 """Settings of the local-view monitor, read once at start (STYLE: configuration is typed).
 
-The viewpoint's and the relations' settings nest as the code does
-([agents.local_view.settings.viewpoint], [...relations]), each with its one default in
-its own class. The robot's geometry defaults are the simulated local robot's; a real one
-sets its own.
+Each part's settings nest as the code does, each field with its one default in the class
+that uses it: `[agents.local_view.settings.relations]`, `.merge`, `.viewpoint`, `.safety`,
+`.robot`, `.motion`, `.base`, `.camera`, `.override`. The safety section is handed to both
+the viewpoint and the motion, so a view is chosen only where the base may go. The robot's
+geometry defaults are the simulated local robot's; a real one sets its own.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
@@ -16,6 +16,8 @@ from typing import TYPE_CHECKING, Literal
 from agents.local_view.kinematics import OmniGeometry
 from agents.local_view.merge import MergeParams
 from agents.local_view.motion import MotionParams
+from agents.local_view.override import OverrideParams
+from agents.local_view.safety import SafetyParams, WorkingRobotParams
 from agents.local_view.viewpoint import COMPONENTS, CameraModel, ViewpointParams
 from agents.relations.params import RelationParams
 
@@ -34,39 +36,28 @@ class LocalViewConfig:
     model_dir: str = "models"
     # Torch threads for the networks: one core per agent leaves the others to the team.
     torch_threads: int = 1
+    # What P/local/base/cmd carries: the three wheel speeds, or the body twist.
+    command_mode: Literal["wheels", "twist"] = "wheels"
 
-    # --- relations, DESIGN §5 ([agents.local_view.settings.relations]) -----------------
-    # The same defaults as the wide view's, so both judge alike.
+    # DESIGN §5, the same defaults as the wide view's, so both judge alike.
     relations: RelationParams = field(default_factory=RelationParams)
-
-    # --- ROI protocol, DESIGN §7 ------------------------------------------------------
-    # Without a proposal for this long (s, wall clock) the local view runs on its own ROI.
-    proposal_timeout_s: float = 1.0
-    # A wide and a local object farther apart than this (m, on the floor) are two objects.
-    association_gate_m: float = 0.3
-    # Own objects older than this (s, wall clock; the camera stopped) are forgotten.
-    local_objects_timeout_s: float = 1.0
-    # Wide-view objects and the robot track older than this (s, wall clock) are forgotten.
-    wide_objects_timeout_s: float = 1.0
-    # Late joiner: how long to wait for the wide view's answer to "the latest proposal?",
-    # and how often to ask again while no proposal is fresh.
-    query_timeout_s: float = 1.0
-    query_retry_s: float = 2.0
-
-    # --- the working robot, as far as the local view must keep clear of it --------------
-    # Circle kept clear of (m): the 0.6 m x 0.4 m cart and its arm's reach (the gripper
-    # carries up to 0.63 m ahead of the cart's centre), whatever the robot's heading; the
-    # detector gives a position, not a heading.
-    robot_radius: float = 0.65
-    # Circle that hides what lies behind it (m): the cart's half diagonal.
-    robot_body_radius: float = 0.36
-    # Height (m) below which the robot hides what lies behind it: the arm reaches ~0.9 m.
-    robot_height: float = 0.9
-
-    # --- viewpoint, DESIGN §7 ([agents.local_view.settings.viewpoint]) -----------------
-    # Candidates, their score and the choice among them. Its safety_distance_m and
-    # base_radius are not set here: they come from the safety settings below.
+    # DESIGN §7: the ROI protocol and the merge.
+    merge: MergeParams = field(default_factory=MergeParams)
+    # DESIGN §7: candidates, their score and the choice among them.
     viewpoint: ViewpointParams = field(default_factory=ViewpointParams)
+    # What the base keeps clear of (the viewpoint's and the motion's), and the working robot
+    # as far as the local view must keep clear of it.
+    safety: SafetyParams = field(default_factory=SafetyParams)
+    robot: WorkingRobotParams = field(default_factory=WorkingRobotParams)
+    # Jerk-limited motion and the omni base it drives.
+    motion: MotionParams = field(default_factory=MotionParams)
+    base: OmniGeometry = field(default_factory=OmniGeometry)
+    # The camera until the first frame's K and pose refresh it.
+    camera: CameraModel = field(default_factory=CameraModel)
+    # The operator's override lease.
+    override: OverrideParams = field(default_factory=OverrideParams)
+
+    # --- how the viewpoint follows the ROI ----------------------------------------------
     # Objects within watch_gap_m of the robot's way over the next watch_horizon_s (at its
     # velocity) may join the ROI soon (the reference ROI looks 2 s ahead); views that frame
     # them too score `anticipation`. 0 s: none watched.
@@ -81,77 +72,11 @@ class LocalViewConfig:
     # ms, and choosing less often saw less (docs/tuning.md).
     viewpoint_period_s: float = 0.0
 
-    # --- safety and motion ------------------------------------------------------------
-    # On its way to a target the base goes round the ROI's centroid at this distance (m):
-    # nearer, the ROI does not fit the image (the candidate rings start at 1.5 m). 0: off.
-    roi_keep_away_m: float = 1.3
-    # Free distance kept between the local robot's footprint and any object's or the robot's.
-    safety_distance_m: float = 0.3
-    # Grown onto every object's circle for the safety distance (m): what perception may miss
-    # of an object, a thin end cut away or a piece not tracked (a wrench split in three
-    # brought the base to 0.275 m of its true outline in `team eval viewpoint`).
-    obstacle_margin_m: float = 0.05
-    # The local robot's footprint circle (m).
-    footprint_radius: float = 0.18
-    # Planar speed, acceleration, jerk limits (m/s, m/s², m/s³) and the yaw's (rad/s...).
-    max_speed: float = 0.5
-    max_acceleration: float = 0.8
-    max_jerk: float = 3.0
-    max_yaw_rate: float = 1.5
-    max_yaw_acceleration: float = 3.0
-    max_yaw_jerk: float = 12.0
-    max_wheel_speed: float = 25.0  # rad/s
-    # What P/local/base/cmd carries: the three wheel speeds, or the body twist.
-    command_mode: Literal["wheels", "twist"] = "wheels"
-    # The safety filter also clamps the operator's commands during an override.
-    override_keeps_safety: bool = True
-    # The longest lease an operator gets, whatever it asks for (s).
-    max_lease_s: float = 5.0
-
-    # --- omni base: three wheels 120° apart ------------------------------------------
-    wheel_radius: float = 0.05
-    wheel_base: float = 0.16  # centre to wheel, m
-    wheel_angles_deg: tuple[float, float, float] = (60.0, 180.0, -60.0)
-
-    # --- camera (refreshed from each frame's K and pose) -----------------------------
-    camera_hfov_deg: float = 58.0
-    camera_vfov_deg: float = 45.14
-    camera_height_m: float = 0.88
-    camera_pitch_deg: float = 20.0
-    camera_forward_m: float = 0.05
-    depth_range: tuple[float, float] = (0.5, 3.5)
-
     def __post_init__(self) -> None:
         if not 0 < self.rate_hz <= 200:
             raise ValueError("rate_hz must be within (0, 200]")
         if not 1 <= self.torch_threads <= 64:
             raise ValueError("torch_threads must be within 1..64")
-        positive = (
-            "proposal_timeout_s",
-            "association_gate_m",
-            "local_objects_timeout_s",
-            "wide_objects_timeout_s",
-            "query_timeout_s",
-            "query_retry_s",
-            "robot_radius",
-            "robot_body_radius",
-            "robot_height",
-            "safety_distance_m",
-            "footprint_radius",
-            "max_lease_s",
-        )
-        for name in positive:
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be > 0, got {value!r}")
-        if not (math.isfinite(self.obstacle_margin_m) and 0 <= self.obstacle_margin_m <= 0.5):
-            raise ValueError(
-                f"obstacle_margin_m must be within [0, 0.5], got {self.obstacle_margin_m!r}"
-            )
-        if not (math.isfinite(self.roi_keep_away_m) and 0 <= self.roi_keep_away_m <= 5.0):
-            raise ValueError(
-                f"roi_keep_away_m must be within [0, 5] m, got {self.roi_keep_away_m!r}"
-            )
         if not (math.isfinite(self.viewpoint_period_s) and self.viewpoint_period_s >= 0):
             raise ValueError(f"viewpoint_period_s must be >= 0, got {self.viewpoint_period_s!r}")
         if not (math.isfinite(self.watch_horizon_s) and 0 <= self.watch_horizon_s <= 10.0):
@@ -160,21 +85,19 @@ class LocalViewConfig:
             )
         if not (math.isfinite(self.watch_gap_m) and 0 <= self.watch_gap_m <= 2.0):
             raise ValueError(f"watch_gap_m must be within [0, 2] m, got {self.watch_gap_m!r}")
+        for name in ("member_join_s", "member_leave_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be >= 0, got {value!r}")
         if set(self.viewpoint.weights) != set(COMPONENTS):
             raise ValueError(f"viewpoint.weights must name exactly {', '.join(COMPONENTS)}")
-        defaults = ViewpointParams()
-        for shared in ("safety_distance_m", "base_radius"):
-            if getattr(self.viewpoint, shared) != getattr(defaults, shared):
-                raise ValueError(
-                    f"viewpoint.{shared} follows the safety settings: set safety_distance_m, "
-                    "obstacle_margin_m and footprint_radius instead"
-                )
-        # Build every part once so that a bad value fails here, at start-up, with its reason.
-        self.merge_params()
-        self.viewpoint_params()
-        self.motion_params()
-        self.geometry()
-        self.camera()
+        # The motion's gains hold only at this control rate: fail here, at start-up.
+        self.motion.check_rate(self.dt)
+
+    @property
+    def dt(self) -> float:
+        """One control tick (s)."""
+        return 1.0 / self.rate_hz
 
     def check_start(self, team: TeamConfig) -> None:
         """Before anything starts: the networks its own perception loads are there."""
@@ -182,48 +105,3 @@ class LocalViewConfig:
             from agents.model_files import check_model_files
 
             check_model_files(self.model_dir, ("classifier", "detector"))
-
-    def merge_params(self) -> MergeParams:
-        return MergeParams(
-            gate_m=self.association_gate_m, proposal_timeout_s=self.proposal_timeout_s
-        )
-
-    def viewpoint_params(self) -> ViewpointParams:
-        """The viewpoint's settings with the local robot's footprint and safety distance."""
-        return dataclasses.replace(
-            self.viewpoint,
-            # a viewpoint the motion's margin forbids would be chosen and never reached
-            safety_distance_m=self.safety_distance_m + self.obstacle_margin_m,
-            base_radius=self.footprint_radius,
-        )
-
-    def motion_params(self) -> MotionParams:
-        return MotionParams(
-            dt=1.0 / self.rate_hz,
-            max_velocity=(self.max_speed, self.max_speed, self.max_yaw_rate),
-            max_acceleration=(
-                self.max_acceleration,
-                self.max_acceleration,
-                self.max_yaw_acceleration,
-            ),
-            max_jerk=(self.max_jerk, self.max_jerk, self.max_yaw_jerk),
-            safety_distance_m=self.safety_distance_m,
-            base_radius=self.footprint_radius,
-            max_wheel_speed=self.max_wheel_speed,
-        )
-
-    def geometry(self) -> OmniGeometry:
-        a, b, c = (math.radians(v) for v in self.wheel_angles_deg)
-        return OmniGeometry(
-            wheel_radius=self.wheel_radius, base_radius=self.wheel_base, wheel_angles=(a, b, c)
-        )
-
-    def camera(self) -> CameraModel:
-        return CameraModel(
-            hfov=math.radians(self.camera_hfov_deg),
-            vfov=math.radians(self.camera_vfov_deg),
-            height=self.camera_height_m,
-            pitch=math.radians(self.camera_pitch_deg),
-            forward=self.camera_forward_m,
-            depth_range=self.depth_range,
-        )

@@ -67,12 +67,12 @@ class LocalViewCore:
         self.config = config
         self.perception = perception
         self.relations = OwnRelations(config.relations)
-        self.merge_params = config.merge_params()
-        self.selector = ViewpointSelector(config.viewpoint_params(), config.camera())
+        self.merge_params = config.merge
+        self.selector = ViewpointSelector(config.viewpoint, config.camera, config.safety)
         self.steady = SteadyMembers(config.member_join_s, config.member_leave_s)
-        self.motion = MotionController(config.motion_params(), config.geometry())
-        self.lease = OverrideLease(config.max_lease_s)
-        self.geometry = config.geometry()
+        self.motion = MotionController(config.motion, config.base, config.safety, config.dt)
+        self.lease = OverrideLease(config.override.max_lease_s)
+        self.geometry = config.base
         self.proposal: RoiProposal | None = None
         self.proposal_wall: float | None = None
         self.wide: WideObjects | None = None
@@ -157,7 +157,10 @@ class LocalViewCore:
     # --- the tick -----------------------------------------------------------
 
     def _wide_fresh(self, now_wall: float) -> WideObjects | None:
-        if self.wide is None or now_wall - self.wide_wall > self.config.wide_objects_timeout_s:
+        if (
+            self.wide is None
+            or now_wall - self.wide_wall > self.config.merge.wide_objects_timeout_s
+        ):
             return None
         return self.wide
 
@@ -165,7 +168,7 @@ class LocalViewCore:
         """The working robot: the local camera's own detection first (it is closer), then
         the wide view's latest track, then the proposal's."""
         if self.own_robot is not None and now_wall - self.own_wall <= (
-            self.config.local_objects_timeout_s
+            self.config.merge.local_objects_timeout_s
         ):
             return self.own_robot
         wide = self._wide_fresh(now_wall)
@@ -191,14 +194,17 @@ class LocalViewCore:
         if self.odom is None:
             return False
         x, y, _ = self.odom.pose
-        return math.hypot(xy[0] - x, xy[1] - y) <= self.config.footprint_radius + SELF_MARGIN_M
+        return (
+            math.hypot(xy[0] - x, xy[1] - y)
+            <= self.config.safety.footprint_radius_m + SELF_MARGIN_M
+        )
 
     def tick(self, now_wall: float) -> TickOutput:
         c = self.config
         lease = self.lease.active(now_wall)
         wide = self._wide_fresh(now_wall)
         robot = self._robot_track(now_wall)
-        own_fresh = now_wall - self.own_wall <= c.local_objects_timeout_s
+        own_fresh = now_wall - self.own_wall <= c.merge.local_objects_timeout_s
         local = self.own_objects if own_fresh else []
 
         proposal = self.proposal
@@ -220,7 +226,7 @@ class LocalViewCore:
             local,
             now_wall,
             wide_positions={o.id: o.position for o in wide_objects},
-            robot_footprint=(robot_xy, c.robot_radius) if robot_xy is not None else None,
+            robot_footprint=(robot_xy, c.robot.radius_m) if robot_xy is not None else None,
             params=self.merge_params,
         )
         self.last_merge = merge
@@ -268,15 +274,17 @@ class LocalViewCore:
             for o in local
             if o.id in merge.hidden
             and local_member_id(o.id) not in member_ids
-            and not (robot_xy is not None and math.dist(o.position[:2], robot_xy) <= c.robot_radius)
+            and not (
+                robot_xy is not None and math.dist(o.position[:2], robot_xy) <= c.robot.radius_m
+            )
         ]
         working = (
             WorkingRobot(
                 (robot.position[0], robot.position[1]),
                 (robot.velocity[0], robot.velocity[1]),
-                radius=c.robot_radius,
-                height=c.robot_height,
-                body_radius=c.robot_body_radius,
+                radius=c.robot.radius_m,
+                height=c.robot.height_m,
+                body_radius=c.robot.body_radius_m,
             )
             if robot is not None
             else None
@@ -287,7 +295,7 @@ class LocalViewCore:
             else []
         )
         scene = Scene(members=members, others=others, robot=working, watch=watch)
-        grow = self.config.obstacle_margin_m
+        grow = self.config.safety.obstacle_margin_m
         obstacles = [
             Obstacle(o.position[0], o.position[1], o.footprint_radius + grow)
             for o in [*members, *others]
@@ -343,12 +351,12 @@ class LocalViewCore:
         if members:
             centroid = roi_centroid(members)
             aim = (float(centroid[0]), float(centroid[1]))
-            if c.roi_keep_away_m > 0.0:
+            if c.motion.roi_keep_away_m > 0.0:
                 # Nearer than the candidate rings the ROI does not fit the image: on the way
                 # to a target the base goes round it (a detour, not a safety limit).
-                limits = self.motion.params
-                reach = c.roi_keep_away_m - limits.base_radius - limits.safety_distance_m
-                go_around.append(Obstacle(*aim, max(reach - limits.detour_margin_m, 0.0)))
+                safety = c.safety
+                reach = c.motion.roi_keep_away_m - safety.footprint_radius_m - safety.distance_m
+                go_around.append(Obstacle(*aim, max(reach - c.motion.detour_margin_m, 0.0)))
         motion = self.motion.step(
             odom.pose,
             odom.velocity,
@@ -376,7 +384,7 @@ class LocalViewCore:
         now_wall: float,
     ) -> LocalBaseCommand:
         """The operator's twist, through the safety filter unless the config says not to."""
-        if self.config.override_keeps_safety:
+        if self.config.override.keeps_safety:
             yaw = odom.pose[2]
             world = body_to_world(twist, yaw)
             (vx, vy), _ = safety_filter(
@@ -385,6 +393,7 @@ class LocalViewCore:
                 None,
                 obstacles,
                 self.motion.params,
+                self.config.safety,
             )
             twist = world_to_body((vx, vy, world[2]), yaw)
         return LocalBaseCommand(

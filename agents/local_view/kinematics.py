@@ -39,12 +39,15 @@ class OmniGeometry:
     base_radius: float = 0.16  # m, centre to wheel contact
     # rad from body x, 120° apart; the camera looks between the first and the last.
     wheel_angles: tuple[float, float, float] = (math.pi / 3, math.pi, -math.pi / 3)
+    max_wheel_speed: float = 25.0  # rad/s, the simulated base's drivers
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.wheel_radius) and self.wheel_radius > 0):
             raise ValueError(f"wheel_radius must be > 0, got {self.wheel_radius!r}")
         if not (math.isfinite(self.base_radius) and self.base_radius > 0):
             raise ValueError(f"base_radius must be > 0, got {self.base_radius!r}")
+        if not (math.isfinite(self.max_wheel_speed) and self.max_wheel_speed > 0):
+            raise ValueError(f"max_wheel_speed must be > 0, got {self.max_wheel_speed!r}")
         if len(self.wheel_angles) != 3 or not all(math.isfinite(a) for a in self.wheel_angles):
             raise ValueError(f"wheel_angles must be three finite angles, got {self.wheel_angles!r}")
         if abs(np.linalg.det(self.jacobian)) < 1e-9:

@@ -50,16 +50,34 @@ class LocalObject:
 
 @dataclass(frozen=True, slots=True)
 class MergeParams:
+    """`[agents.local_view.settings.merge]`: the ROI protocol and the merge (DESIGN §7)."""
+
     # Farther apart than this (m, on the floor) a wide and a local object are not the same one.
     gate_m: float = 0.3
-    # A proposal received longer ago than this (s, wall clock) is stale (DESIGN §7: 1 s).
+    # A proposal received longer ago than this (s, wall clock) is stale (DESIGN §7: 1 s);
+    # then the local view runs on its own ROI.
     proposal_timeout_s: float = 1.0
+    # Own objects older than this (s, wall clock; the camera stopped) are forgotten.
+    local_objects_timeout_s: float = 1.0
+    # Wide-view objects and the robot track older than this (s, wall clock) are forgotten.
+    wide_objects_timeout_s: float = 1.0
+    # Late joiner: how long to wait for the wide view's answer to "the latest proposal?",
+    # and how often to ask again while no proposal is fresh.
+    query_timeout_s: float = 1.0
+    query_retry_s: float = 2.0
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.gate_m) and self.gate_m > 0):
-            raise ValueError(f"gate_m must be > 0, got {self.gate_m!r}")
-        if not (math.isfinite(self.proposal_timeout_s) and self.proposal_timeout_s > 0):
-            raise ValueError(f"proposal_timeout_s must be > 0, got {self.proposal_timeout_s!r}")
+        for name in (
+            "gate_m",
+            "proposal_timeout_s",
+            "local_objects_timeout_s",
+            "wide_objects_timeout_s",
+            "query_timeout_s",
+            "query_retry_s",
+        ):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be > 0, got {value!r}")
 
 
 @dataclass(frozen=True, slots=True)

@@ -39,7 +39,8 @@ from agents.local_view.kinematics import (
     world_to_body,
     wrap_angle,
 )
-from team.messages import Pose2, Vec2, Vec3
+from agents.local_view.safety import SafetyParams
+from team.messages import Pose2, Vec2
 
 #: The least share of the planar acceleration and jerk limits an axis gets (see `step`).
 MIN_AXIS_SHARE = 0.3
@@ -58,12 +59,18 @@ class Obstacle:
 
 @dataclass(frozen=True, slots=True)
 class MotionParams:
-    dt: float = 0.05  # s, one control tick (the agent's rate)
-    max_velocity: Vec3 = (0.5, 0.5, 1.5)  # m/s, m/s, rad/s
-    max_acceleration: Vec3 = (0.8, 0.8, 3.0)  # m/s², m/s², rad/s²
-    max_jerk: Vec3 = (3.0, 3.0, 12.0)  # m/s³, m/s³, rad/s³
-    safety_distance_m: float = 0.3  # between the base's footprint and any obstacle's
-    base_radius: float = 0.18  # the local robot's footprint circle, m (the simulated base)
+    """`[agents.local_view.settings.motion]`: the base's limits and the controller's gains."""
+
+    # Planar speed, acceleration, jerk (m/s, m/s², m/s³) and the yaw's (rad/s, ...).
+    max_speed: float = 0.5
+    max_acceleration: float = 0.8
+    max_jerk: float = 3.0
+    max_yaw_rate: float = 1.5
+    max_yaw_acceleration: float = 3.0
+    max_yaw_jerk: float = 12.0
+    # On its way to a target the base goes round the ROI's centroid at this distance (m):
+    # nearer, the ROI does not fit the image (the candidate rings start at 1.5 m). 0: off.
+    roi_keep_away_m: float = 1.3
     # Rate (1/s) at which the gap above the safety distance may close; with gain·dt < 1 a
     # discrete step never crosses into the safety distance.
     approach_gain: float = 2.0
@@ -73,7 +80,6 @@ class MotionParams:
     tracking_gain: float = 1.5
     # Farther than this from the reference (m or rad), restart it from the odometry.
     resync_error: float = 0.25
-    max_wheel_speed: float = 25.0  # rad/s, the simulated base's drivers
     # Within these of the target the base holds still (m, rad): no creeping at arrival.
     arrive_position_m: float = 0.02
     arrive_yaw: float = 0.02
@@ -81,13 +87,33 @@ class MotionParams:
     detour_margin_m: float = 0.1
 
     def __post_init__(self) -> None:
-        if not (0 < self.dt <= 1.0):
-            raise ValueError(f"dt must lie in (0, 1] s, got {self.dt!r}")
-        for name in ("max_velocity", "max_acceleration", "max_jerk"):
-            if any(not (math.isfinite(v) and v > 0) for v in getattr(self, name)):
-                raise ValueError(f"{name} must be three positive limits")
-        if self.approach_gain * self.dt >= 1.0:
-            raise ValueError("approach_gain * dt must stay below 1 (see the comment)")
+        limits = (
+            "max_speed",
+            "max_acceleration",
+            "max_jerk",
+            "max_yaw_rate",
+            "max_yaw_acceleration",
+            "max_yaw_jerk",
+            "approach_gain",
+            "repulsion_gain",
+            "tracking_gain",
+            "resync_error",
+            "detour_margin_m",
+        )
+        for name in limits:
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be > 0, got {value!r}")
+        if not (math.isfinite(self.roi_keep_away_m) and 0 <= self.roi_keep_away_m <= 5.0):
+            raise ValueError(
+                f"roi_keep_away_m must be within [0, 5] m, got {self.roi_keep_away_m!r}"
+            )
+
+    def check_rate(self, dt: float) -> None:
+        if not (0 < dt <= 1.0):
+            raise ValueError(f"the control tick must lie in (0, 1] s, got {dt!r}")
+        if self.approach_gain * dt >= 1.0:
+            raise ValueError("approach_gain / rate_hz must stay below 1 (see the comment)")
 
 
 @dataclass(frozen=True, slots=True)
@@ -110,6 +136,7 @@ def safety_filter(
     goal_xy: Vec2 | None,
     obstacles: Sequence[Obstacle],
     params: MotionParams,
+    safety: SafetyParams,
 ) -> tuple[Vec2, bool]:
     """The velocity with every approach toward an obstacle limited (see module doc)."""
     vx, vy = velocity
@@ -120,7 +147,7 @@ def safety_filter(
         if dist < 1e-9:
             continue
         nx, ny = dx / dist, dy / dist  # away from the obstacle
-        gap = dist - o.radius - params.base_radius - params.safety_distance_m
+        gap = dist - o.radius - safety.footprint_radius_m - safety.distance_m
         allowed = max(gap, 0.0) * params.approach_gain  # closing speed still allowed
         # Closing speed relative to the obstacle: a working robot driving at the base makes
         # the base give way.
@@ -149,7 +176,13 @@ def safety_filter(
     return (vx, vy), limited
 
 
-def detour(xy: Vec2, goal: Vec2, obstacles: Sequence[Obstacle], params: MotionParams) -> Vec2:
+def detour(
+    xy: Vec2,
+    goal: Vec2,
+    obstacles: Sequence[Obstacle],
+    params: MotionParams,
+    safety: SafetyParams,
+) -> Vec2:
     """Where to head for now: the goal, or past the first obstacle in the way.
 
     The straight line to the goal is checked against each obstacle's keep-out circle (its
@@ -168,7 +201,7 @@ def detour(xy: Vec2, goal: Vec2, obstacles: Sequence[Obstacle], params: MotionPa
     first: tuple[float, tuple[float, float, float], float] | None = None
     for obstacle in obstacles:
         ox, oy = obstacle.x, obstacle.y
-        keep_out = obstacle.radius + params.base_radius + params.safety_distance_m
+        keep_out = obstacle.radius + safety.footprint_radius_m + safety.distance_m
         grown = keep_out + params.detour_margin_m
         if math.hypot(goal[0] - ox, goal[1] - oy) <= grown:
             continue
@@ -204,15 +237,23 @@ def detour(xy: Vec2, goal: Vec2, obstacles: Sequence[Obstacle], params: MotionPa
 class MotionController:
     """The local robot's motion, one `step` per control tick."""
 
-    def __init__(self, params: MotionParams, geometry: OmniGeometry) -> None:
+    def __init__(
+        self, params: MotionParams, geometry: OmniGeometry, safety: SafetyParams, dt: float
+    ) -> None:
+        params.check_rate(dt)
         self.params = params
         self.geometry = geometry
-        self._otg = ruckig.Ruckig(3, params.dt)
+        self.safety = safety
+        self._otg = ruckig.Ruckig(3, dt)
         self._inp = ruckig.InputParameter(3)
         self._out = ruckig.OutputParameter(3)
-        self._inp.max_velocity = list(params.max_velocity)
-        self._inp.max_acceleration = list(params.max_acceleration)
-        self._inp.max_jerk = list(params.max_jerk)
+        self._inp.max_velocity = [params.max_speed, params.max_speed, params.max_yaw_rate]
+        self._inp.max_acceleration = [
+            params.max_acceleration,
+            params.max_acceleration,
+            params.max_yaw_acceleration,
+        ]
+        self._inp.max_jerk = [params.max_jerk, params.max_jerk, params.max_yaw_jerk]
         self._inp.per_dof_synchronization = [
             ruckig.Synchronization.Time,
             ruckig.Synchronization.Time,
@@ -288,7 +329,7 @@ class MotionController:
 
         goal_xy = (target[0], target[1]) if target is not None else (ref[0], ref[1])
         if target is not None:
-            goal_xy = detour((pose[0], pose[1]), goal_xy, [*obstacles, *go_around], p)
+            goal_xy = detour((pose[0], pose[1]), goal_xy, [*obstacles, *go_around], p, self.safety)
         if aim_xy is not None and math.hypot(aim_xy[0] - ref[0], aim_xy[1] - ref[1]) > 0.05:
             # DESIGN §7: the camera stays on the ROI while moving.
             aim = math.atan2(aim_xy[1] - ref[1], aim_xy[0] - ref[0])
@@ -306,7 +347,7 @@ class MotionController:
             if r2 > 0.05**2:
                 rvx, rvy = self._inp.current_velocity[0], self._inp.current_velocity[1]
                 aim_rate = (ry * rvx - rx * rvy) / r2
-                aim_rate = max(-0.5 * p.max_velocity[2], min(0.5 * p.max_velocity[2], aim_rate))
+                aim_rate = max(-0.5 * p.max_yaw_rate, min(0.5 * p.max_yaw_rate, aim_rate))
 
         arrived = (
             math.hypot(goal_xy[0] - pose[0], goal_xy[1] - pose[1]) <= p.arrive_position_m
@@ -317,9 +358,7 @@ class MotionController:
         dx, dy = goal_xy[0] - ref[0], goal_xy[1] - ref[1]
         dist = math.hypot(dx, dy)
         share = (abs(dx) / dist, abs(dy) / dist) if dist > 1e-6 else (1.0, 1.0)
-        planar_v = min(p.max_velocity[0], p.max_velocity[1])
-        planar_a = min(p.max_acceleration[0], p.max_acceleration[1])
-        planar_j = min(p.max_jerk[0], p.max_jerk[1])
+        planar_v, planar_a, planar_j = p.max_speed, p.max_acceleration, p.max_jerk
         # An axis the line hardly uses still has to brake what speed it has when the target
         # moves: with its limits at that small share, time synchronisation stretched the
         # whole move to its slow braking (the base crawled at 0.19 m/s for seconds in `team
@@ -329,15 +368,15 @@ class MotionController:
         self._inp.max_velocity = [
             max(planar_v * share[0], abs(v_now[0])),
             max(planar_v * share[1], abs(v_now[1])),
-            p.max_velocity[2],
+            p.max_yaw_rate,
         ]
         a_share = (max(share[0], MIN_AXIS_SHARE), max(share[1], MIN_AXIS_SHARE))
         self._inp.max_acceleration = [
             planar_a * a_share[0],
             planar_a * a_share[1],
-            p.max_acceleration[2],
+            p.max_yaw_acceleration,
         ]
-        self._inp.max_jerk = [planar_j * a_share[0], planar_j * a_share[1], p.max_jerk[2]]
+        self._inp.max_jerk = [planar_j * a_share[0], planar_j * a_share[1], p.max_yaw_jerk]
         self._inp.target_position = [goal_xy[0], goal_xy[1], goal_yaw]
         self._inp.target_velocity = [0.0, 0.0, aim_rate]
         self._inp.target_acceleration = [0.0, 0.0, 0.0]
@@ -353,22 +392,28 @@ class MotionController:
         vy = ref_v[1] - k * error[1]
         wz = ref_v[2] - k * error[2]
         (vx, vy), limited = safety_filter(
-            (pose[0], pose[1]), (vx, vy), goal_xy if target is not None else None, obstacles, p
+            (pose[0], pose[1]),
+            (vx, vy),
+            goal_xy if target is not None else None,
+            obstacles,
+            p,
+            self.safety,
         )
         # The filter may add speed (slide, push): never beyond the base's limits.
         speed = math.hypot(vx, vy)
-        vmax = min(p.max_velocity[0], p.max_velocity[1])
+        vmax = p.max_speed
         if speed > vmax:
             vx, vy = vx * vmax / speed, vy * vmax / speed
-        wz = max(-p.max_velocity[2], min(p.max_velocity[2], wz))
+        wz = max(-p.max_yaw_rate, min(p.max_yaw_rate, wz))
 
         twist = world_to_body((vx, vy, wz), pose[2])
         wheels = wheel_speeds(twist, self.geometry)
         peak = max(abs(w) for w in wheels)
-        if peak > p.max_wheel_speed:
-            scale = p.max_wheel_speed / peak
+        max_wheel = self.geometry.max_wheel_speed
+        if peak > max_wheel:
+            scale = max_wheel / peak
             twist = (twist[0] * scale, twist[1] * scale, twist[2] * scale)
-            wheels = limit_wheel_speeds(wheels, p.max_wheel_speed)
+            wheels = limit_wheel_speeds(wheels, max_wheel)
         world = body_to_world(twist, pose[2])
 
         if limited or result not in (ruckig.Result.Working, ruckig.Result.Finished):
@@ -378,7 +423,7 @@ class MotionController:
             self._inp.current_acceleration = [0.0, 0.0, 0.0]
         else:
             self._out.pass_to_input(self._inp)
-        gaps = clearances((pose[0], pose[1]), obstacles, p.base_radius)
+        gaps = clearances((pose[0], pose[1]), obstacles, self.safety.footprint_radius_m)
         return MotionCommand(
             twist=twist,
             wheels=wheels,

@@ -19,6 +19,21 @@ from team.messages import LocalOverride, Vec3
 
 
 @dataclass(frozen=True, slots=True)
+class OverrideParams:
+    """`[agents.local_view.settings.override]`."""
+
+    # The safety filter also clamps the operator's commands during an override.
+    keeps_safety: bool = True
+    # The longest lease an operator gets, whatever it asks for (s): a lost link must not
+    # leave the robot unattended for long.
+    max_lease_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.max_lease_s) and self.max_lease_s > 0):
+            raise ValueError(f"max_lease_s must be > 0, got {self.max_lease_s!r}")
+
+
+@dataclass(frozen=True, slots=True)
 class Lease:
     operator: str
     seq: int
@@ -30,8 +45,6 @@ class OverrideLease:
     """The current override, if any; `update` with each message, `active` every tick."""
 
     def __init__(self, max_lease_s: float = 5.0) -> None:
-        # An operator tool asking for a longer lease gets this much: a lost link must not
-        # leave the robot unattended for long.
         self.max_lease_s = max_lease_s
         self.lease: Lease | None = None
         self._last: dict[str, tuple[int, float]] = {}  # operator -> (seq, sent_wall)

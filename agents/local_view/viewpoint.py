@@ -41,6 +41,7 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
+from agents.local_view.safety import SafetyParams
 from team.messages import Pose2, Vec2, Vec3, ViewCandidate
 
 FloatArray = NDArray[np.float64]
@@ -140,13 +141,10 @@ class ViewpointParams:
     # every few seconds, so a view is worth what it shows until then. 0: the view alone.
     view_hold_s: float = 4.0
     transit_samples: int = 2
-    # Between footprints; closer candidates are discarded. The local view sets it (and
-    # base_radius) from its own safety settings, so what it picks, its motion can reach.
-    safety_distance_m: float = 0.3
-    # ...also from where the working robot will be this far ahead (s) at its velocity: the
-    # base leaves the robot's path by a planned move, not by the safety filter's push.
+    # Candidates within the safety distance (SafetyParams) of an object, or of where the
+    # working robot will be this far ahead (s) at its velocity, are discarded: the base
+    # leaves the robot's path by a planned move, not by the safety filter's push.
     robot_lookahead_s: float = 1.0
-    base_radius: float = 0.18  # the local robot's footprint circle, m
     # The floor the local robot may use (x_min, y_min, x_max, y_max), m; the whole base must
     # stay inside. The wide view's site is 2.6 m x 3.0 m about the origin; the local robot
     # may stand around it.
@@ -452,6 +450,7 @@ def score_poses(
     base_xy: Vec2,
     camera: CameraModel,
     params: ViewpointParams,
+    safety: SafetyParams,
 ) -> Scores:
     """Composition scores of K base poses (K, 3) for the scene's ROI (DESIGN §7)."""
     poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
@@ -560,7 +559,7 @@ def score_poses(
     travel = np.exp(-travel_d / params.travel_scale_m)
 
     # Safety and the site: the whole base footprint inside, clear of everything.
-    clearance = clearance_of(poses[:, :2], scene, params.base_radius)
+    clearance = clearance_of(poses[:, :2], scene, safety.footprint_radius_m)
     if scene.robot is not None and params.robot_lookahead_s > 0.0:
         # Where the working robot will be shortly counts too: a view it is driving into is
         # left by a planned move now, not by the safety filter's push when it gets there.
@@ -572,18 +571,18 @@ def score_poses(
         gap = (
             np.linalg.norm(poses[:, :2] - np.asarray(ahead), axis=1)
             - robot.radius
-            - params.base_radius
+            - safety.footprint_radius_m
         )
         clearance = np.minimum(clearance, gap)
     x0, y0, x1, y1 = params.site
-    r = params.base_radius
+    r = safety.footprint_radius_m
     inside = (
         (poses[:, 0] >= x0 + r)
         & (poses[:, 0] <= x1 - r)
         & (poses[:, 1] >= y0 + r)
         & (poses[:, 1] <= y1 - r)
     )
-    valid = inside & (clearance >= params.safety_distance_m)
+    valid = inside & (clearance >= safety.view_clearance_m)
 
     components = {
         "visibility": visibility,
@@ -661,9 +660,10 @@ class ViewpointSelector:
     ROI).
     """
 
-    def __init__(self, params: ViewpointParams, camera: CameraModel) -> None:
+    def __init__(self, params: ViewpointParams, camera: CameraModel, safety: SafetyParams) -> None:
         self.params = params
         self.camera = camera
+        self.safety = safety
         self.current: tuple[int, int] | None = None
         self.anchor: tuple[float, float] | None = None
         self.switches = 0
@@ -705,7 +705,9 @@ class ViewpointSelector:
             rows.append(np.array([[x, y, facing]]))
             keys.append(key)
         poses = np.concatenate(rows)
-        scores = score_poses(poses, scene, (base_pose[0], base_pose[1]), self.camera, p)
+        scores = score_poses(
+            poses, scene, (base_pose[0], base_pose[1]), self.camera, p, self.safety
+        )
         order = [int(i) for i in np.argsort(-scores.total, kind="stable") if scores.valid[i]]
         if not order:
             return None

@@ -66,12 +66,12 @@ def bench(
             n += 1
             members += len(scene.members)
             watched += len(scene.watch)
-            selector = ViewpointSelector(config.viewpoint_params(), config.camera())
+            selector = ViewpointSelector(config.viewpoint, config.camera, config.safety)
             choice += times_ms(functools.partial(selector.select, scene, base, 0.0), repeat)
             selection = selector.select(scene, base, 0.0)
             if selection is None:
                 continue
-            planner = MotionController(config.motion_params(), config.geometry())
+            planner = MotionController(config.motion, config.base, config.safety, config.dt)
             obstacles = [
                 Obstacle(o.position[0], o.position[1], o.footprint_radius)
                 for o in [*scene.members, *scene.others]

@@ -133,7 +133,7 @@ class UpperBoundJudge:
         self.max_renders = max_renders
         self.visibility = visibility or VisibilityParams()
         x0, y0, x1, y1 = config.viewpoint.site
-        inset = config.footprint_radius
+        inset = config.safety.footprint_radius_m
         xs = np.arange(x0 + inset, x1 - inset + 1e-9, cell_m)
         ys = np.arange(y0 + inset, y1 - inset + 1e-9, cell_m)
         self.cells = np.array([(x, y) for x in xs for y in ys], dtype=np.float64)
@@ -202,7 +202,7 @@ class UpperBoundJudge:
             yaw = math.atan2(T[1, 0], T[0, 0])
             centre = (float(T[0, 3]), float(T[1, 3]))
             polygons.append(footprint(centre, yaw, obj.size[0], obj.size[1]))
-        radius = self.config.footprint_radius
+        radius = self.config.safety.footprint_radius_m
         gaps = np.min([points_polygon_distance(self.cells, poly) for poly in polygons], axis=0)
         return gaps - radius >= -self.slack_m
 
@@ -223,7 +223,7 @@ class UpperBoundJudge:
         """The lazy search of the module doc, on the snapshots taken while observing."""
         if not self.samples or self.start is None:
             return
-        speed, acceleration = self.config.max_speed, self.config.max_acceleration
+        speed, acceleration = self.config.motion.max_speed, self.config.motion.max_acceleration
         times = [s.time for s in self.samples]
         free = [s.free for s in self.samples]
         while True:

@@ -243,7 +243,7 @@ class MotionJudge:
         self.config = config
         self.control_dt = 1.0 / config.rate_hz
         self.velocities: list[tuple[float, float, float]] = []
-        self.clearance = ClearanceMeter(config.safety_distance_m)
+        self.clearance = ClearanceMeter(config.safety.distance_m)
         self.closest = ""
         self.switches_at_start: int | None = None
         self.switches = 0

@@ -11,10 +11,10 @@ import pytest
 from agents.local_view.config import LocalViewConfig
 from agents.local_view.core import LocalViewCore
 from agents.local_view.kinematics import body_to_world, body_twist, wrap_angle
+from agents.local_view.safety import SafetyParams
 from agents.local_view.viewpoint import (
     Scene,
     SceneObject,
-    ViewpointParams,
     WorkingRobot,
     score_poses,
 )
@@ -71,7 +71,7 @@ class KinematicBase:
         return LocalOdometry(self.stamp, self.pose, self.velocity)
 
     def drive(self, wheels: tuple[float, float, float]) -> None:
-        twist = body_twist(wheels, CONFIG.geometry())
+        twist = body_twist(wheels, CONFIG.base)
         vx, vy, wz = body_to_world(twist, self.pose[2])
         x, y, yaw = self.pose
         self.pose = (x + vx * DT, y + vy * DT, wrap_angle(yaw + wz * DT))
@@ -112,7 +112,7 @@ def test_a_proposal_drives_the_base_to_a_view_that_sees_it() -> None:
     scene = Scene(
         members=[SceneObject(4, VALVE.position, VALVE.size)],
         robot=WorkingRobot(
-            ROBOT.position[:2], radius=CONFIG.robot_radius, body_radius=CONFIG.robot_body_radius
+            ROBOT.position[:2], radius=CONFIG.robot.radius_m, body_radius=CONFIG.robot.body_radius_m
         ),
     )
     scores = score_poses(
@@ -120,7 +120,8 @@ def test_a_proposal_drives_the_base_to_a_view_that_sees_it() -> None:
         scene,
         base.pose[:2],
         core.selector.camera,
-        CONFIG.viewpoint_params(),
+        CONFIG.viewpoint,
+        CONFIG.safety,
     )
     assert scores.all_visible[0]
     assert selection.switched is False and core.selector.switches <= 1
@@ -279,7 +280,9 @@ def test_the_viewpoint_looks_for_a_member_whole_as_the_wide_view_measures_it() -
 
 def test_objects_are_kept_clear_by_a_margin_for_what_perception_misses() -> None:
     def clearance(margin: float) -> float:
-        core = LocalViewCore(dataclasses.replace(CONFIG, obstacle_margin_m=margin), None)
+        core = LocalViewCore(
+            dataclasses.replace(CONFIG, safety=SafetyParams(obstacle_margin_m=margin)), None
+        )
         base = KinematicBase((-1.0, -2.0, 0.0))
         core.on_proposal(proposal(1), 0.0)
         core.on_wide_objects(WideObjects(0.0, 1, [tracked(5, (0.0, -2.0))], ROBOT), 0.0)
@@ -290,13 +293,13 @@ def test_objects_are_kept_clear_by_a_margin_for_what_perception_misses() -> None
 
     assert clearance(0.0) - clearance(0.05) == pytest.approx(0.05)
     with pytest.raises(ValueError, match="obstacle_margin_m"):
-        dataclasses.replace(CONFIG, obstacle_margin_m=-0.1)
+        SafetyParams(obstacle_margin_m=-0.1)
 
 
 @pytest.mark.parametrize("bad", [-0.5, math.inf, math.nan, 9.0])
-def test_a_bad_roi_keep_away_is_refused_with_its_name(bad: float) -> None:
-    with pytest.raises(ValueError, match="roi_keep_away_m"):
-        dataclasses.replace(CONFIG, roi_keep_away_m=bad)
+def test_a_bad_roi_keep_away_is_refused_naming_the_nested_key(bad: float) -> None:
+    with pytest.raises(ConfigError, match=r"key 's\.motion': roi_keep_away_m must be"):
+        load_dataclass(LocalViewConfig, {"motion": {"roi_keep_away_m": bad}}, source="t", where="s")
 
 
 @pytest.mark.parametrize("bad", [-1.0, math.nan, 60.0])
@@ -307,22 +310,36 @@ def test_a_bad_robot_lookahead_is_refused_naming_the_nested_key(bad: float) -> N
         )
 
 
-def test_the_viewpoint_table_takes_its_own_keys_and_not_the_safety_ones() -> None:
+def test_each_section_takes_its_own_keys_and_not_another_sections() -> None:
     config = load_dataclass(
-        LocalViewConfig, {"viewpoint": {"view_hold_s": 2.0}}, source="t", where="s"
+        LocalViewConfig,
+        {"viewpoint": {"view_hold_s": 2.0}, "safety": {"distance_m": 0.4}},
+        source="t",
+        where="s",
     )
-    assert config.viewpoint.view_hold_s == 2.0
-    assert config.viewpoint_params().view_hold_s == 2.0
-    with pytest.raises(ConfigError, match="viewpoint.base_radius follows the safety settings"):
+    assert config.viewpoint.view_hold_s == 2.0 and config.safety.distance_m == 0.4
+    # The footprint belongs to the safety section only: the viewpoint has no copy of it.
+    with pytest.raises(ConfigError, match="base_radius"):
         load_dataclass(LocalViewConfig, {"viewpoint": {"base_radius": 0.3}}, source="t", where="s")
+    with pytest.raises(ConfigError, match="max_speed"):
+        load_dataclass(LocalViewConfig, {"max_speed": 0.3}, source="t", where="s")
 
 
-def test_the_viewpoint_runs_with_its_own_defaults_and_the_safety_settings() -> None:
-    # One default per value: what runs is ViewpointParams' own, plus the footprint and the
-    # safety distance grown by the obstacle margin (0.3 + 0.05 m).
-    running = LocalViewConfig().viewpoint_params()
-    assert dataclasses.replace(running, safety_distance_m=0.3) == ViewpointParams()
-    assert running.safety_distance_m == pytest.approx(0.35)
+def test_the_viewpoint_and_the_motion_keep_the_one_safety_section() -> None:
+    # One default per value: both parts read the footprint and distance handed to them, and
+    # a view is chosen only where the motion's margin lets the base stand (0.3 + 0.05 m).
+    core = LocalViewCore(
+        dataclasses.replace(CONFIG, safety=SafetyParams(distance_m=0.4, footprint_radius_m=0.2)),
+        None,
+    )
+    assert core.selector.safety is core.motion.safety is core.config.safety
+    assert core.selector.safety.view_clearance_m == pytest.approx(0.45)
+    assert SafetyParams().view_clearance_m == pytest.approx(0.35)
+
+
+def test_a_rate_the_motion_gains_cannot_hold_is_refused() -> None:
+    with pytest.raises(ValueError, match="approach_gain"):
+        LocalViewConfig(rate_hz=2.0)
 
 
 @pytest.mark.parametrize(

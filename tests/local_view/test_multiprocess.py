@@ -102,16 +102,17 @@ def test_the_wide_views_roi_moves_the_local_robot_to_a_view_that_sees_it(
             members=[SceneObject(wide.member_id, wide.member_position, wide.member_size)],
             robot=WorkingRobot(
                 wide.robot_position[:2],
-                radius=config.robot_radius,
-                body_radius=config.robot_body_radius,
+                radius=config.robot.radius_m,
+                body_radius=config.robot.body_radius_m,
             ),
         )
         scores = score_poses(
             np.array([odom.pose]),
             scene,
             odom.pose[:2],
-            config.camera(),
-            config.viewpoint_params(),
+            config.camera,
+            config.viewpoint,
+            config.safety,
         )
         assert scores.all_visible[0]
         with listener.lock:

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from agents.local_view.safety import SafetyParams
 from agents.local_view.viewpoint import (
     CameraModel,
     Scene,
@@ -38,11 +39,12 @@ PARAMS = ViewpointParams(
     fov_margin=0.15,
     framing_share=0.5,
     view_hold_s=0.0,
-    base_radius=0.25,
     site=(0.0, -2.0, 4.5, 2.0),
     weights=WEIGHTS,
     travel_scale_m=2.0,
 )
+# The footprint and safety distance the worked numbers use (no obstacle margin).
+SAFETY = SafetyParams(distance_m=0.3, obstacle_margin_m=0.0, footprint_radius_m=0.25)
 CAMERA = CameraModel(
     hfov=math.radians(60.0),
     vfov=math.radians(46.8),
@@ -65,7 +67,7 @@ def test_best_view_of_a_hand_made_scene() -> None:
     # 15° down, has the target (0.05 m high) on its axis at 0.55 / tan 15° = 2.05 m: the
     # 2.0 m ring centres it best. The base starts on the target's centroid, so travel is the
     # same for every candidate of a ring. Expected: (4.0, 0.0), facing west (yaw π).
-    selection = ViewpointSelector(PARAMS, CAMERA).select(SCENE, (2.0, 0.0, 0.0))
+    selection = ViewpointSelector(PARAMS, CAMERA, SAFETY).select(SCENE, (2.0, 0.0, 0.0))
     assert selection is not None
     x, y, yaw = selection.target
     assert (x, y) == pytest.approx((4.0, 0.0), abs=1e-9)
@@ -79,7 +81,7 @@ def test_best_view_of_a_hand_made_scene() -> None:
 
 def test_the_occluded_side_and_the_robots_side() -> None:
     poses, keys = candidate_poses(np.array([2.0, 0.0]), PARAMS)
-    scores = score_poses(poses, SCENE, (2.0, 0.0), CAMERA, PARAMS)
+    scores = score_poses(poses, SCENE, (2.0, 0.0), CAMERA, PARAMS, SAFETY)
     west = [i for i, (_, b) in enumerate(keys) if b == 12]
     assert not scores.all_visible[west].any()
     assert (scores.components["visibility"][west] == 0.0).all()
@@ -93,7 +95,7 @@ def test_candidates_outside_the_site_are_discarded() -> None:
     # Shrinking the site to x <= 3.5 removes every candidate beyond x = 3.25 (base radius 0.25).
     params = dataclasses.replace(PARAMS, site=(0.0, -2.0, 3.5, 2.0))
     poses, _ = candidate_poses(np.array([2.0, 0.0]), params)
-    scores = score_poses(poses, SCENE, (2.0, 0.0), CAMERA, params)
+    scores = score_poses(poses, SCENE, (2.0, 0.0), CAMERA, params, SAFETY)
     assert not scores.valid[poses[:, 0] > 3.25].any()
 
 
@@ -125,14 +127,14 @@ def test_members_hide_each_other() -> None:
     b = SceneObject(2, (2.5, 0.0, 0.3), (0.2, 0.2, 0.6))
     scene = Scene(members=[a, b])
     poses, keys = candidate_poses(np.array([2.25, 0.0]), PARAMS)
-    scores = score_poses(poses, scene, (2.25, 0.0), CAMERA, PARAMS)
+    scores = score_poses(poses, scene, (2.25, 0.0), CAMERA, PARAMS, SAFETY)
     east, north = keys.index((1, 0)), keys.index((1, 6))
     assert not scores.all_visible[east]
     assert scores.all_visible[north]
 
 
 def test_hysteresis_keeps_the_target_until_beaten_by_the_margin() -> None:
-    selector = ViewpointSelector(PARAMS, CAMERA)
+    selector = ViewpointSelector(PARAMS, CAMERA, SAFETY)
     first = selector.select(SCENE, (2.0, 0.0, 0.0), 0.0)
     assert first is not None and first.key == (2, 0)
     # From (3.93, -0.52) the neighbour (2, 23) costs no travel: it scores a little better
@@ -169,7 +171,7 @@ def test_hysteresis_keeps_the_target_until_beaten_by_the_margin() -> None:
 
 
 def test_a_member_joining_leaves_the_target_where_it_stands() -> None:
-    selector = ViewpointSelector(PARAMS, CAMERA)
+    selector = ViewpointSelector(PARAMS, CAMERA, SAFETY)
     first = selector.select(SCENE, (2.0, 0.0, 0.0), 0.0)
     assert first is not None and first.target[:2] == pytest.approx((4.0, 0.0))
     # A second member 1 m south moves the centroid to (2, -0.5): the same ring and bearing
@@ -196,9 +198,14 @@ def test_a_view_the_robot_is_driving_into_is_not_a_candidate() -> None:
     driving = Scene(members=[TARGET], others=[WALL], robot=WorkingRobot((2.0, 0.8), (0.6, 0.0)))
     poses = np.array([[3.0, 1.0, 0.0], [3.0, -1.5, 0.0]])
     now = score_poses(
-        poses, driving, (2.0, 0.0), CAMERA, dataclasses.replace(PARAMS, robot_lookahead_s=0.0)
+        poses,
+        driving,
+        (2.0, 0.0),
+        CAMERA,
+        dataclasses.replace(PARAMS, robot_lookahead_s=0.0),
+        SAFETY,
     )
-    ahead = score_poses(poses, driving, (2.0, 0.0), CAMERA, PARAMS)
+    ahead = score_poses(poses, driving, (2.0, 0.0), CAMERA, PARAMS, SAFETY)
     # (3.0, 1.0) is 1.02 m from the robot now (0.42 m clear) but 0.45 m from it in a second.
     assert now.valid[0] and not ahead.valid[0]
     assert ahead.clearance[0] == pytest.approx(math.hypot(0.4, 0.2) - 0.35 - 0.25)
@@ -208,7 +215,9 @@ def test_a_view_the_robot_is_driving_into_is_not_a_candidate() -> None:
 
 
 def test_no_members_no_viewpoint() -> None:
-    assert ViewpointSelector(PARAMS, CAMERA).select(Scene(members=[]), (0.0, 0.0, 0.0)) is None
+    assert (
+        ViewpointSelector(PARAMS, CAMERA, SAFETY).select(Scene(members=[]), (0.0, 0.0, 0.0)) is None
+    )
 
 
 def test_fov_from_intrinsics() -> None:
@@ -239,14 +248,14 @@ def test_staying_put_wins_when_the_view_from_here_is_good() -> None:
     # The base already stands 2 m east of the target, facing away: turning on the spot gives
     # the best view there is (the 2.0 m ring's east candidate is the same place), so the
     # target is where it stands, facing the target, and it stays an anchor fixed in the world.
-    selector = ViewpointSelector(PARAMS, CAMERA)
+    selector = ViewpointSelector(PARAMS, CAMERA, SAFETY)
     here = (4.0, 0.0, 0.0)
     first = selector.select(SCENE, here)
     assert first is not None and first.target[:2] == pytest.approx(here[:2], abs=1e-9)
     assert abs(math.cos(first.target[2]) + 1.0) < 1e-9
     # Slightly off the ring, 20 cm north of it: still the anchor, not a ring candidate.
     near = (4.0, 0.2, 0.0)
-    selector = ViewpointSelector(PARAMS, CAMERA)
+    selector = ViewpointSelector(PARAMS, CAMERA, SAFETY)
     chosen = selector.select(SCENE, near)
     assert chosen is not None and chosen.target[:2] == pytest.approx(near[:2])
     again = selector.select(SCENE, (4.0, 0.25, 0.0))
@@ -285,8 +294,8 @@ def test_the_whole_box_must_be_in_view_not_just_its_centre() -> None:
     near = np.array([[-2.0, 0.0, 0.0]])
     far = np.array([[-8.0, 0.0, 0.0]])
     scene = Scene(members=[post])
-    assert not score_poses(near, scene, (-2.0, 0.0), camera, params).all_visible[0]
-    assert score_poses(far, scene, (-8.0, 0.0), camera, params).all_visible[0]
+    assert not score_poses(near, scene, (-2.0, 0.0), camera, params, SAFETY).all_visible[0]
+    assert score_poses(far, scene, (-8.0, 0.0), camera, params, SAFETY).all_visible[0]
 
 
 def test_a_member_whose_far_side_lies_beyond_the_depth_range_is_not_seen() -> None:
@@ -297,16 +306,16 @@ def test_a_member_whose_far_side_lies_beyond_the_depth_range_is_not_seen() -> No
     camera = dataclasses.replace(CAMERA, pitch=math.radians(5.0))
     scene = Scene(members=[crate])
     assert not score_poses(
-        np.array([[0.0, 0.0, 0.0]]), scene, (0.0, 0.0), camera, params
+        np.array([[0.0, 0.0, 0.0]]), scene, (0.0, 0.0), camera, params, SAFETY
     ).all_visible[0]
     # 0.2 m nearer, all of it is in range.
-    assert score_poses(np.array([[0.2, 0.0, 0.0]]), scene, (0.2, 0.0), camera, params).all_visible[
-        0
-    ]
+    assert score_poses(
+        np.array([[0.2, 0.0, 0.0]]), scene, (0.2, 0.0), camera, params, SAFETY
+    ).all_visible[0]
 
 
 def test_between_choices_the_target_follows_the_roi() -> None:
-    selector = ViewpointSelector(PARAMS, CAMERA)
+    selector = ViewpointSelector(PARAMS, CAMERA, SAFETY)
     first = selector.select(SCENE, (2.0, 0.0, 0.0), 0.0)
     assert first is not None and first.key == (2, 0)
     # The target moves 0.3 m along -x: the ring target (2 m east of it) goes along.
@@ -329,8 +338,8 @@ def test_prediction_judges_the_view_on_arrival() -> None:
     site = (-10.0, -10.0, 10.0, 10.0)
     now = dataclasses.replace(PARAMS, site=site, predict_s=0.0)
     ahead = dataclasses.replace(PARAMS, site=site, predict_s=2.0, cruise_speed=0.4)
-    assert score_poses(pose, scene, base, CAMERA, now).all_visible[0]
-    assert not score_poses(pose, scene, base, CAMERA, ahead).all_visible[0]
+    assert score_poses(pose, scene, base, CAMERA, now, SAFETY).all_visible[0]
+    assert not score_poses(pose, scene, base, CAMERA, ahead, SAFETY).all_visible[0]
 
 
 def test_a_view_whose_way_there_is_hidden_loses_to_one_seen_all_the_way() -> None:
@@ -345,11 +354,11 @@ def test_a_view_whose_way_there_is_hidden_loses_to_one_seen_all_the_way() -> Non
     ]
     scene = Scene(members=[TARGET], others=walls)
     poses = np.array([[0.5, 0.0, 0.0], [3.5, 0.0, math.pi]])
-    at_view = score_poses(poses, scene, (1.9, -1.5), CAMERA, PARAMS)
+    at_view = score_poses(poses, scene, (1.9, -1.5), CAMERA, PARAMS, SAFETY)
     assert at_view.all_visible.tolist() == [True, True]
     assert at_view.total[0] > at_view.total[1]
     over_way = dataclasses.replace(PARAMS, view_hold_s=4.0)
-    on_way = score_poses(poses, scene, (1.9, -1.5), CAMERA, over_way)
+    on_way = score_poses(poses, scene, (1.9, -1.5), CAMERA, over_way, SAFETY)
     assert on_way.total[1] > on_way.total[0]
     # The east view is seen on its way as well as at the end: its visibility stays.
     assert on_way.components["visibility"][1] == pytest.approx(
@@ -391,12 +400,12 @@ def test_a_view_that_also_frames_what_lies_ahead_scores_anticipation() -> None:
         PARAMS, weights={**WEIGHTS, "anticipation": 0.3}, site=(0.0, -3.0, 4.5, 3.0)
     )
     scene = Scene(members=[TARGET], others=[ahead], watch=[ahead])
-    scores = score_poses(poses, scene, (3.0, -1.0), CAMERA, params)
+    scores = score_poses(poses, scene, (3.0, -1.0), CAMERA, params, SAFETY)
     assert scores.all_visible.all()
     assert scores.components["anticipation"][0] == pytest.approx(1.0)
     assert scores.components["anticipation"][1] < 0.5
     # Nothing watched: no view is better for it.
-    plain = score_poses(poses, Scene([TARGET], [ahead]), (3.0, -1.0), CAMERA, params)
+    plain = score_poses(poses, Scene([TARGET], [ahead]), (3.0, -1.0), CAMERA, params, SAFETY)
     assert (plain.components["anticipation"] == 1.0).all()
     gain = scores.total - plain.total
     assert gain[0] == pytest.approx(0.0) and gain[1] == pytest.approx(
