@@ -18,7 +18,6 @@ from pathlib import Path
 
 from agents.local_view.config import LocalViewConfig
 from agents.local_view.core import LocalViewCore
-from agents.local_view.coverage import CoverageParams
 from agents.local_view.own_view import PerceptionStep, local_perception
 from team import codec, keys
 from team.agent import Agent
@@ -54,17 +53,17 @@ class LocalView(Agent[LocalViewConfig]):
         me = entries.get(self.name)
         self.monitor = me.monitor if me is not None else FIRST_MONITOR
 
-        def own(topic: keys.Topic) -> keys.Topic:
+        def mine(topic: keys.Topic) -> keys.Topic:
             return keys.for_monitor(topic, self.monitor)
 
-        self.frames = self.bus.subscribe(own(keys.CAM_LOCAL), mode="latest")
-        self.odom = self.bus.subscribe(own(keys.LOCAL_ODOM), mode="latest")
+        self.frames = self.bus.subscribe(mine(keys.CAM_LOCAL), mode="latest")
+        self.odom = self.bus.subscribe(mine(keys.LOCAL_ODOM), mode="latest")
         self.proposals = self.bus.subscribe(keys.WIDE_ROI, mode="latest")
         self.wide_objects = self.bus.subscribe(keys.WIDE_OBJECTS, mode="latest")
-        self.overrides = self.bus.subscribe(own(keys.LOCAL_OVERRIDE), mode="latest")
-        self.pub_roi = self.bus.publisher(own(keys.LOCAL_ROI))
-        self.pub_viewpoint = self.bus.publisher(own(keys.LOCAL_VIEWPOINT))
-        self.pub_cmd = self.bus.publisher(own(keys.LOCAL_BASE_CMD))
+        self.overrides = self.bus.subscribe(mine(keys.LOCAL_OVERRIDE), mode="latest")
+        self.pub_roi = self.bus.publisher(mine(keys.LOCAL_ROI))
+        self.pub_viewpoint = self.bus.publisher(mine(keys.LOCAL_VIEWPOINT))
+        self.pub_cmd = self.bus.publisher(mine(keys.LOCAL_BASE_CMD))
         # Several monitors (DESIGN §7): the teammates' coverage and odometry, ours out.
         self.teammate_agents = {
             e.agent: e.monitor for e in entries.values() if e.agent != self.name
@@ -76,7 +75,7 @@ class LocalView(Agent[LocalViewConfig]):
         if self.teammate_agents:
             main = main_monitor(self.team.agents)
             known = [e.monitor for e in entries.values()]
-            self.core.enable_coverage(self.monitor, known, main, coverage_params(c))
+            self.core.enable_coverage(self.monitor, known, main, c.coverage)
             for m in self.teammate_agents.values():
                 self.coverage_in[m] = self.bus.subscribe(
                     keys.for_monitor(keys.LOCAL_COVERAGE, m), mode="fifo", depth=8
@@ -84,7 +83,7 @@ class LocalView(Agent[LocalViewConfig]):
                 self.teammate_odom[m] = self.bus.subscribe(
                     keys.for_monitor(keys.LOCAL_ODOM, m), mode="latest"
                 )
-            self.pub_coverage = self.bus.publisher(own(keys.LOCAL_COVERAGE))
+            self.pub_coverage = self.bus.publisher(mine(keys.LOCAL_COVERAGE))
         self.frames_rejected = 0
         self.fetched = 0
         # DESIGN §7.1, late joiner: ask for the latest proposal now, and again every few
@@ -124,11 +123,13 @@ class LocalView(Agent[LocalViewConfig]):
         while not self._stop_fetching.is_set():
             if self._want_proposal.is_set():
                 self._fetch_once(selector)
-            self._stop_fetching.wait(self.config.query_retry_s)
+            self._stop_fetching.wait(self.config.merge.query_retry_s)
 
     def _fetch_once(self, selector: str) -> None:
         try:
-            for _key, payload in self.bus.get(selector, timeout_s=self.config.query_timeout_s):
+            for _key, payload in self.bus.get(
+                selector, timeout_s=self.config.merge.query_timeout_s
+            ):
                 try:
                     proposal = codec.decode_as(RoiProposal, payload)
                 except codec.DecodeError as exc:
@@ -141,7 +142,7 @@ class LocalView(Agent[LocalViewConfig]):
 
     def teardown(self) -> None:
         self._stop_fetching.set()
-        self._fetcher.join(timeout=self.config.query_timeout_s + 0.5)
+        self._fetcher.join(timeout=self.config.merge.query_timeout_s + 0.5)
         if self._watcher is not None:
             self._watcher.join(timeout=1.5)
 
@@ -188,12 +189,12 @@ class LocalView(Agent[LocalViewConfig]):
         alive, self._alive_monitors = self._alive_monitors, None
         if alive is not None:
             self.core.on_alive(alive)
-        for monitor, inbox in self.teammate_odom.items():
-            odom = inbox.take()
+        for monitor, odometry in self.teammate_odom.items():
+            odom = odometry.take()
             if odom is not None:
                 self.core.on_teammate_odometry(monitor, odom)
-        for monitor, inbox in self.coverage_in.items():
-            for msg in inbox.drain():
+        for monitor, coverage in self.coverage_in.items():
+            for msg in coverage.drain():
                 # A message on m's key in another's name is nobody's promise.
                 named = msg if msg.monitor == monitor else dataclasses.replace(msg, monitor="?")
                 if not self.core.on_coverage(named, now):
@@ -243,9 +244,3 @@ class LocalView(Agent[LocalViewConfig]):
             info["coverage_ignored"] = str(sum(cov.book.ignored.values()))
             info["teammates_lost"] = str(cov.book.losses)
         return info
-
-
-def coverage_params(config: LocalViewConfig) -> CoverageParams:
-    """The coverage settings ([agents.<name>.settings.coverage]); the defaults without them."""
-    params = getattr(config, "coverage", None)
-    return params if isinstance(params, CoverageParams) else CoverageParams()
