@@ -31,7 +31,7 @@ from agents.worker_sim.camera import CameraImage, rgbd_frame
 from agents.worker_sim.operator import ScriptedOperator
 from agents.worker_sim.scenario import ScenarioSpec, load_scenario, resolve
 from agents.worker_sim.site import LOCAL, WIDE, Site, SiteConfig
-from team.messages import LocalOdometry, RgbdFrame, RoiProposal, SimTruth, WideObjects
+from team.messages import Coverage, LocalOdometry, RgbdFrame, RoiProposal, SimTruth, WideObjects
 
 if TYPE_CHECKING:
     from agents.local_view.config import LocalViewConfig
@@ -50,6 +50,36 @@ class TeamSetup:
     wide: WideViewConfig
     local: LocalViewConfig
     source: str  # the team file it came from
+    # The team file's local monitors in order, (name, settings); the first's are `local`.
+    monitors: tuple[tuple[str, LocalViewConfig], ...] = ()
+    main: str = LOCAL  # the main monitor's name
+
+    def with_monitors(self, count: int) -> TeamSetup:
+        """This setup with `count` local monitors: the team file's first ones, then copies
+        of the first's settings named local2, local3, ... (DESIGN §2); the site holds a
+        base and a camera for each, as the simulator agent builds them."""
+        import dataclasses
+
+        if count < 1:
+            raise ValueError("at least one local monitor")
+        listed = list(self.monitors) or [(LOCAL, self.local)]
+        names = {name for name, _ in listed}
+        k = 2
+        while len(listed) < count:
+            name = f"local{k}"
+            if name not in names:
+                listed.append((name, self.local))
+            k += 1
+        chosen = tuple(listed[:count])
+        camera = self.site.cameras.get(LOCAL)
+        cameras = {n: c for n, c in self.site.cameras.items() if n == WIDE}
+        if camera is not None:
+            cameras.update({name: camera for name, _ in chosen})
+        site = dataclasses.replace(
+            self.site, monitors=tuple(name for name, _ in chosen), cameras=cameras
+        )
+        main = self.main if self.main in {n for n, _ in chosen} else chosen[0][0]
+        return dataclasses.replace(self, site=site, monitors=chosen, main=main)
 
     @classmethod
     def load(cls, team_file: str | Path | None = None, overrides: Sequence[str] = ()) -> TeamSetup:
@@ -66,11 +96,21 @@ class TeamSetup:
                     return spec.settings
             return cls()
 
+        from team.monitors import local_monitors
+
+        entries = local_monitors(team.agents)
+        monitors = tuple(
+            (e.monitor, team.agents[e.agent].settings)
+            for e in entries
+            if isinstance(team.agents[e.agent].settings, LocalViewConfig)
+        )
         return cls(
             site=site_config(settings("worker_sim", WorkerSimConfig)),
             wide=settings("wide_view", WideViewConfig),
             local=settings("local_view", LocalViewConfig),
             source=str(team.source),
+            monitors=monitors,
+            main=next((e.monitor for e in entries if e.main), LOCAL),
         )
 
 
@@ -136,6 +176,9 @@ class Tick:
     local: LocalViewCore | None  # its state, for judges (last merge, selection, switches)
     odometry: LocalOdometry
     site: Site  # judges only: render_from, finger_segments, the simulator's state
+    # Several monitors: each one's render (if due) and odometry, by name, the first included.
+    monitor_images: Mapping[str, CameraImage] = field(default_factory=dict)
+    monitor_odometry: Mapping[str, LocalOdometry] = field(default_factory=dict)
 
 
 @dataclass(slots=True)
@@ -183,8 +226,11 @@ class EpisodeRun:
     wide: the wide view's pipeline (None: no wide view). local: a LocalViewCore to run at the
     team file's local rate (None: no local view). proposal: where the local view's ROI
     proposal comes from, the wide view's pipeline or, only when asked, the simulator's
-    reference ROI. The episode ends at the scenario's end condition, its time limit, or
-    `time_limit_s` (sim seconds) if that is shorter. Nothing is kept between ticks.
+    reference ROI. teammates: the other local monitors' cores, by name, each on its own base
+    and camera of a site with that many monitors (`TeamSetup.with_monitors`); they hear each
+    other's coverage messages one tick late, as over the bus. The episode ends at the
+    scenario's end condition, its time limit, or `time_limit_s` (sim seconds) if that is
+    shorter. Nothing is kept between ticks.
     """
 
     def __init__(
@@ -197,12 +243,16 @@ class EpisodeRun:
         local: LocalViewCore | None = None,
         proposal: ProposalSource = "wide",
         time_limit_s: float | None = None,
+        teammates: Mapping[str, LocalViewCore] | None = None,
     ) -> None:
         self.spec = scenario if isinstance(scenario, ScenarioSpec) else load_scenario(scenario)
         self.episode = episode
         self.pipeline = wide
         self.setup = setup or TeamSetup.load()
         self.local = local
+        self.teammates = dict(teammates or {})
+        if self.teammates and local is None:
+            raise ValueError("teammates need the first local monitor's core too")
         self.proposal = proposal
         if local is not None and proposal == "wide" and wide is None:
             raise ValueError("a local view fed by the wide view needs the wide view's pipeline")
@@ -229,16 +279,26 @@ class EpisodeRun:
         wide_model = site_config.cameras[WIDE].model
         with Site(layout, site_config, episode=self.episode) as site:
             operator = ScriptedOperator(spec, layout, site.config.control_hz, site.config.worker)
-            seq = {WIDE: 0, LOCAL: 0}  # the simulator agent numbers a camera's frames from 1
+            first = site.monitors[0]
+            cores: dict[str, LocalViewCore] = {}
+            if core is not None:
+                cores[first] = core
+            for name, teammate in self.teammates.items():
+                if name not in site.bases:
+                    raise ValueError(f"the site has no local monitor {name!r}")
+                cores[name] = teammate
+            # the simulator agent numbers a camera's frames from 1
+            seq = dict.fromkeys((WIDE, *site.monitors), 0)
             # Half a tick of slack: sim time is a rounded sum of ticks and drifts below k/rate.
             end = self.time_limit_s - 0.5 / site.config.control_hz
             local_period = 1.0 / self.setup.local.rate_hz
             next_local = 0.0
-            # The latest of each input since the local view's last tick (its inboxes hold the
-            # newest only, DESIGN §2).
+            # The latest of each input since the local views' last tick (their inboxes hold
+            # the newest only, DESIGN §2).
             inbox_objects: WideObjects | None = None
             inbox_proposal: RoiProposal | None = None
-            inbox_frame: RgbdFrame | None = None
+            inbox_frames: dict[str, RgbdFrame] = {}
+            coverage_out: list[Coverage] = []  # published at the last tick, heard at the next
             while not site.judge.done and site.time < end:
                 site.apply_worker_command(operator.command(site.worker_state(), time.time()))
                 site.step()
@@ -247,14 +307,16 @@ class EpisodeRun:
                     stats.first_contact.setdefault(object_id, now)
                 if stats.motion_started is None and _moving(site):
                     stats.motion_started = now
-                odometry = site.local_odometry()
+                odometries = {m: site.local_odometry(m) for m in site.monitors}
+                odometry = odometries[first]
                 due = site.due_cameras()
                 t0 = time.perf_counter()
                 images: dict[str, CameraImage] = {}
                 if WIDE in due:
                     images[WIDE] = site.render(WIDE)
-                if LOCAL in due and core is not None:
-                    images[LOCAL] = site.render(LOCAL, links=True)
+                for name in cores:
+                    if name in due:
+                        images[name] = site.render(name, links=True)
                 truth = site.truth() if images else None  # after the renders: their masks
                 stats.render_s += time.perf_counter() - t0
                 record = None
@@ -262,7 +324,8 @@ class EpisodeRun:
                     seq[WIDE] += 1
                     frame = rgbd_frame(images[WIDE], seq[WIDE], wide_model, sent_wall=time.time())
                     if self.pipeline is not None:
-                        self.pipeline.on_teammate(odometry)  # as the agent hears it
+                        for name, odom in odometries.items():  # as the agent hears them
+                            self.pipeline.on_teammate(odom, name)
                         record = self._process(frame, truth, stats.frames)
                         stats.process_s += record.process_ms / 1e3
                         stats.frames += 1
@@ -275,23 +338,41 @@ class EpisodeRun:
                         from lab.reference import reference_proposal
 
                         inbox_proposal, inbox_objects = reference_proposal(truth, seq[WIDE])
-                local_image = images.get(LOCAL)
-                if local_image is not None:
-                    seq[LOCAL] += 1
-                    inbox_frame = rgbd_frame(
-                        local_image, seq[LOCAL], site.renderers[LOCAL].model, sent_wall=now
+                monitor_images = {n: im for n, im in images.items() if n in cores}
+                for name, image in monitor_images.items():
+                    seq[name] += 1
+                    inbox_frames[name] = rgbd_frame(
+                        image, seq[name], site.renderers[name].model, sent_wall=now
                     )
+                local_image = images.get(first) if core is not None else None
                 local_tick = None
-                if core is not None and now + 1e-9 >= next_local:
+                if cores and now + 1e-9 >= next_local:
                     next_local = max(next_local + local_period, now + 0.5 * local_period)
                     t1 = time.perf_counter()
-                    local_tick = self._tick_local(
-                        core, now, odometry, inbox_proposal, inbox_objects, inbox_frame
-                    )
-                    inbox_proposal = inbox_objects = inbox_frame = None
+                    heard, coverage_out = coverage_out, []
+                    for name, monitor_core in cores.items():
+                        for msg in heard:
+                            if msg.monitor != name:
+                                monitor_core.on_coverage(msg, now)
+                        for other, odom in odometries.items():
+                            if other != name:
+                                monitor_core.on_teammate_odometry(other, odom)
+                        out = self._tick_local(
+                            monitor_core,
+                            now,
+                            odometries[name],
+                            inbox_proposal,
+                            inbox_objects,
+                            inbox_frames.pop(name, None),
+                        )
+                        if out.command is not None:
+                            site.apply_local_command(out.command, name)
+                        if out.coverage is not None:
+                            coverage_out.append(out.coverage)
+                        if name == first:
+                            local_tick = out
+                    inbox_proposal = inbox_objects = None
                     stats.local_s += time.perf_counter() - t1
-                    if local_tick.command is not None:
-                        site.apply_local_command(local_tick.command)
                 yield Tick(
                     scenario=spec.name,
                     episode=self.episode,
@@ -305,6 +386,8 @@ class EpisodeRun:
                     local=core,
                     odometry=odometry,
                     site=site,
+                    monitor_images=monitor_images,
+                    monitor_odometry=odometries,
                 )
             for finish in self._at_end:
                 finish(site)

@@ -14,7 +14,7 @@ This reads the simulator's segmentation: it must never run inside a monitor.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -329,13 +329,16 @@ def robot_polygon(pose: Iterable[float], grasp_point: Iterable[float]) -> FloatA
     return polygon
 
 
-def nearest_obstacle(site: Any, local_radius: float) -> tuple[float, str]:
-    """Free distance between the local robot's footprint and every object's and the working
-    robot's footprints (the simulator's state), and what it is measured to ("robot" or the
-    object's class)."""
+def nearest_obstacle(
+    site: Any, local_radius: float, pose: Sequence[float] | None = None
+) -> tuple[float, str]:
+    """Free distance between the local robot's footprint (the first's, or one at `pose`) and
+    every object's and the working robot's footprints (the simulator's state), and what it
+    is measured to ("robot" or the object's class)."""
     from agents.worker_sim.geometry import footprint
 
-    centre = np.array([float(site.local.pose[0]), float(site.local.pose[1])])
+    where = site.local.pose if pose is None else pose
+    centre = np.array([float(where[0]), float(where[1])])
     polygons = [("robot", robot_polygon(site.worker.pose, site.grasp_point()))]
     for obj in site.objects:
         T = site.object_pose(obj)

@@ -155,6 +155,12 @@ def build_parser() -> argparse.ArgumentParser:
             help="viewpoint: the local view's proposal (reference: the simulator's, by name)",
         )
         cmd.add_argument("--no-bound", action="store_true", help="viewpoint: skip the bound")
+        cmd.add_argument(
+            "--monitors",
+            type=int,
+            metavar="N",
+            help="viewpoint: also 2..N local monitors sharing the ROI, on the same episodes",
+        )
         cmd.add_argument("--report", metavar="FILE.md", help="all: write the README's table")
     return parser
 

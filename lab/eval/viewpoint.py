@@ -267,6 +267,48 @@ class MotionJudge:
         self.seconds = tick.time
 
 
+class MonitorsJudge:
+    """Several local monitors (DESIGN §9): judged frames in which every `task` member is seen
+    whole by at least one monitor (each one's latest frame, at most one camera period old),
+    and by the main monitor alone; the least free distance between two monitors' footprints
+    and between any monitor's and an object's or the working robot's (every control step)."""
+
+    def __init__(self, main: str, visibility: VisibilityParams | None = None) -> None:
+        self.main = main
+        self.visibility = visibility or VisibilityParams()
+        self.covered = Share()
+        self.main_share = Share()
+        self.latest: dict[str, Any] = {}
+        self.min_gap = math.inf  # between two monitors' footprints, m
+        self.min_clearance = math.inf  # any monitor to an object or the robot, m
+
+    def observe(self, tick: Tick) -> None:
+        from agents.worker_sim import robots as rb
+
+        self.latest.update(tick.monitor_images)
+        poses = {m: o.pose for m, o in tick.monitor_odometry.items()}
+        names = sorted(poses)
+        for i, a in enumerate(names):
+            for b in names[i + 1 :]:
+                gap = math.dist(poses[a][:2], poses[b][:2]) - 2.0 * rb.LOCAL_RADIUS
+                self.min_gap = min(self.min_gap, gap)
+        if tick.step % 3 == 0:  # every 0.1 s: the footprints' polygons cost
+            for pose in poses.values():
+                gap, _ = nearest_obstacle(tick.site, rb.LOCAL_RADIUS, pose)
+                self.min_clearance = min(self.min_clearance, gap)
+        frame = judged_frame(tick)
+        if frame is None:
+            return
+        seen: dict[str, bool] = {}
+        for name, image in self.latest.items():
+            why = roi_misses(
+                image.seg, image.depth, frame.members, frame.held, frame.fingers, self.visibility
+            )
+            seen[name] = not why
+        self.covered.add(frame.first_s, any(seen.values()))
+        self.main_share.add(frame.first_s, seen.get(self.main, False))
+
+
 class MissCauseJudge:
     """Why the local camera missed a `task` member, per class and cause (stderr only)."""
 
@@ -340,6 +382,12 @@ class ViewpointEpisode:
     bound_renders: int = 0
     bound_exact: bool = True
     wall_s: float = 0.0
+    # Several local monitors (MonitorsJudge); with one, the local view's own share.
+    monitors: int = 1
+    covered: Share = field(default_factory=Share)
+    main_seen: Share = field(default_factory=Share)
+    min_monitor_gap: float = math.inf
+    monitors_clearance: float = math.inf
 
 
 def load_models(setup: TeamSetup, roi_source: ProposalSource) -> tuple[Any, Any]:
@@ -415,7 +463,8 @@ def viewpoint_episode(job: ViewpointJob) -> ViewpointEpisode:
     motion = MotionJudge(config)
     causes = MissCauseJudge()
     bound = UpperBoundJudge(config) if job.upper_bound else None
-    judges: list[Any] = [local, corners, follow, published, motion, causes]
+    monitors = MonitorsJudge(job.setup.site.monitors[0])
+    judges: list[Any] = [local, corners, follow, published, motion, causes, monitors]
     if bound is not None:
         judges.append(bound)
     if bound is not None:
@@ -440,10 +489,94 @@ def viewpoint_episode(job: ViewpointJob) -> ViewpointEpisode:
     if motion.clearance.start_inside and motion.clearance.start is not None:
         out.start_inside = f"{job.scenario}/{job.episode}: {motion.clearance.start:.3f} m"
     out.causes = causes.causes
+    out.covered, out.main_seen = monitors.covered, monitors.main_share
+    out.monitors_clearance = monitors.min_clearance
     if bound is not None:
         out.bound, out.bound_renders, out.bound_exact = bound.result(), bound.renders, bound.exact
     out.wall_s = time.perf_counter() - started
     return out
+
+
+@dataclass(frozen=True, slots=True)
+class MonitorsJob:
+    """One episode with `monitors` local monitors sharing the ROI (DESIGN §7)."""
+
+    scenario: str
+    episode: int
+    setup: TeamSetup  # with that many monitors (TeamSetup.with_monitors)
+    roi_source: ProposalSource
+    max_seconds: float | None = None
+
+
+def monitors_episode(job: MonitorsJob) -> ViewpointEpisode:
+    """One episode with several local monitors through the loop: each its own core (its own
+    perception, as each agent loads it), sharing the ROI out by the coverage protocol."""
+    from agents.local_view.core import LocalViewCore
+    from agents.local_view.own_view import local_perception
+    from team.config import REPO_ROOT
+
+    started = time.perf_counter()
+    setup = job.setup
+    pipeline, _ = load_models(setup, job.roi_source)
+    names = [name for name, _ in setup.monitors]
+    cores: dict[str, LocalViewCore] = {}
+    for name, config in setup.monitors:
+        perception = None
+        if config.own_perception:
+            from pathlib import Path
+
+            model_dir = Path(config.model_dir)
+            perception = local_perception(
+                model_dir if model_dir.is_absolute() else REPO_ROOT / model_dir
+            )
+        core = LocalViewCore(config, perception)
+        if len(names) > 1:
+            core.enable_coverage(name, names, setup.main, config.coverage)
+        cores[name] = core
+    first = names[0]
+    run = EpisodeRun(
+        job.scenario,
+        job.episode,
+        pipeline,
+        setup=setup,
+        local=cores[first],
+        proposal=job.roi_source,
+        time_limit_s=job.max_seconds,
+        teammates={n: c for n, c in cores.items() if n != first},
+    )
+    judge = MonitorsJudge(setup.main)
+    for tick in run:
+        judge.observe(tick)
+    out = ViewpointEpisode(job.scenario, job.episode, monitors=len(names))
+    out.covered, out.main_seen = judge.covered, judge.main_share
+    out.min_monitor_gap, out.monitors_clearance = judge.min_gap, judge.min_clearance
+    out.wall_s = time.perf_counter() - started
+    return out
+
+
+def monitors_result(episodes: Sequence[ViewpointEpisode]) -> dict[str, Any]:
+    """The `monitors` entry of one team size: DESIGN §9's three-monitor figures."""
+    covered, main = Share(), Share()
+    gap = clearance = math.inf
+    for ep in episodes:
+        covered.merge(ep.covered)
+        main.merge(ep.main_seen)
+        gap = min(gap, ep.min_monitor_gap)
+        clearance = min(clearance, ep.monitors_clearance)
+    c, m = covered.result(), main.result()
+    return {
+        "covered_frac": c["visible_all_frac"],
+        "main_visible_all_frac": m["visible_all_frac"],
+        # free distance between two monitors' footprints (None: one monitor)
+        "min_monitor_distance_m": round(gap, 4) if math.isfinite(gap) else None,
+        "min_clearance_m": round(clearance, 4) if math.isfinite(clearance) else None,
+        "first_3s_covered_frac": c["first_3s_visible_all_frac"],
+        "frames": c["frames"],
+        "per_episode": {
+            f"{ep.scenario}/{ep.episode}": ep.covered.result()["visible_all_frac"]
+            for ep in sorted(episodes, key=lambda e: (e.scenario, e.episode))
+        },
+    }
 
 
 # --- the entry point ---------------------------------------------------------------------
@@ -495,7 +628,11 @@ def eval_viewpoint(args: argparse.Namespace) -> dict[str, Any]:
         for name, episodes in plan_eval(args).items()
         for e in episodes
     ]
+    monitors_asked = int(getattr(args, "monitors", None) or 0)
+    if monitors_asked < 0 or monitors_asked > 5:
+        raise ValueError("--monitors must be within 1..5 (the site has room for five)")
     started = time.perf_counter()
+    by_size: dict[int, list[ViewpointEpisode]] = {1: []}
     total = ViewpointEpisode("", 0)
     per_episode: dict[str, dict[str, Any]] = {}
     start_inside: list[str] = []
@@ -525,6 +662,23 @@ def eval_viewpoint(args: argparse.Namespace) -> dict[str, Any]:
             }
             name = f"{ep.scenario}/{ep.episode}"
             _log(f"eval viewpoint: {name}: {per_episode[name]}")
+            by_size[1].append(ep)
+        if monitors_asked > 1:
+            team_jobs = [
+                MonitorsJob(
+                    job.scenario, job.episode, setup.with_monitors(n), roi_source, job.max_seconds
+                )
+                for n in range(2, monitors_asked + 1)
+                for job in jobs
+            ]
+            for ep in run_jobs(
+                monitors_episode, team_jobs, workers=DEFAULT_WORKERS, desc="eval monitors"
+            ):
+                by_size.setdefault(ep.monitors, []).append(ep)
+                covered = ep.covered.result()["visible_all_frac"]
+                _log(
+                    f"eval viewpoint: {ep.monitors} monitors, {ep.scenario}/{ep.episode}: {covered}"
+                )
     minutes = total.seconds / 60.0
     local = total.local.result()
     bound = total.bound.result()
@@ -575,6 +729,11 @@ def eval_viewpoint(args: argparse.Namespace) -> dict[str, Any]:
         "local_over_upper_bound": ratio,
         "episodes": {name: eps for name, eps in plan_eval(args).items()},
         "per_episode": dict(sorted(per_episode.items())),
+        **(
+            {"monitors": {str(n): monitors_result(eps) for n, eps in sorted(by_size.items())}}
+            if monitors_asked
+            else {}
+        ),
         "wall_s": round(time.perf_counter() - started, 1),
     }
 
