@@ -161,6 +161,9 @@ def build_parser() -> argparse.ArgumentParser:
             metavar="N",
             help="viewpoint: also 2..N local monitors sharing the ROI, on the same episodes",
         )
+        cmd.add_argument(
+            "--seconds", type=float, metavar="S", help="viewpoint: cut each episode at S sim s"
+        )
         cmd.add_argument("--report", metavar="FILE.md", help="all: write the README's table")
     return parser
 

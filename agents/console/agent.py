@@ -34,6 +34,7 @@ from team.agent import Agent
 from team.bus import Inbox
 from team.messages import (
     AgentStatus,
+    Coverage,
     DangerWarning,
     LocalOdometry,
     MergedRoi,
@@ -49,6 +50,7 @@ from team.messages import (
     WideObjects,
     WorkerState,
 )
+from team.monitors import FIRST_MONITOR, local_monitors
 
 APPLICATION_ID = "gestalt_team"
 TIMELINE = "sim_time"
@@ -83,7 +85,9 @@ class Console(Agent[ConsoleConfig]):
         self.sinks: OpenedSinks = open_sinks(self.recording, plan, cfg, default_record_path)
         for line in self.sinks.lines:
             print(f"console: {line}", flush=True)
-        self.recording.send_blueprint(build_blueprint(cfg))
+        # Every local monitor of the team file (DESIGN §7): `local` first, then by name.
+        self.monitors = [e.monitor for e in local_monitors(self.team.agents)] or [FIRST_MONITOR]
+        self.recording.send_blueprint(build_blueprint(cfg, self.monitors))
         self.recording.send_recording_name(f"team {self.team.team} · {self.team.scenario}")
 
         bus = self.bus
@@ -98,6 +102,23 @@ class Console(Agent[ConsoleConfig]):
         self.viewpoints: Inbox[Viewpoint] = self._fifo(keys.LOCAL_VIEWPOINT)
         self.odometry: Inbox[LocalOdometry] = self._fifo(keys.LOCAL_ODOM)
         self.worker: Inbox[WorkerState] = self._fifo(keys.WORKER_STATE)
+        # The other monitors' cameras and bases, and who covers what (several monitors only).
+        others = [m for m in self.monitors if m != FIRST_MONITOR]
+        self.cam_others: dict[str, Inbox[RgbdFrame]] = {
+            m: bus.subscribe(keys.for_monitor(keys.CAM_LOCAL, m), mode="latest") for m in others
+        }
+        self.odom_others: dict[str, Inbox[LocalOdometry]] = {
+            m: bus.subscribe(keys.for_monitor(keys.LOCAL_ODOM, m), mode="latest") for m in others
+        }
+        self.coverage_in: dict[str, Inbox[Coverage]] = (
+            {
+                m: bus.subscribe(keys.for_monitor(keys.LOCAL_COVERAGE, m), mode="latest")
+                for m in self.monitors
+            }
+            if others
+            else {}
+        )
+        self.last_coverage: dict[str, Coverage] = {}
         # Ground truth is only drawn on the map: the newest is all it needs.
         self.truth: Inbox[SimTruth] = bus.subscribe(keys.SIM_TRUTH, mode="latest")
         # The episode index only; the newest clock is all it needs.
@@ -115,6 +136,9 @@ class Console(Agent[ConsoleConfig]):
         self.wide_size = DEFAULT_IMAGE_SIZE
         self.last_stamp: float | None = None
         self.image_due = {keys.CAM_WIDE.suffix: 0.0, keys.CAM_LOCAL.suffix: 0.0}
+        self.image_due.update(
+            {keys.for_monitor(keys.CAM_LOCAL, m).suffix: 0.0 for m in self.cam_others}
+        )
         self.trail: collections.deque[Pose2] = collections.deque(maxlen=max(cfg.trail_length, 1))
         self.series_named: set[int] = set()
         self.known_agents: set[str] = set()
@@ -194,6 +218,18 @@ class Console(Agent[ConsoleConfig]):
             self.image_due[topic.suffix] = now + period
             self._frame(frame, topic)
             self.images_logged[topic.suffix] += 1
+        for monitor, inbox in self.cam_others.items():
+            suffix = keys.for_monitor(keys.CAM_LOCAL, monitor).suffix
+            if now < self.image_due[suffix]:
+                continue
+            frame = inbox.take()
+            if frame is None:
+                continue
+            self.image_due[suffix] = now + period
+            self._at(frame.stamp)
+            logs = [(suffix, scene.image(frame, self.config.jpeg_quality))]
+            self._log_all(logs + scene.camera_on_map(paths.on_map(f"cam/{monitor}"), frame))
+            self.images_logged[suffix] += 1
 
     def _frame(self, frame: RgbdFrame, topic: keys.Topic) -> None:
         wide = topic is keys.CAM_WIDE
@@ -288,10 +324,47 @@ class Console(Agent[ConsoleConfig]):
             self.trail.append(odom.pose)
             trail = list(self.trail) if self.config.trail_length else []
             self._log_all(scene.map_local_robot(odom.pose, self.config.local_robot_size, trail))
+        for index, monitor in enumerate(self.monitors):
+            inbox = self.odom_others.get(monitor)
+            other = inbox.take() if inbox is not None else None
+            if other is not None:
+                self._at(other.stamp)
+                size = self.config.local_robot_size
+                self._log_all(scene.map_monitor(monitor, index, other.pose, size))
+        self._coverage()
         truth = self.truth.take()
         if truth is not None:
             self._at(truth.stamp)
             self._log_all(scene.map_truth(truth, self.config.robot_size))
+
+    def _coverage(self) -> None:
+        fresh = False
+        for monitor, inbox in self.coverage_in.items():
+            cov = inbox.take()
+            if cov is not None:
+                self.last_coverage[monitor] = cov
+                fresh = True
+        if not fresh:
+            return
+        now = time.time()
+        live = [
+            (i, self.last_coverage[m])
+            for i, m in enumerate(self.monitors)
+            if m in self.last_coverage and self.last_coverage[m].expires_wall > now
+        ]
+        positions: dict[int, Any] = {}
+        if self.last_objects is not None:
+            positions.update({o.id: o.position for o in self.last_objects.objects})
+        if self.last_roi is not None:
+            positions.update({m.id: m.position for m in self.last_roi.members})
+        self._log_all(scene.map_coverage(live, positions))
+        rows = ["| monitor | covers | target |", "|---|---|---|"]
+        for _, cov in live:
+            members = ", ".join(f"#{i}" for i in cov.members) or "-"
+            x, y, yaw = cov.target
+            main = " (main)" if cov.main else ""
+            rows.append(f"| {cov.monitor}{main} | {members} | {x:.2f}, {y:.2f}, {yaw:.2f} |")
+        self._log_all([(paths.COVERAGE, scene.markdown("\n".join(rows)))])
 
     def _status(self) -> None:
         statuses = self.statuses.take()

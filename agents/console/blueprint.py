@@ -7,13 +7,17 @@ tables (ROI, merged ROI, situation, viewpoint, working robot) and the agents.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import rerun.blueprint as rrb
 
 from agents.console import paths
 from agents.console.config import ConsoleConfig
 
 
-def build_blueprint(config: ConsoleConfig) -> rrb.Blueprint:
+def build_blueprint(config: ConsoleConfig, monitors: Sequence[str] = ("local",)) -> rrb.Blueprint:
+    """The layout; with several local monitors (DESIGN §7) every one's view side by side
+    over the map, and a table of who covers what."""
     cx, cy = config.map_centre
     site_map = rrb.Spatial3DView(
         origin=paths.MAP,
@@ -40,7 +44,20 @@ def build_blueprint(config: ConsoleConfig) -> rrb.Blueprint:
         rrb.TextDocumentView(origin=paths.SITUATION, name="situation"),
         rrb.TextDocumentView(origin=paths.VIEWPOINT, name="viewpoint"),
         rrb.TextDocumentView(origin=paths.WORKER, name="working robot"),
+        *(
+            [rrb.TextDocumentView(origin=paths.COVERAGE, name="coverage")]
+            if len(monitors) > 1
+            else []
+        ),
     )
+    views = [
+        rrb.Spatial2DView(
+            origin=paths.LOCAL_IMAGE if m == "local" else f"cam/{m}/rgbd",
+            name="local view" if len(monitors) == 1 else f"{m} view",
+        )
+        for m in monitors
+    ]
+    local_views = views[0] if len(views) == 1 else rrb.Horizontal(*views)
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
@@ -49,7 +66,7 @@ def build_blueprint(config: ConsoleConfig) -> rrb.Blueprint:
                 row_shares=[3, 2],
             ),
             rrb.Vertical(
-                rrb.Spatial2DView(origin=paths.LOCAL_IMAGE, name="local view"),
+                local_views,
                 site_map,
                 row_shares=[1, 1],
             ),

@@ -66,6 +66,9 @@ MAP_LOCAL_HEADING = f"{MAP_LOCAL_ROBOT}/heading"
 MAP_LOCAL_TRAIL = f"{MAP_LOCAL_ROBOT}/trail"
 MAP_VIEWPOINT = on_map(f"{keys.LOCAL_VIEWPOINT.suffix}/target")
 MAP_CANDIDATES = on_map(f"{keys.LOCAL_VIEWPOINT.suffix}/candidates")
+# Several local monitors: who covers what (every monitor's P/<m>/coverage), and as a table.
+MAP_COVERAGE = on_map("coverage")
+COVERAGE = "coverage"
 # Ground truth is drawn apart and named so: it is what the simulator knows, not the team.
 MAP_TRUTH = on_map(keys.SIM_TRUTH.suffix)
 MAP_TRUTH_OBJECTS = f"{MAP_TRUTH}/objects"

@@ -17,6 +17,7 @@ import rerun as rr
 from agents.console import geometry, paths, text
 from team.messages import (
     Box2,
+    Coverage,
     DangerWarning,
     MergedRoi,
     Pose2,
@@ -419,5 +420,60 @@ def map_truth(truth: SimTruth, robot_size: Sequence[float]) -> list[Log]:
                 labels=[f"reference ROI {o.cls}" for o in ref_objs],
                 show_labels=False,
             ),
+        ),
+    ]
+
+
+# --- several local monitors (DESIGN §7) ------------------------------------------------
+
+#: One colour per monitor on the map, in the team file's order (the first keeps the local blue).
+MONITOR_RGB = (LOCAL_ROBOT_RGB, (0, 170, 120), (200, 60, 200), (230, 200, 40), (120, 120, 120))
+
+
+def monitor_colour(index: int) -> tuple[int, int, int]:
+    return MONITOR_RGB[index % len(MONITOR_RGB)]
+
+
+def map_monitor(monitor: str, index: int, pose: Pose2, size: Sequence[float]) -> list[Log]:
+    """Another local monitor's base on the map, at map/<m>/base/odom, in its colour."""
+    diameter, height = size
+    colour = monitor_colour(index)
+    path = paths.on_map(f"{monitor}/base/odom")
+    return [
+        (path, _footprint(pose, (diameter, diameter, height), colour, monitor)),
+        (f"{path}/heading", _arrow(pose, diameter, colour)),
+    ]
+
+
+def map_coverage(
+    coverages: Sequence[tuple[int, Coverage]], positions: dict[int, Sequence[float]]
+) -> list[Log]:
+    """Who covers what (DESIGN §7): a line from each monitor to each member it undertook, in
+    its colour, and its target spot; members the console does not know are left out."""
+    strips: list[list[list[float]]] = []
+    colours: list[tuple[int, int, int]] = []
+    labels: list[str] = []
+    targets: list[list[float]] = []
+    target_colours: list[tuple[int, int, int]] = []
+    for index, cov in coverages:
+        colour = monitor_colour(index)
+        x, y, _ = cov.pose
+        for member in cov.members:
+            where = positions.get(member)
+            if where is None:
+                continue
+            strips.append([[x, y, 0.05], [float(where[0]), float(where[1]), 0.05]])
+            colours.append(colour)
+            labels.append(f"{cov.monitor}: #{member}")
+        targets.append([cov.target[0], cov.target[1], 0.02])
+        target_colours.append(colour)
+    return [
+        (
+            paths.MAP_COVERAGE,
+            rr.LineStrips3D(strips, colors=colours, labels=labels, radii=0.008),
+        ),
+        (
+            f"{paths.MAP_COVERAGE}/targets",
+            rr.Points3D(targets, colors=target_colours, radii=0.05),
         ),
     ]

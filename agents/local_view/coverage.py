@@ -17,7 +17,9 @@ what they covered) — with one deterministic rule, `assign_coverage`:
   first by name takes the group first by its smallest member id);
 - a monitor left without a group backs the main one up: it takes every member it can see,
   from a spot of its own (teammates' targets are kept clear of, `spot_radius_m`);
-- a member only some monitors can see (`sees`) goes only to one of them.
+- a member only some monitors can see (`sees`) goes only to one of them;
+- while no live monitor is the main one (it died, or has not spoken yet), the first live one
+  by name stands in for it: the whole ROI stays someone's.
 
 So every member is undertaken by the main monitor and, where the ROI spreads, by one other;
 no two non-main monitors chase the same member, and no two chase the same spot.
