@@ -164,6 +164,11 @@ def build_parser() -> argparse.ArgumentParser:
         cmd.add_argument(
             "--seconds", type=float, metavar="S", help="viewpoint: cut each episode at S sim s"
         )
+        cmd.add_argument(
+            "--monitors-only",
+            action="store_true",
+            help="viewpoint: with --monitors, only the monitors' figures (no baselines, no bound)",
+        )
         cmd.add_argument("--report", metavar="FILE.md", help="all: write the README's table")
     return parser
 

@@ -631,6 +631,8 @@ def eval_viewpoint(args: argparse.Namespace) -> dict[str, Any]:
     monitors_asked = int(getattr(args, "monitors", None) or 0)
     if monitors_asked < 0 or monitors_asked > 5:
         raise ValueError("--monitors must be within 1..5 (the site has room for five)")
+    if monitors_asked and getattr(args, "monitors_only", False):
+        return eval_monitors(jobs, monitors_asked, plan_eval(args))
     started = time.perf_counter()
     by_size: dict[int, list[ViewpointEpisode]] = {1: []}
     total = ViewpointEpisode("", 0)
@@ -734,6 +736,38 @@ def eval_viewpoint(args: argparse.Namespace) -> dict[str, Any]:
             if monitors_asked
             else {}
         ),
+        "wall_s": round(time.perf_counter() - started, 1),
+    }
+
+
+def eval_monitors(
+    jobs: Sequence[ViewpointJob], count: int, episodes: dict[str, list[int]]
+) -> dict[str, Any]:
+    """`--monitors N --monitors-only`: the monitors' figures alone, 1..N monitors on the same
+    episodes, each size through `monitors_episode` (no baselines, no bound: a smaller run)."""
+    from lab.pool import DEFAULT_WORKERS, run_jobs, stdout_to_stderr
+
+    started = time.perf_counter()
+    team_jobs = [
+        MonitorsJob(
+            job.scenario, job.episode, job.setup.with_monitors(n), job.roi_source, job.max_seconds
+        )
+        for n in range(1, count + 1)
+        for job in jobs
+    ]
+    by_size: dict[int, list[ViewpointEpisode]] = {}
+    with stdout_to_stderr():
+        for ep in run_jobs(
+            monitors_episode, team_jobs, workers=DEFAULT_WORKERS, desc="eval monitors"
+        ):
+            by_size.setdefault(ep.monitors, []).append(ep)
+            covered = ep.covered.result()["visible_all_frac"]
+            _log(f"eval viewpoint: {ep.monitors} monitors, {ep.scenario}/{ep.episode}: {covered}")
+    return {
+        "roi_source": jobs[0].roi_source if jobs else None,
+        "annotator": "task",
+        "monitors": {str(n): monitors_result(eps) for n, eps in sorted(by_size.items())},
+        "episodes": episodes,
         "wall_s": round(time.perf_counter() - started, 1),
     }
 
