@@ -431,7 +431,12 @@ class LocalViewCore:
             else None
         )
         watch = (
-            objects_ahead(others, working, c.watch_horizon_s, c.watch_gap_m)
+            objects_ahead(
+                [o for o in others if o.id > TEAMMATE_ID0],  # a teammate never joins the ROI
+                working,
+                c.watch_horizon_s,
+                c.watch_gap_m,
+            )
             if working is not None and c.watch_horizon_s > 0.0
             else []
         )
