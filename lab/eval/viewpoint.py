@@ -752,8 +752,8 @@ def eval_monitors(
         MonitorsJob(
             job.scenario, job.episode, job.setup.with_monitors(n), job.roi_source, job.max_seconds
         )
+        for job in jobs  # episode by episode, every size of it together: a cut run compares
         for n in range(1, count + 1)
-        for job in jobs
     ]
     by_size: dict[int, list[ViewpointEpisode]] = {}
     with stdout_to_stderr():
@@ -761,8 +761,9 @@ def eval_monitors(
             monitors_episode, team_jobs, workers=DEFAULT_WORKERS, desc="eval monitors"
         ):
             by_size.setdefault(ep.monitors, []).append(ep)
-            covered = ep.covered.result()["visible_all_frac"]
-            _log(f"eval viewpoint: {ep.monitors} monitors, {ep.scenario}/{ep.episode}: {covered}")
+            one = monitors_result([ep])
+            one.pop("per_episode")
+            _log(f"eval viewpoint: {ep.monitors} monitors, {ep.scenario}/{ep.episode}: {one}")
     return {
         "roi_source": jobs[0].roi_source if jobs else None,
         "annotator": "task",
