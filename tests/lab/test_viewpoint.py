@@ -168,3 +168,31 @@ def test_many_points_at_once_agree_with_one_at_a_time() -> None:
     points = np.random.default_rng(3).uniform(-3, 3, size=(50, 2))
     one_by_one = [point_polygon_distance(p, square) for p in points]
     assert points_polygon_distance(points, square) == pytest.approx(one_by_one)
+
+
+@pytest.mark.slow
+def test_several_monitors_on_the_same_episode_give_the_monitors_json() -> None:
+    args = argparse.Namespace(
+        scenario="avoidance",
+        quick=True,
+        seed=None,
+        episodes=None,
+        roi="reference",
+        set=["agents.local_view.settings.own_perception=false"],
+        config=None,
+        out=None,
+        monitors=2,
+        monitors_only=True,
+    )
+    result = eval_viewpoint(args)
+    monitors = result["monitors"]
+    assert set(monitors) == {"1", "2"}
+    one, two = monitors["1"], monitors["2"]
+    assert one["frames"] == two["frames"] > 0  # the same episode, the same judged frames
+    # alone, the main monitor is the only one: what it sees is what is covered
+    assert one["covered_frac"] == one["main_visible_all_frac"]
+    assert one["min_monitor_distance_m"] is None
+    # a frame the main monitor sees whole is covered, whoever else looks
+    assert two["covered_frac"] >= two["main_visible_all_frac"]
+    # no two monitors ever within the safety distance (DESIGN §9)
+    assert two["min_monitor_distance_m"] >= 0.3
