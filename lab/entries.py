@@ -201,3 +201,28 @@ def bench_team(args: argparse.Namespace) -> dict[str, Any]:
         config=args.config,
         overrides=tuple(args.set),
     )
+
+
+# --- endurance: `team chaos` and `team soak` (exit codes of their own) ---------------------
+
+
+def endurance(command: str, args: argparse.Namespace) -> tuple[dict[str, Any], int]:
+    """Run `team chaos` or `team soak`; the report and the exit code (chaos: 0 if passed)."""
+    if command == "soak":
+        from lab.soak import run_soak
+
+        return run_soak(duration_s=args.duration, every_s=args.every, config=args.config), 0
+    from lab.chaos import ChaosError, passed, run_chaos
+
+    try:
+        report = run_chaos(
+            duration_s=args.duration,
+            every_s=args.every,
+            seed=args.seed,
+            config=args.config,
+            faults=tuple(args.fault),
+            netns=not args.no_netns,
+        )
+    except ChaosError as exc:
+        raise EntryError(f"team chaos: {exc}") from None
+    return report, 0 if passed(report) else 1

@@ -60,6 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--listen", action="append", metavar="E", help="endpoint to listen on")
     run.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
     run.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    run.add_argument("--standby", action="store_true", help=argparse.SUPPRESS)
 
     status = sub.add_parser("status", help="the live agents and their status")
     _add_config_args(status)
@@ -137,6 +138,23 @@ def build_parser() -> argparse.ArgumentParser:
     whole.add_argument("--duration", type=float, default=20.0, metavar="S")
     whole.add_argument("--warmup", type=float, default=5.0, metavar="S")
     _add_config_args(whole)
+    chaos = sub.add_parser(
+        "chaos", help="the team under kills, stopped streams and cut links: its recoveries"
+    )
+    chaos.add_argument("--duration", type=float, default=120.0, metavar="S")
+    chaos.add_argument("--every", type=float, default=20.0, metavar="S", help="mean fault gap")
+    chaos.add_argument("--seed", type=int, default=0)
+    chaos.add_argument(
+        "--fault", action="append", default=[], metavar="KIND:AGENT", help="these, in order"
+    )
+    chaos.add_argument("--no-netns", action="store_true", help="no second host, no link cut")
+    chaos.add_argument("--json", action="store_true")
+    _add_config_args(chaos)
+    soak = sub.add_parser("soak", help="the team for S seconds: memory growth, CPU, rates")
+    soak.add_argument("--duration", type=float, default=3600.0, metavar="S")
+    soak.add_argument("--every", type=float, default=10.0, metavar="S", help="sample period")
+    soak.add_argument("--json", action="store_true")
+    _add_config_args(soak)
     for name, (help_text, choices) in _extension_commands().items():
         if not choices:
             continue
@@ -232,7 +250,14 @@ def _dispatch(args: argparse.Namespace) -> int:
         if listen is not None and connect is None:
             connect = ()  # told where to listen only: others connect to it
 
-        return run_agent(spec, team, listen=listen, connect=connect, duration_s=args.duration)
+        return run_agent(
+            spec,
+            team,
+            listen=listen,
+            connect=connect,
+            duration_s=args.duration,
+            standby=args.standby,
+        )
     if args.command == "status":
         return cmd_status(_load(args), endpoints_from_cli(args.connect), as_json=args.json)
     if args.command == "echo":
@@ -256,6 +281,16 @@ def _dispatch(args: argparse.Namespace) -> int:
         return cmd_prepare()
     if args.command == "certs":
         return cmd_certs(_load(args), args.dir, new_ca=args.new_ca)
+    if args.command in ("chaos", "soak"):
+        from lab import entries
+
+        try:
+            report, code = entries.endurance(args.command, args)
+        except entries.EntryError as exc:
+            print(exc, file=sys.stderr)
+            return 2
+        print(json.dumps(report, indent=None if args.json else 2, default=float))
+        return code
     if args.command in ("train", "tune", "eval", "bench"):
         from lab import entries
 

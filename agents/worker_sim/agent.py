@@ -6,12 +6,15 @@ evaluation and the console only). Obeys P/worker/cmd and P/local/base/cmd:
 every command is checked by the site (NaN, absurd magnitudes, wrong arm size);
 a sample that does not even decode is a rejected command too. Either way the
 robot stops and the rejection is counted and logged. The work is `Site`; this
-class moves messages between the bus and it and paces it to real time.
+class moves messages between the bus and it and paces it to real time. SIGUSR1 /
+SIGUSR2 stop the wide / local camera's stream for `stream_stop_s`, a fault drill
+for `team chaos`.
 """
 
 from __future__ import annotations
 
 import collections
+import signal
 import threading
 import time
 from dataclasses import dataclass
@@ -30,6 +33,8 @@ from team.messages import LocalBaseCommand, SimClock, WorkerCommand
 MONITOR_KINDS = frozenset({"wide_view", "local_view"})
 #: How often the held simulator asks who has announced itself (s).
 HOLD_POLL_S = 0.2
+#: The fault drill's signals: the camera whose stream each one stops for a while.
+STREAM_STOP_SIGNALS = {signal.SIGUSR1: WIDE, signal.SIGUSR2: LOCAL}
 
 
 @dataclass(frozen=True, slots=True)
@@ -92,6 +97,15 @@ class WorkerSim(Agent[WorkerSimConfig]):
         self._stop_watching = threading.Event()
         if c.hold_until_monitors:
             self._hold_for_monitors()
+        self.stream_stopped_until: dict[str, float] = {}  # camera -> wall (monotonic)
+        if threading.current_thread() is threading.main_thread():  # signals: main thread only
+            for signum in STREAM_STOP_SIGNALS:
+                signal.signal(signum, self._stop_stream)
+
+    def _stop_stream(self, signum: int, _frame: Any) -> None:
+        """The drill: the camera sends nothing for a while (the handler only notes when)."""
+        camera = STREAM_STOP_SIGNALS[signal.Signals(signum)]
+        self.stream_stopped_until[camera] = time.monotonic() + self.config.stream_stop_s
 
     def _hold_for_monitors(self) -> None:
         """Hold the first step until the team file's monitors have announced themselves
@@ -209,6 +223,8 @@ class WorkerSim(Agent[WorkerSimConfig]):
                 )
             )
         for camera in site.due_cameras():
+            if time.monotonic() < self.stream_stopped_until.get(camera, 0.0):
+                continue
             with self.sections.section(f"render_{camera}"):
                 image = site.render(camera)
             with self.sections.section("publish_frame"):

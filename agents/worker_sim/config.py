@@ -66,6 +66,9 @@ class WorkerSimConfig:
     # the episode starts anyway, with one line naming who is missing.
     hold_until_monitors: bool = False
     hold_timeout_s: float = 120.0
+    # A fault drill (`team chaos`): SIGUSR1 stops the wide camera's stream, SIGUSR2 the
+    # local one's, for this long (wall s), as a camera whose driver hangs would.
+    stream_stop_s: float = 3.0
 
     def __post_init__(self) -> None:
         if not 0.05 <= self.real_time_factor <= 100:
@@ -82,6 +85,8 @@ class WorkerSimConfig:
             raise ValueError("lock_step_timeout_s must be within (0, 60]")
         if not 0 < self.hold_timeout_s <= 3600:
             raise ValueError("hold_timeout_s must be within (0, 3600]")
+        if not 0 < self.stream_stop_s <= 600:
+            raise ValueError("stream_stop_s must be within (0, 600]")
         if self.episode_pause_s < 0 or self.first_episode < 0:
             raise ValueError("episode_pause_s and first_episode must be >= 0")
 

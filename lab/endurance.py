@@ -1,0 +1,112 @@
+"""What `team chaos` and `team soak` share: the team as a process tree they start and stop.
+
+Each run gets its own port (other teams — tests, other people's runs — may hold the
+default one), so the port also marks every process of the run: whatever still has it
+in its command line after the launcher is gone is an orphan. The per-agent sampling
+(CPU from /proc, RSS, the status queryable) is `team bench team`'s (lab.bench.team).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lab.bench.team import ANNOUNCED, _free_port
+from team.config import TeamConfig, load_team_config
+
+
+@dataclass
+class RunningTeam:
+    """A `team up` this process started: its config, endpoint and launcher output."""
+
+    team: TeamConfig
+    endpoint: str
+    port: int
+    process: subprocess.Popen[str]
+    run_dir: Path
+    announced: threading.Event = field(default_factory=threading.Event)
+    tail: list[str] = field(default_factory=list)
+
+    def wait_announced(self) -> None:
+        if not self.announced.wait(self.team.launcher.ready_timeout_s + 10):
+            raise RuntimeError("the team did not announce itself: " + " / ".join(self.tail[-5:]))
+
+
+def processes_of_run(port: int, exclude: Sequence[int] = ()) -> list[dict[str, object]]:
+    """Every process whose command line names the run's port (its agents carry it)."""
+    marker = f":{port}"
+    found: list[dict[str, object]] = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) in exclude or int(entry.name) == os.getpid():
+            continue
+        with contextlib.suppress(OSError):
+            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            state, ppid = (entry / "stat").read_text().rsplit(")", 1)[1].split()[:2]
+            if marker in cmdline and state != "Z":
+                found.append(
+                    {"pid": int(entry.name), "ppid": int(ppid), "cmdline": cmdline.strip()[:200]}
+                )
+    return found
+
+
+@contextlib.contextmanager
+def running_team(
+    config: str | None, overrides: Sequence[str] = (), *, duration_s: float = 24 * 3600
+) -> Iterator[RunningTeam]:
+    """`team up` in its own session on a port of its own; SIGINT (then SIGKILL) at the end."""
+    given = [o for o in overrides if o.startswith("zenoh.listen=")]
+    if given:  # the caller chose the endpoints (lab.netns: a second address)
+        port = int(re.findall(r":(\d+)", given[-1])[0])
+    else:
+        port = _free_port()
+        overrides = (*overrides, f'zenoh.listen=["tcp/127.0.0.1:{port}"]')
+    team = load_team_config(config, overrides)
+    run_dir = Path(team.launcher.runs_dir) / f"endurance-{port}-{int(time.time())}"
+    cmd = [sys.executable, "-m", "team.cli", "up", "--duration", str(duration_s)]
+    cmd += ["--record", str(run_dir / "team.rrd")]
+    if config:
+        cmd += ["--config", config]
+    for item in overrides:
+        cmd += ["--set", item]
+    proc = subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        stdin=subprocess.DEVNULL,
+        start_new_session=True,
+        text=True,
+    )
+    running = RunningTeam(team, team.zenoh.listen[0], port, proc, run_dir)
+
+    def read_launcher() -> None:
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            running.tail.append(line.rstrip())
+            del running.tail[:-200]
+            if not running.announced.is_set() and ANNOUNCED.search(line):
+                running.announced.set()
+
+    reader = threading.Thread(target=read_launcher, daemon=True)
+    reader.start()
+    try:
+        yield running
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        reader.join(timeout=5)
+        if proc.stdout is not None:
+            proc.stdout.close()
