@@ -298,6 +298,10 @@ class Chaos:
             back = self.seen.back_after(agent, t0)
         flow = self.wait_flowing(back or restored)
         fault: dict[str, Any] = {"kind": "link_cut", "agent": agent, "cut_s": self.link.cut_s}
+        with self.seen.lock:  # the cut is real: nothing of the far agent came through it
+            fault["merged_roi_during_cut"] = sum(
+                1 for wall, _ in self.seen.local_roi if t0 + 1.0 < wall < restored
+            )
         # The token may stay up through a short cut (Zenoh's lease outlives it): then the
         # link is back when the agent's messages flow again.
         recovery: dict[str, Any] = {"back_s": _since(back, restored)}
@@ -365,7 +369,13 @@ class Chaos:
         naming the run's port with a parent other than the launcher (its agents and their
         standbys) or a live agent."""
         live = set(self.refresh_pids().values()) | {self.running.process.pid}
-        found = [p for p in processes_of_run(self.running.port) if p["ppid"] not in live]
+        if self.link is not None and self.link.process is not None:
+            live.add(self.link.process.pid)  # the far host's agent: chaos started it
+        found = [
+            p
+            for p in processes_of_run(self.running.port)
+            if p["pid"] not in live and p["ppid"] not in live
+        ]
         found += [p for p in _in_sessions(self.sessions_killed) if p["pid"] not in live]
         return list({int(str(p["pid"])): p for p in found}.values())
 

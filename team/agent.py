@@ -5,7 +5,10 @@ own), declares what it publishes and subscribes in `setup`, does one
 iteration of work in `step`, and releases what it holds in `close`. The
 runner around it announces the agent (a liveliness token and a status
 queryable), handles SIGINT/SIGTERM, survives exceptions in `step` (counted,
-logged, rate-limited) and exits 0 after a clean stop.
+logged, rate-limited) and exits 0 after a clean stop — 143 (128 + SIGTERM) when
+SIGTERM asked for it: the launcher stops its agents with SIGINT, so a SIGTERM came
+from elsewhere (a stray `kill`, a host shutting down) and an `on-failure` restart
+policy must bring the agent back.
 """
 
 from __future__ import annotations
@@ -43,6 +46,8 @@ STOP_DEADLINE_S = 2.0
 # being written, an endpoint not up yet) and one it cannot (the configuration).
 EXIT_REFUSED = 2
 EXIT_CONFIG_ERROR = 3
+# A clean stop that SIGTERM asked for (the shell's convention, 128 + the signal).
+EXIT_TERMINATED = 128 + signal.SIGTERM
 # Exceptions in step() in a row before the agent gives up (and the launcher restarts it).
 MAX_CONSECUTIVE_STEP_FAILURES = 100
 
@@ -80,6 +85,9 @@ class Agent(Generic[C]):
     """Base class of every agent. Subclasses set `Config` and override the hooks."""
 
     Config: ClassVar[type[Any]]
+    # Modules its setup imports lazily (torch, the models' code): a standby process imports
+    # them ahead, so the launcher's restart after a crash does not wait for them.
+    preload: ClassVar[tuple[str, ...]] = ()
     # Loop rate; 0 means "step whenever a message arrives" (or every idle_s).
     rate_hz: float = 0.0
     idle_s: float = 0.1
@@ -156,6 +164,7 @@ def run_agent(
     listen: tuple[str, ...] | None = None,
     connect: tuple[str, ...] | None = None,
     duration_s: float | None = None,
+    standby: bool = False,
 ) -> NoReturn:
     """Run one agent in this process until SIGINT/SIGTERM (or `duration_s`), then exit.
 
@@ -164,7 +173,11 @@ def run_agent(
     pybullet's finalizers, thread joins) costs seconds on a busy machine and
     could only turn a clean stop into a watchdog kill.
     """
-    exit_promptly(serve_agent(spec, team, listen=listen, connect=connect, duration_s=duration_s))
+    exit_promptly(
+        serve_agent(
+            spec, team, listen=listen, connect=connect, duration_s=duration_s, standby=standby
+        )
+    )
 
 
 def exit_promptly(code: int) -> NoReturn:
@@ -184,8 +197,13 @@ def serve_agent(
     listen: tuple[str, ...] | None = None,
     connect: tuple[str, ...] | None = None,
     duration_s: float | None = None,
+    standby: bool = False,
 ) -> int:
     """The agent's life in this process: setup, the loop, close; its exit code.
+
+    As a `standby` it imports its code (and `preload`) first, says `standby ready` and
+    waits for a line on stdin before it opens its session: the launcher keeps one ready
+    to take over when the agent dies. End of stdin (the launcher gone) ends it with 0.
 
     A stop asked for before setup has finished ends the process at once with 0:
     the agent has announced nothing and holds nothing outside this process, and
@@ -195,11 +213,14 @@ def serve_agent(
 
     stop = threading.Event()
     starting = True
+    terminated = False
 
     def on_signal(signum: int, _frame: Any) -> None:
+        nonlocal terminated
+        terminated = terminated or signum == signal.SIGTERM
         if starting:
             print(f"agent {spec.name} stopped before it was running", flush=True)
-            exit_promptly(0)
+            exit_promptly(EXIT_TERMINATED if terminated else 0)
         if not stop.is_set():
             _arm_stop_watchdog()  # the deadline counts from the request
         stop.set()
@@ -210,6 +231,10 @@ def serve_agent(
     started = time.monotonic()
 
     agent_cls = agent_class_for(spec.kind)
+    if standby:
+        if not _wait_as_standby(spec.name, agent_cls):
+            return 0
+        started = time.monotonic()
     connect = team.zenoh.agent_connect if connect is None else connect
     # Told where to listen, or with nowhere to connect, it stands alone: a peer.
     mode = "peer" if listen is not None or not connect else team.zenoh.agent_mode
@@ -304,7 +329,20 @@ def serve_agent(
     finally:
         bus.close()
     print(f"agent {spec.name} stopped", flush=True)
-    return exit_code
+    return exit_code or (EXIT_TERMINATED if terminated else 0)
+
+
+def _wait_as_standby(name: str, agent_cls: type[Agent[Any]]) -> bool:
+    """Import ahead, then wait for the launcher's word; False when it went away."""
+    import importlib
+
+    for module in agent_cls.preload:
+        importlib.import_module(module)
+    print(f"agent {name} standby ready", flush=True)
+    if not sys.stdin.readline():
+        return False
+    print(f"agent {name} standby taking over", flush=True)
+    return True
 
 
 def refusal_exit_code(exc: BaseException) -> int:

@@ -144,11 +144,23 @@ class LauncherConfig:
     status_period_s: float = 1.0
     # Where runs/<time>/ (logs, recordings) go, relative to the working directory.
     runs_dir: str = "runs"
+    # An agent that ran this long (s) before it died counts as healthy: its backoff and
+    # restart count start again, so a team up for hours is not retired by rare faults.
+    healthy_after_s: float = 30.0
+    # Keep one process per agent started and imported ahead (`team run --standby`), to take
+    # over at once when the agent dies; costs its memory, and CPU only while it imports.
+    standby: bool = False
 
     def __post_init__(self) -> None:
         if self.max_restarts < 0:
             raise ValueError("max_restarts must be >= 0")
-        for name in ("backoff_s", "backoff_max_s", "stop_timeout_s", "ready_timeout_s"):
+        for name in (
+            "backoff_s",
+            "backoff_max_s",
+            "stop_timeout_s",
+            "ready_timeout_s",
+            "healthy_after_s",
+        ):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0")
 

@@ -8,6 +8,11 @@ first, SIGKILL after the stop timeout. Children die with the launcher even if
 it is killed (PR_SET_PDEATHSIG), so no orphan is left behind. Every line an
 agent prints reaches the terminal prefixed with its name and is kept in
 runs/<time>/logs/<agent>.log.
+
+With `launcher.standby`, each agent has a second process started once the team
+is up, which has imported the agent's code and waits (`team run --standby`):
+when the agent dies, the standby takes over at once instead of a cold start
+(seconds of torch imports on a busy machine), and a new standby follows.
 """
 
 from __future__ import annotations
@@ -35,6 +40,9 @@ from team.messages import AgentStatus, DangerWarning, RoiProposal, WarningLevel
 from team.security import secure_endpoint, session_security
 
 TAIL_LINES = 20
+# A standby starts this long after the team is up or after the last took over (s): its
+# imports then do not compete with the agent that is starting.
+STANDBY_DELAY_S = 5.0
 _PR_SET_PDEATHSIG = 1
 
 LEVEL_COLOURS = {
@@ -70,6 +78,10 @@ class Child:
         default_factory=lambda: collections.deque(maxlen=TAIL_LINES)
     )
     reader: threading.Thread | None = None
+    started_at: float = 0.0  # monotonic, of the running process
+    standby: subprocess.Popen[bytes] | None = None
+    standby_reader: threading.Thread | None = None
+    next_standby: float = 0.0  # monotonic: when to start a new standby
 
 
 def new_run_dir(team: TeamConfig) -> Path:
@@ -132,23 +144,51 @@ class Launcher:
             cmd += ["--set", f"agents.{spec.name}.settings.hold_until_monitors=true"]
         return cmd
 
-    def _start(self, child: Child) -> None:
+    def _spawn(self, child: Child, *, standby: bool) -> tuple[Any, threading.Thread]:
         env = dict(os.environ, PYTHONUNBUFFERED="1")
-        child.process = subprocess.Popen(
-            self._command(child.spec),
+        process = subprocess.Popen(
+            self._command(child.spec) + (["--standby"] if standby else []),
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
+            stdin=subprocess.PIPE if standby else subprocess.DEVNULL,
             start_new_session=True,
             preexec_fn=_die_with_parent,
             env=env,
         )
-        assert child.process.stdout is not None
-        child.reader = threading.Thread(
-            target=self._pump, args=(child, child.process.stdout), daemon=True
-        )
-        child.reader.start()
+        assert process.stdout is not None
+        reader = threading.Thread(target=self._pump, args=(child, process.stdout), daemon=True)
+        reader.start()
+        return process, reader
+
+    def _start(self, child: Child) -> None:
+        child.started_at = time.monotonic()
+        standby = child.standby
+        if standby is not None and standby.poll() is None and self._wake(standby):
+            child.process, child.reader = standby, child.standby_reader
+            child.standby = child.standby_reader = None
+            child.next_standby = child.started_at + STANDBY_DELAY_S
+            self.say(f"[team] {child.spec.name}: its standby takes over, pid {standby.pid}")
+            return
+        child.process, child.reader = self._spawn(child, standby=False)
         self.say(f"[team] started {child.spec.name} ({child.spec.kind}), pid {child.process.pid}")
+
+    @staticmethod
+    def _wake(standby: subprocess.Popen[bytes]) -> bool:
+        try:
+            assert standby.stdin is not None
+            standby.stdin.write(b"go\n")
+            standby.stdin.flush()
+            return True
+        except (BrokenPipeError, OSError):
+            return False
+
+    def _keep_standby(self, child: Child, now: float) -> None:
+        """A standby for each running agent (once the team is up), replaced when used."""
+        if not self.team.launcher.standby or child.finished or now < child.next_standby:
+            return
+        if child.standby is not None and child.standby.poll() is None:
+            return
+        child.standby, child.standby_reader = self._spawn(child, standby=True)
 
     def _supervise(self, child: Child, now: float) -> None:
         """Restart or retire a child that exited, by its restart policy."""
@@ -179,6 +219,9 @@ class Launcher:
             child.finished = True
             child.failed_for_good = failed
             return
+        if now - child.started_at >= self.team.launcher.healthy_after_s:
+            child.failures_in_row = 0  # it ran well: this is a new fault, not a loop
+            child.restarts = 0
         child.failures_in_row = child.failures_in_row + 1 if failed else 0
         if child.restarts >= self.team.launcher.max_restarts:
             self.say(f"[team] {child.spec.name} failed for good after {child.restarts} restarts")
@@ -194,6 +237,12 @@ class Launcher:
         self.say(f"[team] restarting {child.spec.name} in {backoff:.1f} s ({policy})")
 
     def _stop_all(self) -> None:
+        for child in self.children.values():
+            standby, child.standby = child.standby, None
+            if standby is not None and standby.poll() is None:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(standby.pid, signal.SIGKILL)  # it holds nothing yet
+                standby.wait()
         running = [c for c in self.children.values() if c.process is not None]
         for child in running:
             assert child.process is not None
@@ -321,6 +370,8 @@ class Launcher:
                 break
             for child in self.children.values():
                 self._supervise(child, now)
+                if announced:
+                    self._keep_standby(child, now)
             if any(c.failed_for_good for c in self.children.values()):
                 break
             if all(c.finished for c in self.children.values()):
@@ -332,6 +383,8 @@ class Launcher:
                 if not missing:
                     announced = True
                     self.say(f"[team] all {len(self.children)} agents announced themselves")
+                    for i, child in enumerate(self.children.values(), start=1):
+                        child.next_standby = now + i * STANDBY_DELAY_S  # one import at a time
                 elif now - started > self.team.launcher.ready_timeout_s:
                     self.say(f"[team] not announced after the ready timeout: {', '.join(missing)}")
                     return self._finish(failed=missing)

@@ -52,6 +52,16 @@ def web_viewer_url(web_port: int, grpc_uri: str) -> str:
     return f"http://127.0.0.1:{web_port}/?url={urllib.parse.quote(grpc_uri, safe='')}"
 
 
+def unused_path(path: Path) -> Path:
+    """`path`, or team.1.rrd, team.2.rrd, ... beside it: a console the launcher restarted
+    must not overwrite what the one before it recorded (DESIGN §10, nothing lost)."""
+    candidate, n = path, 0
+    while candidate.exists():
+        n += 1
+        candidate = path.with_name(f"{path.stem}.{n}{path.suffix}")
+    return candidate
+
+
 def open_sinks(
     recording: rr.RecordingStream,
     plan: SinkPlan,
@@ -99,6 +109,7 @@ def open_sinks(
             opened.lines.append(f"cannot serve the web viewer ({type(exc).__name__}: {exc})")
             record_path = record_path or default_record_path
     if record_path is not None:
+        record_path = unused_path(record_path)
         record_path.parent.mkdir(parents=True, exist_ok=True)
         sinks.append(rr.FileSink(record_path))
         opened.record_path = record_path

@@ -25,6 +25,8 @@ from team.messages import RgbdFrame, RoiProposal
 
 class LocalView(Agent[LocalViewConfig]):
     Config = LocalViewConfig
+    # What setup imports lazily: a standby (team.launcher) imports it ahead.
+    preload = ("torch", "agents.perception.pipeline", "agents.relations.path_table")
 
     def setup(self) -> None:
         c = self.config

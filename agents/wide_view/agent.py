@@ -27,6 +27,8 @@ class ModelMissing(ConfigError):  # noqa: N818 - reads as the condition it repor
 class WideView(Agent[WideViewConfig]):
     Config = WideViewConfig
     idle_s = 0.05
+    # What setup imports lazily: a standby (team.launcher) imports it ahead.
+    preload = ("torch", "agents.perception.pipeline", "agents.relations.path_table")
 
     def setup(self) -> None:
         try:
@@ -59,6 +61,7 @@ class WideView(Agent[WideViewConfig]):
         merged = self.merged.take()
         if merged is not None:
             self.pipeline.merged = merged
+            self._continue_roi_seq(merged.based_on)
         odometry = self.teammate.take()
         if odometry is not None:
             self.pipeline.on_teammate(odometry)
@@ -91,6 +94,12 @@ class WideView(Agent[WideViewConfig]):
                 self.last_warning = warning
                 self.pub_warning.put(warning)
         self.frames_processed += 1
+
+    def _continue_roi_seq(self, based_on: int) -> None:
+        """A restarted wide view goes on from the proposal the local view last merged, so
+        its first proposals are not taken for old ones (DESIGN §10: faults)."""
+        if self.latest_roi is None and based_on > self.pipeline.roi_seq:
+            self.pipeline.roi_seq = based_on
 
     def _publish_stale(self, now: float) -> None:
         """Frames stopped: say so, at most every 0.2 s (DESIGN §6: never a silent green)."""

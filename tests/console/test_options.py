@@ -133,3 +133,14 @@ def test_the_up_flags_parse_into_overrides(tmp_path: Path) -> None:
     ]
     none = parser.parse_args([])
     assert (none.viewer, none.record, none.serve) == (False, None, False)
+
+
+def test_a_restarted_console_records_beside_the_file_it_would_overwrite(tmp_path: Path) -> None:
+    from agents.console.sinks import unused_path
+
+    first = tmp_path / "team.rrd"
+    assert unused_path(first) == first
+    first.write_bytes(b"what the killed console recorded")
+    assert unused_path(first) == tmp_path / "team.1.rrd"
+    (tmp_path / "team.1.rrd").write_bytes(b"and the one after it")
+    assert unused_path(first) == tmp_path / "team.2.rrd"

@@ -104,3 +104,17 @@ def test_a_malformed_frame_is_counted_and_reaches_nothing(wide: tuple[WideView, 
     agent.step()
     assert bus.stats.counters["dropped_malformed"] == 1
     assert bus.sent(keys.WIDE_OBJECTS) == []
+
+
+def test_a_restarted_wide_view_goes_on_from_the_roi_the_local_view_merged(
+    wide: tuple[WideView, FakeBus], pipeline: WideViewPipeline, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    agent, bus = wide
+    monkeypatch.setattr(pipeline, "roi_seq", 0)  # a fresh process counts from 0
+    bus.feed(keys.LOCAL_ROI, synthetic.merged(1.0, based_on=41))
+    agent.step()
+    assert pipeline.roi_seq == 41  # its next proposal is #42, newer than what the team holds
+    agent.latest_roi = synthetic.roi(2.0, 42)  # once it has proposed, its own count rules
+    bus.feed(keys.LOCAL_ROI, synthetic.merged(2.0, based_on=90))
+    agent.step()
+    assert pipeline.roi_seq == 41
