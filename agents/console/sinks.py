@@ -7,9 +7,12 @@ console: it says why and records to the file instead, so the run is kept.
 from __future__ import annotations
 
 import logging
+import os
 import shutil
 import socket
+import subprocess
 import sys
+import threading
 import urllib.parse
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +30,8 @@ log = logging.getLogger("console.sinks")
 class OpenedSinks:
     lines: list[str] = field(default_factory=list)  # what to tell the operator
     record_path: Path | None = None
+    # Sealing the file of the console that ran before this one (it was killed).
+    sealing: threading.Thread | None = None
     web_url: str | None = None
     viewer_url: str | None = None
 
@@ -60,6 +65,48 @@ def unused_path(path: Path) -> Path:
         n += 1
         candidate = path.with_name(f"{path.stem}.{n}{path.suffix}")
     return candidate
+
+
+def seal(path: Path) -> bool:
+    """Give a killed console's recording its footer (the index rerun's tools expect).
+
+    Every sample a killed console wrote is in its file, but without the footer that a
+    clean close adds `rerun rrd verify` refuses it. `rerun rrd merge` reads it as a
+    stream and writes it whole, footer included; the copy then replaces it. False when
+    no `rerun` binary is there or the merge failed (the file stays as it was).
+    """
+    executable = rerun_executable()
+    if executable is None:
+        return False
+    sealed = path.with_name(f"{path.name}.sealing")
+    try:
+        done = subprocess.run(
+            [executable, "rrd", "merge", str(path), "-o", str(sealed)],
+            capture_output=True,
+            timeout=600,
+        )
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        log.warning("cannot seal %s: %s", path, exc)
+        return False
+    if done.returncode != 0:
+        sealed.unlink(missing_ok=True)
+        log.warning("cannot seal %s: %s", path, done.stderr.decode(errors="replace")[-300:])
+        return False
+    os.replace(sealed, path)
+    return True
+
+
+def seal_predecessor(path: Path, chosen: Path) -> threading.Thread | None:
+    """When `chosen` is not `path`, a console ran before: seal its file, beside the run."""
+    if chosen == path:
+        return None
+    previous = path if chosen.stem == f"{path.stem}.1" else None
+    if previous is None:
+        n = int(chosen.stem.rsplit(".", 1)[1]) - 1
+        previous = path.with_name(f"{path.stem}.{n}{path.suffix}")
+    thread = threading.Thread(target=seal, args=(previous,), name="seal", daemon=True)
+    thread.start()
+    return thread
 
 
 def open_sinks(
@@ -109,7 +156,8 @@ def open_sinks(
             opened.lines.append(f"cannot serve the web viewer ({type(exc).__name__}: {exc})")
             record_path = record_path or default_record_path
     if record_path is not None:
-        record_path = unused_path(record_path)
+        wanted, record_path = record_path, unused_path(record_path)
+        opened.sealing = seal_predecessor(wanted, record_path)
         record_path.parent.mkdir(parents=True, exist_ok=True)
         sinks.append(rr.FileSink(record_path))
         opened.record_path = record_path
