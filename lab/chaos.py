@@ -66,6 +66,8 @@ STILL = 1e-3
 STALE_GRACE_S = 0.5
 #: How long the team has, once announced, to have its ROI and warning flowing (s).
 READY_TIMEOUT_S = 120.0
+#: How long a fault waits for the team's standbys to be ready again (s).
+STANDBY_WAIT_S = 120.0
 
 
 class ChaosError(Exception):
@@ -482,7 +484,11 @@ def run_chaos(
                     time.sleep(0.1)
                 if time.time() >= end:
                     break
-            report.append(chaos.inject(plan))
+            # Each fault hits a whole team: its standbys ready again (they import for a while).
+            waited = running.wait_standbys(STANDBY_WAIT_S)
+            fault = chaos.inject(plan)
+            fault["waited_for_standbys_s"] = waited
+            report.append(fault)
             next_at = time.time() + every_s * rng.uniform(0.5, 1.5)
         for sub in subs:
             sub.undeclare()

@@ -23,6 +23,10 @@ from pathlib import Path
 from lab.bench.team import ANNOUNCED, _free_port
 from team.config import TeamConfig, load_team_config
 
+# The launcher's lines about standbys (team.launcher, team.agent).
+STANDBY_READY = re.compile(r"\| agent (\S+) standby ready")
+STANDBY_USED = re.compile(r"\[team\] (\S+): its standby takes over")
+
 
 @dataclass
 class RunningTeam:
@@ -35,6 +39,18 @@ class RunningTeam:
     run_dir: Path
     announced: threading.Event = field(default_factory=threading.Event)
     tail: list[str] = field(default_factory=list)
+    # Agents whose standby process is ready to take over (launcher.standby), by its output.
+    standby_ready: set[str] = field(default_factory=set)
+
+    def wait_standbys(self, timeout_s: float) -> float:
+        """Wait until every agent the launcher runs has a standby ready; seconds waited."""
+        if not self.team.launcher.standby:
+            return 0.0
+        wanted = {n for n, s in self.team.agents.items() if s.enabled}
+        started = time.monotonic()
+        while not wanted <= self.standby_ready and time.monotonic() - started < timeout_s:
+            time.sleep(0.2)
+        return round(time.monotonic() - started, 2)
 
     def wait_announced(self) -> None:
         if not self.announced.wait(self.team.launcher.ready_timeout_s + 10):
@@ -94,6 +110,10 @@ def running_team(
             del running.tail[:-200]
             if not running.announced.is_set() and ANNOUNCED.search(line):
                 running.announced.set()
+            if (ready := STANDBY_READY.search(line)) is not None:
+                running.standby_ready.add(ready.group(1))
+            elif (used := STANDBY_USED.search(line)) is not None:
+                running.standby_ready.discard(used.group(1))
 
     reader = threading.Thread(target=read_launcher, daemon=True)
     reader.start()

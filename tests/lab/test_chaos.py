@@ -1,0 +1,84 @@
+"""`team chaos` on the default team: kills, a stopped stream and a cut link, each recovered.
+
+The whole team starts (a minute or more on a loaded machine), so these are `slow`. The
+cut needs a second host: a network namespace, made only as root with iproute2; elsewhere
+that test skips and says why. The arithmetic of the report is checked fast below.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from lab import netns
+from lab.chaos import ChaosError, FaultPlan, passed, run_chaos, summarise
+
+
+def _recovered(report: dict[str, object]) -> list[dict[str, object]]:
+    faults = report["faults"]
+    assert isinstance(faults, list)
+    return faults
+
+
+@pytest.mark.slow
+def test_two_kills_and_a_stream_stop_all_recover_with_the_bases_stopped_and_no_green() -> None:
+    report = run_chaos(
+        faults=("sigkill:wide_view", "sigterm:operator", "stream_stop:wide"),
+        recover_timeout_s=30.0,
+        netns=False,
+    )
+    faults = _recovered(report)
+    assert [f["kind"] for f in faults] == ["sigkill", "sigterm", "stream_stop"]
+    for fault in faults:
+        recovery = fault["recovery"]
+        assert recovery["recovered"], fault
+        assert recovery["orphans"] == [], fault
+    wide, operator, stream = (f["recovery"] for f in faults)
+    assert wide["back_s"] is not None and wide["turned_stale"] and wide["green_while_stale"] == 0
+    assert stream["turned_stale"] and stream["green_while_stale"] == 0
+    # The working robot stopped by its deadman (or its commander was back before it was due).
+    deadman = operator["deadman_s"]
+    assert operator["base_stop_s"] is None or operator["base_stop_s"] <= deadman + 0.1, operator
+    assert report["orphans"] == [] and passed(report), report
+
+
+@pytest.mark.slow
+@pytest.mark.netns
+def test_a_cut_link_to_the_local_view_on_a_second_host_recovers() -> None:
+    reason = netns.why_not()
+    if reason is not None:
+        pytest.skip(reason)
+    report = run_chaos(faults=("link_cut:local_view",), recover_timeout_s=30.0, netns=True)
+    if str(report["link_cut"]).startswith("skipped"):
+        pytest.skip(str(report["link_cut"]))
+    (cut,) = _recovered(report)
+    assert cut["merged_roi_during_cut"] == 0, "the cut link let the far agent's ROI through"
+    assert cut["recovery"]["recovered"] and cut["recovery"]["orphans"] == [], cut
+    assert passed(report), report
+
+
+def test_a_fault_is_kind_colon_agent() -> None:
+    assert FaultPlan.parse("sigkill:wide_view") == FaultPlan("sigkill", "wide_view")
+    for bad in ("sigkill", "explode:wide_view", ":wide_view"):
+        with pytest.raises(ChaosError, match="KIND:AGENT"):
+            FaultPlan.parse(bad)
+
+
+def _fault(recovery_s: float | None, recovered: bool, **more: object) -> dict[str, object]:
+    recovery = {"recovery_s": recovery_s, "recovered": recovered, "orphans": [], **more}
+    return {"kind": "sigkill", "agent": "a", "time_s": 1.0, "recovery": recovery}
+
+
+def test_the_report_takes_the_worst_recovery_and_fails_on_green_stale_or_orphans() -> None:
+    faults = [
+        _fault(1.5, True, base_stop_s=0.53),
+        _fault(4.0, True, turned_stale=True, green_while_stale=0),
+    ]
+    report = summarise(faults, [], 60.0, 0, [1.0, 1.0, 1.0], "not asked for")
+    assert report["max_recovery_s"] == 4.0 and report["max_base_stop_s"] == 0.53
+    assert report["faults_injected"] == 2 and report["recovered"] == 2 and passed(report)
+    green = [*faults, _fault(2.0, True, turned_stale=True, green_while_stale=3)]
+    assert not passed(summarise(green, [], 60.0, 0, [1.0] * 3, ""))
+    lost = [*faults, _fault(None, False)]
+    assert not passed(summarise(lost, [], 60.0, 0, [1.0] * 3, ""))
+    left = summarise(faults, [{"pid": 7, "ppid": 1, "cmdline": "x"}], 60.0, 0, [1.0] * 3, "")
+    assert left["orphans"] and not passed(left)
