@@ -96,7 +96,7 @@ class Observed:
     lock: threading.Lock = field(default_factory=threading.Lock)
     alive: dict[str, list[tuple[float, bool]]] = field(default_factory=dict)
     wide_roi: list[tuple[float, int]] = field(default_factory=list)
-    local_roi: list[tuple[float, int]] = field(default_factory=list)
+    local_roi: list[tuple[float, int, str]] = field(default_factory=list)  # based_on, mode
     warnings: list[tuple[float, WarningLevel, float]] = field(default_factory=list)
     bases: dict[str, list[tuple[float, float, float, bool]]] = field(
         default_factory=lambda: {"worker": [], "local": []}
@@ -168,7 +168,7 @@ def observe(session: zenoh.Session, team: str, seen: Observed) -> list[Any]:
 
     return [
         sub(keys.WIDE_ROI, _on(RoiProposal, lambda r: add(seen.wide_roi, r.roi_seq))),
-        sub(keys.LOCAL_ROI, _on(MergedRoi, lambda r: add(seen.local_roi, r.based_on))),
+        sub(keys.LOCAL_ROI, _on(MergedRoi, lambda r: add(seen.local_roi, r.based_on, r.mode))),
         sub(
             keys.WARNING,
             _on(DangerWarning, lambda w: add(seen.warnings, w.level, w.expires_wall)),
@@ -263,6 +263,11 @@ class Chaos:
             recovery |= self.base_stop(base, t0, sim0)
         if self.kind_of(agent) in ("wide_view", "worker_sim"):
             recovery |= self.stale_check(t0, flow["warning"])
+        if self.kind_of(agent) == "wide_view":  # the local view must go on with its own ROI
+            with self.seen.lock:
+                modes = [m for w, _, m in self.seen.local_roi if t0 + 1.0 < w < (back or t0)]
+            recovery["local_own_roi_while_away"] = modes.count("own_roi")
+            recovery["local_merged_while_away"] = modes.count("merged")
         return self._finish(fault, recovery, t0)
 
     def stop_stream(self, camera: str) -> dict[str, Any]:
@@ -302,7 +307,7 @@ class Chaos:
         fault: dict[str, Any] = {"kind": "link_cut", "agent": agent, "cut_s": self.link.cut_s}
         with self.seen.lock:  # the cut is real: nothing of the far agent came through it
             fault["merged_roi_during_cut"] = sum(
-                1 for wall, _ in self.seen.local_roi if t0 + 1.0 < wall < restored
+                1 for wall, *_ in self.seen.local_roi if t0 + 1.0 < wall < restored
             )
         # The token may stay up through a short cut (Zenoh's lease outlives it): then the
         # link is back when the agent's messages flow again.
