@@ -216,6 +216,7 @@ class Launcher:
             child.refusal = _refusal(child.tail)
             restart = False
         if not restart:
+            self._drop_standby(child)
             child.finished = True
             child.failed_for_good = failed
             return
@@ -225,6 +226,7 @@ class Launcher:
         child.failures_in_row = child.failures_in_row + 1 if failed else 0
         if child.restarts >= self.team.launcher.max_restarts:
             self.say(f"[team] {child.spec.name} failed for good after {child.restarts} restarts")
+            self._drop_standby(child)
             child.finished = True
             child.failed_for_good = True
             return
@@ -236,13 +238,17 @@ class Launcher:
         child.next_start = now + backoff
         self.say(f"[team] restarting {child.spec.name} in {backoff:.1f} s ({policy})")
 
+    @staticmethod
+    def _drop_standby(child: Child) -> None:
+        standby, child.standby = child.standby, None
+        if standby is not None and standby.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(standby.pid, signal.SIGKILL)  # it holds nothing yet
+            standby.wait()
+
     def _stop_all(self) -> None:
         for child in self.children.values():
-            standby, child.standby = child.standby, None
-            if standby is not None and standby.poll() is None:
-                with contextlib.suppress(ProcessLookupError):
-                    os.killpg(standby.pid, signal.SIGKILL)  # it holds nothing yet
-                standby.wait()
+            self._drop_standby(child)
         running = [c for c in self.children.values() if c.process is not None]
         for child in running:
             assert child.process is not None
