@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import bisect
 import contextlib
+import itertools
 import math
 import os
 import random
@@ -260,7 +261,7 @@ class Chaos:
         recovery |= {f"{k}_s": _since(v, t0) for k, v in flow.items()}
         base = COMMANDED_BASE.get(self.kind_of(agent))
         if base is not None:
-            recovery |= self.base_stop(base, t0, sim0)
+            recovery |= self.base_stop(base, t0, sim0, until=(back or time.time()) + 1.0)
         if self.kind_of(agent) in ("wide_view", "worker_sim"):
             recovery |= self.stale_check(t0, flow["warning"])
         if self.kind_of(agent) == "wide_view":  # the local view must go on with its own ROI
@@ -315,38 +316,45 @@ class Chaos:
         recovery |= {f"{k}_s": _since(v, restored) for k, v in flow.items()}
         base = COMMANDED_BASE.get(self.kind_of(agent))
         if base is not None:
-            recovery |= self.base_stop(base, t0, sim0)
+            recovery |= self.base_stop(base, t0, sim0, until=(back or restored) + 1.0)
         return self._finish(fault, recovery, t0)
 
     # --- what each fault must show ----------------------------------------------
 
-    def base_stop(self, base: str, t0: float, sim0: float) -> dict[str, Any]:
+    def base_stop(self, base: str, t0: float, sim0: float, until: float) -> dict[str, Any]:
         """The base must stop by its deadman when its commander's commands stop for longer.
 
-        `base_stop_s`: sim seconds from the last command before the fault to the first state
-        that says the base stopped (deadman engaged, or standing still); None when commands
-        came back within the deadman (nothing had to stop). `base_stop_after_fault_s` counts
-        from the fault instead; `standstill_s` until the base stands still.
+        Over the commands from the last one before the fault (`t0`, wall) to the first one
+        after its end (`until`): the first gap longer than the deadman. `base_stop_s`: sim
+        seconds from that gap's last command to the first state that says the base stopped
+        (deadman engaged, or standing still); None when no gap was that long (the commander
+        was back before the deadman was due). `standstill_s` until it stood still.
         """
         seen = self.seen
         with seen.lock:
             cmds = seen.commands[base]
-            i = bisect.bisect_left(cmds, (t0,))
-            last_cmd = cmds[i - 1][1] if i > 0 else sim0
-            next_cmd = cmds[i][1] if i < len(cmds) else math.inf
-            rows = seen.bases[base]
-            after = rows[bisect.bisect_left(rows, (t0,)) :]
+            lo = max(bisect.bisect_left(cmds, (t0,)) - 1, 0)
+            hi = bisect.bisect_left(cmds, (until,)) + 1
+            sims = [sim for _, sim in cmds[lo:hi]] or [sim0]
+            rows = list(seen.bases[base])
+        if not cmds or cmds[lo][0] >= t0:  # no command before the fault: it was idle
+            sims = [sim0, *sims]
+        sims.append(math.inf if hi > len(cmds) else sims[-1])  # none after: a gap to now
         deadman = self.deadman_s()
+        gaps = list(itertools.pairwise(sims))
+        gap = next(((a, b) for a, b in gaps if b - a > deadman), None)
         out: dict[str, Any] = {"base": base, "deadman_s": deadman}
-        out["commands_gap_s"] = None if math.isinf(next_cmd) else round(next_cmd - last_cmd, 3)
-        stop = next((r for r in after if r[3] or r[2] < STILL), None)
-        if next_cmd - last_cmd <= deadman and (stop is None or stop[1] >= next_cmd):
+        finite = [b - a for a, b in gaps if not math.isinf(b)]
+        out["longest_command_gap_s"] = round(max(finite), 3) if finite else None
+        if gap is None:
             out["base_stop_s"] = None  # its commander was back before the deadman was due
             return out
+        last_cmd = gap[0]
+        after = [r for r in rows if r[1] >= last_cmd]
+        stop = next((r for r in after if r[3] or r[2] < STILL), None)
         still = next((r for r in after if r[2] < STILL), None)
-        out["base_stop_s"] = None if stop is None else round(max(stop[1] - last_cmd, 0.0), 3)
-        out["base_stop_after_fault_s"] = None if stop is None else round(max(stop[1] - sim0, 0), 3)
-        out["standstill_s"] = None if still is None else round(max(still[1] - last_cmd, 0.0), 3)
+        out["base_stop_s"] = None if stop is None else round(stop[1] - last_cmd, 3)
+        out["standstill_s"] = None if still is None else round(still[1] - last_cmd, 3)
         out["base_stopped"] = stop is not None
         return out
 

@@ -7,10 +7,13 @@ that test skips and says why. The arithmetic of the report is checked fast below
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import pytest
 
 from lab import netns
-from lab.chaos import ChaosError, FaultPlan, passed, run_chaos, summarise
+from lab.chaos import Chaos, ChaosError, FaultPlan, Observed, passed, run_chaos, summarise
+from team.config import load_team_config
 
 
 def _recovered(report: dict[str, object]) -> list[dict[str, object]]:
@@ -82,3 +85,31 @@ def test_the_report_takes_the_worst_recovery_and_fails_on_green_stale_or_orphans
     assert not passed(summarise(lost, [], 60.0, 0, [1.0] * 3, ""))
     left = summarise(faults, [{"pid": 7, "ppid": 1, "cmdline": "x"}], 60.0, 0, [1.0] * 3, "")
     assert left["orphans"] and not passed(left)
+
+
+def _chaos_seeing(commands: list[float], stopped_from: float) -> Chaos:
+    """A chaos run's view (no team): commands at these sim times, the base stopped after."""
+    seen = Observed()
+    wall = 1000.0  # wall = 1000 + sim time here
+    seen.commands["worker"] = [(wall + t, t) for t in commands]
+    ticks = [round(i / 30, 4) for i in range(0, 120)]
+    seen.bases["worker"] = [
+        (wall + t, t, 0.0 if t >= stopped_from else 0.3, t >= stopped_from) for t in ticks
+    ]
+    running = SimpleNamespace(team=load_team_config())
+    return Chaos(running, None, seen, 30.0)  # type: ignore[arg-type]
+
+
+def test_the_base_stop_counts_from_the_last_command_before_the_gap() -> None:
+    commands = [i / 10 for i in range(11)] + [2.5, 2.6]  # silent from 1.0 to 2.5
+    chaos = _chaos_seeing(commands, stopped_from=1.5333)
+    out = chaos.base_stop("worker", t0=1001.05, sim0=1.05, until=1002.0)
+    assert out["base_stop_s"] == round(1.5333 - 1.0, 3) and out["base_stopped"]
+    assert out["longest_command_gap_s"] == 1.5
+
+
+def test_no_stop_is_asked_when_the_commander_is_back_within_the_deadman() -> None:
+    commands = [i / 10 for i in range(11)] + [1.4, 1.5]  # a 0.4 s gap: under the 0.5 s deadman
+    chaos = _chaos_seeing(commands, stopped_from=10.0)
+    out = chaos.base_stop("worker", t0=1001.05, sim0=1.05, until=1001.6)
+    assert out["base_stop_s"] is None and out["longest_command_gap_s"] == 0.4
