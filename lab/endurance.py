@@ -59,7 +59,7 @@ class RunningTeam:
 
 def processes_of_run(port: int, exclude: Sequence[int] = ()) -> list[dict[str, object]]:
     """Every process whose command line names the run's port (its agents carry it)."""
-    marker = f":{port}"
+    marker = re.compile(rf":{port}(?!\d)")
     found: list[dict[str, object]] = []
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit() or int(entry.name) in exclude or int(entry.name) == os.getpid():
@@ -67,7 +67,7 @@ def processes_of_run(port: int, exclude: Sequence[int] = ()) -> list[dict[str, o
         with contextlib.suppress(OSError):
             cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
             state, ppid = (entry / "stat").read_text().rsplit(")", 1)[1].split()[:2]
-            if marker in cmdline and state != "Z":
+            if marker.search(cmdline) and state != "Z":
                 found.append(
                     {"pid": int(entry.name), "ppid": int(ppid), "cmdline": cmdline.strip()[:200]}
                 )
