@@ -28,7 +28,7 @@ from agents.console import paths, scene, text
 from agents.console.blueprint import build_blueprint
 from agents.console.config import ConsoleConfig
 from agents.console.options import display_available, plan_sinks
-from agents.console.sinks import OpenedSinks, open_sinks
+from agents.console.sinks import OpenedSinks, next_segment, open_sinks
 from team import codec, keys
 from team.agent import Agent
 from team.bus import Inbox
@@ -83,8 +83,8 @@ class Console(Agent[ConsoleConfig]):
         self.sinks: OpenedSinks = open_sinks(self.recording, plan, cfg, default_record_path)
         for line in self.sinks.lines:
             print(f"console: {line}", flush=True)
-        self.recording.send_blueprint(build_blueprint(cfg))
-        self.recording.send_recording_name(f"team {self.team.team} · {self.team.scenario}")
+        self._segment_due = time.monotonic() + (cfg.record_segment_s or float("inf"))
+        self._start_segment()
 
         bus = self.bus
         self.cam_wide: Inbox[RgbdFrame] = bus.subscribe(keys.CAM_WIDE, mode="latest")
@@ -139,6 +139,24 @@ class Console(Agent[ConsoleConfig]):
         stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
         return Path(self.team.launcher.runs_dir) / stamp / "team.rrd"
 
+    def _start_segment(self) -> None:
+        """What every file of the run begins with: the layout and the run's name."""
+        self.recording.send_blueprint(build_blueprint(self.config))
+        self.recording.send_recording_name(f"team {self.team.team} · {self.team.scenario}")
+
+    def _rotate_file(self, now: float) -> None:
+        """Every record_segment_s, go on in a new file (bounded memory; whole segments)."""
+        if now < self._segment_due:
+            return
+        self._segment_due = now + self.config.record_segment_s
+        path = next_segment(self.recording, self.sinks)
+        if path is None:
+            return
+        self._start_segment()
+        self.recording.log(paths.MAP, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        self.series_named.clear()  # the series' styles again, in this file too
+        print(f"console: the run goes on in {path}", flush=True)
+
     def _log_static(self) -> None:
         rec = self.recording
         rec.log(paths.MAP, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
@@ -161,6 +179,7 @@ class Console(Agent[ConsoleConfig]):
             ("local", self._local),
             ("map", self._map),
             ("status", self._status),
+            ("segment", lambda: self._rotate_file(time.monotonic())),
         )
         for name, section in sections:
             # One section's fault (an odd but valid message) must not starve the others.

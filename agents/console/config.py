@@ -15,6 +15,11 @@ class ConsoleConfig:
     record_path: str = ""
     # The launcher's run directory (runs/<time>/); "" makes one under the team's runs_dir.
     run_dir: str = ""
+    # A new file (team.1.rrd, team.2.rrd, ...) every this many seconds when the file is the
+    # only sink: rerun's file sink holds what it wrote in memory until the file closes (the
+    # console grew ~40 MB a minute), and a closed segment is whole whatever happens later.
+    # 0: one file for the run.
+    record_segment_s: float = 300.0
     # Port of the spawned native viewer.
     viewer_port: int = 9876
     # Port of the gRPC server the web viewer reads from (--serve); not the viewer's, so both fit.
@@ -53,6 +58,8 @@ class ConsoleConfig:
             raise ValueError("jpeg_quality must be within 0..100 (0 = raw)")
         if self.status_period_s <= 0:
             raise ValueError("status_period_s must be > 0")
+        if self.record_segment_s < 0:
+            raise ValueError("record_segment_s must be >= 0 (0: one file)")
         if self.map_eye_height_m <= 0:
             raise ValueError("map_eye_height_m must be > 0")
         if min(self.robot_size) <= 0 or min(self.local_robot_size) <= 0:

@@ -30,6 +30,8 @@ log = logging.getLogger("console.sinks")
 class OpenedSinks:
     lines: list[str] = field(default_factory=list)  # what to tell the operator
     record_path: Path | None = None
+    # The file is the only sink: the recording may go on in a new file (next_segment).
+    file_only: bool = False
     # Sealing the file of the console that ran before this one (it was killed).
     sealing: threading.Thread | None = None
     web_url: str | None = None
@@ -163,4 +165,17 @@ def open_sinks(
         opened.record_path = record_path
         opened.lines.append(f"recording the run to {record_path}")
     recording.set_sinks(*sinks)
+    opened.file_only = record_path is not None and len(sinks) == 1
     return opened
+
+
+def next_segment(recording: rr.RecordingStream, opened: OpenedSinks) -> Path | None:
+    """Go on in a new file beside the current one (the old one closes, footer written)."""
+    if not opened.file_only or opened.record_path is None:
+        return None
+    first = opened.record_path
+    stem = first.stem.split(".", 1)[0]  # team.3.rrd -> team
+    path = unused_path(first.with_name(f"{stem}{first.suffix}"))
+    recording.set_sinks(rr.FileSink(path))
+    opened.record_path = path
+    return path

@@ -85,3 +85,41 @@ def test_a_killed_console_leaves_a_recording_readable_to_its_last_second(
     assert stamps, "the recording holds the working robot's state"
     last_s = max(stamps).total_seconds()  # the sim_time timeline holds durations
     assert last_s >= last_played - 1.0, (last_s, last_played)
+
+
+def test_the_recording_goes_on_in_whole_segments_that_together_hold_the_run(
+    team_bus: tuple[Bus, str],  # noqa: F811 - the fixture
+    tmp_path: Path,
+    child_env: dict[str, str],
+) -> None:
+    bus, endpoint = team_bus
+    rrd = tmp_path / "run.rrd"
+    overrides = [
+        *console_overrides(False, str(rrd), False, team=TEAM),
+        "agents.console.settings.record_segment_s=1.5",
+    ]
+    console = console_process(endpoint, overrides, child_env, tmp_path)
+    try:
+        console.wait_for("recording the run to")
+        play_team(bus, seconds=PLAYED_S, rate_hz=RATE_HZ)
+        console.wait_for("the run goes on in")
+    finally:
+        code = console.stop()
+    assert code == 0, console.output()
+    files = sorted(tmp_path.glob("run*.rrd"), key=lambda p: p.stat().st_mtime)
+    assert len(files) >= 2, files
+    rerun_cli = Path(sys.executable).with_name("rerun")
+    verify = subprocess.run(
+        [str(rerun_cli), "rrd", "verify", *map(str, files)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert verify.returncode == 0, verify.stderr  # every segment closed whole, footer and all
+    stamps = sorted(
+        s.total_seconds()
+        for f in files
+        for s in timeline_values(RrdReader(f), "/worker/state", ("sim_time",))[0]
+    )
+    last_played = (PLAYED_S * RATE_HZ - 1) / RATE_HZ
+    assert stamps[0] <= 1.0 and stamps[-1] >= last_played - 0.5, (stamps[0], stamps[-1])
