@@ -350,12 +350,21 @@ class Chaos:
             out["base_stop_s"] = None  # its commander was back before the deadman was due
             return out
         last_cmd = gap[0]
-        after = [r for r in rows if r[1] >= last_cmd]
+        recent = [r for r in rows if r[0] >= t0 - 1.0]
+        reset = next(
+            (i for i in range(1, len(recent)) if recent[i][1] < recent[i - 1][1] - 1e-6), None
+        )
+        if reset is not None:  # a new episode began (sim time from 0): bases placed anew
+            out["episode_reset"] = True
+            recent = recent[:reset]
+        after = [r for r in recent if r[1] >= last_cmd]
         stop = next((r for r in after if r[3] or r[2] < STILL), None)
         still = next((r for r in after if r[2] < STILL), None)
         out["base_stop_s"] = None if stop is None else round(stop[1] - last_cmd, 3)
         out["standstill_s"] = None if still is None else round(still[1] - last_cmd, 3)
         out["base_stopped"] = stop is not None
+        out["last_command_sim_s"] = round(last_cmd, 3)
+        out["stopped_at_sim_s"] = None if stop is None else round(stop[1], 3)
         return out
 
     def deadman_s(self) -> float:

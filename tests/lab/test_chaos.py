@@ -113,3 +113,11 @@ def test_no_stop_is_asked_when_the_commander_is_back_within_the_deadman() -> Non
     chaos = _chaos_seeing(commands, stopped_from=10.0)
     out = chaos.base_stop("worker", t0=1001.05, sim0=1.05, until=1001.6)
     assert out["base_stop_s"] is None and out["longest_command_gap_s"] == 0.4
+
+
+def test_a_new_episode_in_the_gap_is_no_late_stop() -> None:
+    chaos = _chaos_seeing([i / 10 for i in range(11)], stopped_from=10.0)
+    rows = chaos.seen.bases["worker"]
+    rows.extend((2000.0 + t, t, 0.3, False) for t in (0.0, 0.033, 7.0))  # sim time from 0
+    out = chaos.base_stop("worker", t0=1001.05, sim0=1.05, until=1002.0)
+    assert out["episode_reset"] and not out["base_stopped"] and out["base_stop_s"] is None
