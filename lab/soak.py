@@ -24,6 +24,8 @@ from team.bus import zenoh_config
 
 #: RSS before this (s) is start-up: imports, models, caches filling.
 SETTLE_S = 300.0
+#: Blocks (s) whose RSS peaks give the trend of a saw-tooth: the console's segment length.
+PEAK_BLOCK_S = 300.0
 #: Counters whose rise means something went wrong (or was dropped).
 ERROR_WORDS = ("error", "malformed", "rejected", "dropped", "failed", "timeout")
 
@@ -39,6 +41,15 @@ def slope_per_hour(points: list[tuple[float, float]]) -> float:
         return 0.0
     cov = sum((t - mean_t) * (v - mean_v) for t, v in points)
     return cov / var * 3600.0
+
+
+def block_peaks(points: list[tuple[float, float]], block_s: float) -> list[tuple[float, float]]:
+    """The largest value of each `block_s` block of (t, value), at the block's middle."""
+    blocks: dict[int, float] = {}
+    for t, v in points:
+        key = int(t // block_s)
+        blocks[key] = max(blocks.get(key, v), v)
+    return [((k + 0.5) * block_s, v) for k, v in sorted(blocks.items())]
 
 
 def window_start(duration_s: float) -> tuple[float, str]:
@@ -57,6 +68,7 @@ def agent_report(samples: list[tuple[float, Snapshot]], start_s: float) -> dict[
     first, last = window[0], window[-1]
     rss = [(t, s.rss_mb) for t, s in window]
     growth_mb_h = slope_per_hour(rss)
+    peaks = block_peaks(rss, PEAK_BLOCK_S)
     span = last[0] - first[0]
     third = max(len(window) // 3, 1)
     return {
@@ -64,10 +76,17 @@ def agent_report(samples: list[tuple[float, Snapshot]], start_s: float) -> dict[
         "rss_mb_end": round(last[1].rss_mb, 1),
         "rss_growth_mb_per_hour": round(growth_mb_h, 2),
         "rss_growth_per_hour": round(growth_mb_h / max(first[1].rss_mb, 1e-6), 4),
+        "rss_mb_max": round(max(v for _, v in rss), 1),
+        # A saw-tooth (the console's file segments) has a slope inside each tooth; what
+        # grows without bound shows in the trend of the blocks' peaks.
+        "rss_peaks_growth_per_hour": None
+        if len(peaks) < 2
+        else round(slope_per_hour(peaks) / max(peaks[0][1], 1e-6), 4),
         "cpu": round((last[1].cpu_s - first[1].cpu_s) / max(span, 1e-6), 3),
         "rates": _rates(window[:third], window[-third:]),
         "errors_rising": _rising(first[1], last[1]),
         "restarted": len(pids) > 1,
+        "rss_mb_each_minute": [round(v, 1) for t, v in rss if int(t) % 60 < 10],
         "samples": len(window),
     }
 

@@ -55,3 +55,13 @@ def test_an_agent_report_from_its_samples() -> None:
     assert report["errors_rising"] == {"dropped_malformed": 3}
     assert report["rates"] == {"out:x": {"first_hz": 10.0, "last_hz": 10.0, "change": 0.0}}
     assert report["restarted"] is False
+
+
+def test_a_bounded_saw_tooth_has_flat_peaks_and_a_leak_has_rising_ones() -> None:
+    from lab.soak import block_peaks
+
+    tooth = [(float(t), 200.0 + (t % 300) * 0.1) for t in range(0, 1800, 10)]  # resets each 300 s
+    peaks = block_peaks(tooth, 300.0)
+    assert len(peaks) == 6 and abs(slope_per_hour(peaks)) < 1e-6
+    leak = [(t, v + t * 0.01) for t, v in tooth]
+    assert slope_per_hour(block_peaks(leak, 300.0)) > 30.0  # 0.01 MB/s = 36 MB/h
