@@ -29,6 +29,8 @@ from team.monitors import FIRST_MONITOR, local_monitors, main_monitor
 
 class LocalView(Agent[LocalViewConfig]):
     Config = LocalViewConfig
+    # What setup imports lazily: a standby (team.launcher) imports it ahead.
+    preload = ("torch", "agents.perception.pipeline", "agents.relations.path_table")
 
     def setup(self) -> None:
         c = self.config
