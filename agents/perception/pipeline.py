@@ -83,6 +83,12 @@ class PerceptionParams:
     robot_box_margin: float = 0.1  # of the box size: robot parts just outside still count
     robot_min_score: float = 0.2  # the site has one working robot: take its best box above this
     robot_max_height: float = 0.35  # m: points below this give the robot's floor centre
+    # The cart's position (not the detection box's, which follows the arm): the robot's
+    # points at deck height (the deck, the box at its back, the turret), thin parts (the arm
+    # reaching through that band, 5-6 cm wide) opened away on a floor grid.
+    robot_cart_band: tuple[float, float] = (0.15, 0.40)  # m above the floor
+    robot_cart_cell: float = 0.02  # m, the floor grid
+    robot_thin_part: float = 0.10  # m: narrower than this is not the cart
     name_smoothing: float = 0.35  # weight of the newest classification in a track's names
     publish_coast_s: float = 0.5  # s a missed track is still reported (predicted)
     # m: what lies this close to a teammate's reported position is that teammate (the local
@@ -601,7 +607,8 @@ class WidePerception:
     def _robot_position(
         self, det: RobotDetection, robot_pixels: list[NDArray[np.int64]], pieces: Pieces
     ) -> tuple[float, float, float] | None:
-        """Floor-projected centre of the robot's low points inside the detector's box."""
+        """The cart's floor centre: its deck-height footprint (`cart_centre`), or, with too
+        few points there, the centre of the robot's low points inside the detector's box."""
         p = self.params
         seg, stride, plane = pieces.segmentation, pieces.stride, pieces.plane
         world_T_camera = pieces.world_T_camera
@@ -620,15 +627,23 @@ class WidePerception:
             return None
         pts = flat_pts[pix]
         hts = plane.height(pts)
-        low = hts < p.robot_max_height
-        if low.sum() >= 10:
-            pts, hts = pts[low], hts[low]
         foot = pts - hts[:, None] * plane.normal
         foot_w = foot @ world_T_camera[:3, :3].T + world_T_camera[:3, 3]
-        lo = np.percentile(foot_w[:, :2], 2, axis=0)
-        hi = np.percentile(foot_w[:, :2], 98, axis=0)
-        c = (lo + hi) / 2
-        return (float(c[0]), float(c[1]), float(np.median(foot_w[:, 2])))
+        lo_h, hi_h = p.robot_cart_band
+        band = (hts >= lo_h) & (hts <= hi_h)
+        centre = (
+            cart_centre(foot_w[band, :2], p.robot_cart_cell, p.robot_thin_part)
+            if band.sum() >= 10
+            else None
+        )
+        low = hts < p.robot_max_height
+        if low.sum() >= 10:
+            foot_w = foot_w[low]
+        if centre is None:
+            lo = np.percentile(foot_w[:, :2], 2, axis=0)
+            hi = np.percentile(foot_w[:, :2], 98, axis=0)
+            centre = (lo + hi) / 2
+        return (float(centre[0]), float(centre[1]), float(np.median(foot_w[:, 2])))
 
     # --- with tracking ------------------------------------------------------
 
@@ -757,6 +772,37 @@ class WidePerception:
         return RobotTrack(
             position=_vec3(pos), velocity=_vec3(f.velocity), box=last.box, confidence=last.score
         )
+
+
+def cart_centre(
+    floor_xy: NDArray[np.floating], cell: float, thin: float
+) -> NDArray[np.float64] | None:
+    """Centre of the largest part of a footprint that is at least `thin` wide everywhere.
+
+    The points (world xy, m) are the robot's at deck height. The arm reaching out or down
+    crosses that band as strips a few centimetres wide; an opening of the floor grid with a
+    disc `thin` across removes them and keeps the cart, whose centre is that of the part's
+    least-area rectangle (what occludes the deck's inside, the turret and the arm from
+    above, leaves its outline). None when nothing that wide remains."""
+    xy = np.asarray(floor_xy, dtype=np.float64)
+    if len(xy) == 0:
+        return None
+    origin = xy.min(axis=0) - 2 * cell
+    ij = np.floor((xy - origin) / cell).astype(np.int64)
+    nx, ny = (ij.max(axis=0) + 3).tolist()
+    grid = np.zeros((ny, nx), np.uint8)
+    grid[ij[:, 1], ij[:, 0]] = 1
+    grid = cv2.morphologyEx(grid, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))  # sampling gaps
+    size = max(3, round(thin / cell))
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
+    opened = cv2.morphologyEx(grid, cv2.MORPH_OPEN, disc)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(opened, connectivity=8)
+    if count < 2:
+        return None
+    largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    rows, cols = np.nonzero(labels == largest)
+    (cx, cy), _, _ = cv2.minAreaRect(np.stack([cols, rows], axis=1).astype(np.float32))
+    return np.asarray(origin + (np.array([cx, cy]) + 0.5) * cell, dtype=np.float64)
 
 
 def _vec3(v: NDArray[np.floating]) -> tuple[float, float, float]:
