@@ -19,7 +19,9 @@ from agents.worker_sim.site import WIDE, Site
 from tests.worker_sim.conftest import crate, make_layout
 
 
-def _rectangle(centre: tuple[float, float], size: tuple[float, float], yaw: float, step: float):
+def _rectangle(
+    centre: tuple[float, float], size: tuple[float, float], yaw: float, step: float
+) -> NDArray[np.float64]:
     xs = np.arange(-size[0] / 2, size[0] / 2, step)
     ys = np.arange(-size[1] / 2, size[1] / 2, step)
     gx, gy = np.meshgrid(xs, ys)
