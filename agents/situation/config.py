@@ -65,6 +65,10 @@ class SituationConfig:
     # footprint: a piece of the robot or its arm that perception split off, not an object.
     # Taken for a carried object it would prefix every word of the frame with "carrying_".
     robot_body_m: float = 0.2
+    # An object moving with the robot (common fate) whose centre stands at least this high
+    # (m) is in the gripper: the arm carries at 0.4-0.55 m. Lower, the robot pushes it along
+    # the floor with its body, as after it ran into it ("pushes", a collision word).
+    carried_min_height_m: float = 0.35
     # Robot speed falling at least this fast (m/s²): "robot_slowing". An operator slows for a
     # destination and does not for an obstacle it is about to hit.
     slowing: float = 0.15

@@ -15,6 +15,10 @@ Every threshold lives in SituationConfig. The words:
   destination, not for an obstacle about to be hit.
 - has: common fate, the robot carries this object. A carried object gets no other relation
   word: it sits in the gripper, on the path and close, and would read as a collision.
+- pushes: common fate low over the floor (the centre under carried_min_height_m): the robot
+  shoves the object with its body, as after running into it. Read as "has", the frames after
+  a collision's contact were transportation; it gets no other relation word either, and its
+  time to contact is 0.
 - The relation word, one compound per sentence, `<trend>_<zone>`, e.g.
   `approach_on_path_close`. Trend: approach / away (Theil-Sen slope of distance over the
   window beyond ±trend_speed), else near (closer than near_m) or steady; while the series is
@@ -76,6 +80,7 @@ class Trend(StrEnum):
     """How the relation between the robot and the object develops; the value is its token."""
 
     HAS = "has"
+    PUSHES = "pushes"
     APPROACH = "approach"
     AWAY = "away"
     NEAR = "near"
@@ -110,6 +115,7 @@ VOCABULARY: Final[tuple[str, ...]] = (
     ROBOT_CARRYING,
     ROBOT_SLOWING,
     Trend.HAS.value,
+    Trend.PUSHES.value,
     *_RELATION_WORDS,
     *(CARRYING_PREFIX + word for word in _RELATION_WORDS),
 )
@@ -200,7 +206,10 @@ def build_sentence(
     robot_speed = statistics.median(s.robot_speed for s in recent)
     distance = statistics.median(s.distance for s in recent)
     robot_moving = robot_speed >= config.v_min
-    carrying = latest.robot_carrying or latest.common_fate
+    carried = latest.carried(config.carried_min_height_m)
+    carrying = latest.robot_carrying or carried
+    # a standing robot pushes nothing: common fate at standstill is no relation of its own
+    pushed = robot_moving and latest.pushed(config.carried_min_height_m)
 
     has_trend = (
         len(window) >= config.min_trend_samples
@@ -215,8 +224,10 @@ def build_sentence(
         )
 
     closing_speed = _closing_speed(recent, distance_slope)
-    if latest.common_fate:
+    if carried:
         trend = Trend.HAS
+    elif pushed:
+        trend = Trend.PUSHES
     elif closing_speed is not None and closing_speed >= config.trend_speed:
         trend = Trend.APPROACH
     elif distance_slope is not None and distance_slope >= config.trend_speed:
@@ -239,7 +250,9 @@ def build_sentence(
     on_path: bool | None = None
     leaving_path = False
     time_to_contact: float | None = None
-    if trend is not Trend.HAS:
+    if trend in (Trend.HAS, Trend.PUSHES):
+        time_to_contact = 0.0 if trend is Trend.PUSHES else None
+    else:
         bucket = CLOSE if distance < config.close_m else MID if distance < config.far_m else FAR
         zone = bucket
         if robot_moving:
@@ -264,8 +277,8 @@ def build_sentence(
             relation.append(LEAVING_PATH)
         if ttc_short:
             relation.append(TTC_SHORT)
-    if trend is Trend.HAS:
-        tokens.append(Trend.HAS.value)
+    if trend in (Trend.HAS, Trend.PUSHES):
+        tokens.append(trend.value)
     # A loaded robot's relations are words of their own: see the module docstring.
     prefix = CARRYING_PREFIX if carrying else ""
     tokens.extend(prefix + word for word in relation)
@@ -338,6 +351,7 @@ def _leaving_path(window: Sequence[GestaltSample], config: SituationConfig) -> b
 
 _TREND_TEXT: Final[dict[Trend, str]] = {
     Trend.HAS: "robot has {name}",
+    Trend.PUSHES: "robot pushes {name}",
     Trend.APPROACH: "robot approaches {name}",
     Trend.AWAY: "robot moves away from {name}",
     Trend.NEAR: "robot is near {name}",
@@ -360,7 +374,7 @@ def _text(
     spoken = name.replace("_", " ")
     clauses = [_TREND_TEXT[trend].format(name=spoken)]
     robot = "robot is moving" if robot_moving else "robot is standing"
-    if carrying and trend is not Trend.HAS:
+    if carrying and trend not in (Trend.HAS, Trend.PUSHES):
         robot += ", carrying"
     if slowing:
         robot += ", slowing down"

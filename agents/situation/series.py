@@ -41,6 +41,19 @@ class GestaltSample:
     # -d distance / dt now (m/s), from the tracked velocities of robot and object projected on
     # the line between them; None: the sentence takes the slope of the distances instead.
     closing_speed: float | None = None
+    # Height of the object's centre above the floor (m), from its track; None: unknown (a
+    # common-fate object is then taken to be carried, see SituationConfig.carried_min_height_m).
+    object_height: float | None = None
+
+    def carried(self, min_height_m: float) -> bool:
+        """Common fate in the gripper; common fate below `min_height_m` is a push instead."""
+        return self.common_fate and (
+            self.object_height is None or self.object_height >= min_height_m
+        )
+
+    def pushed(self, min_height_m: float) -> bool:
+        """Moving with the robot on the floor, ahead of its body: pushed along."""
+        return self.common_fate and not self.carried(min_height_m)
 
     def __post_init__(self) -> None:
         for name in (
@@ -59,6 +72,13 @@ class GestaltSample:
                 f"GestaltSample speed, distance and radius must be >= 0, got robot_speed="
                 f"{self.robot_speed!r}, distance={self.distance!r}, "
                 f"object_radius={self.object_radius!r}"
+            )
+        if self.object_height is not None and not (
+            isinstance(self.object_height, int | float) and math.isfinite(self.object_height)
+        ):
+            raise ValueError(
+                f"GestaltSample.object_height must be a finite number or None, "
+                f"got {self.object_height!r}"
             )
         if self.closing_speed is not None and not (
             isinstance(self.closing_speed, int | float) and math.isfinite(self.closing_speed)

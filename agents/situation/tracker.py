@@ -84,12 +84,14 @@ class SituationTracker:
         """Add one frame; returns the document of every object in it.
 
         Tracks inside the robot's footprint (robot_body_m) are left out: they are the robot.
-        The frame sets `robot_carrying` on all its samples when any object has common fate.
+        The frame sets `robot_carrying` on all its samples when the robot carries any object
+        (common fate in the gripper; an object it pushes along the floor is not carried).
         Objects absent for forget_after_s (either way in time: a clock reset) are dropped.
         """
         names = names or {}
         samples = {i: s for i, s in samples.items() if s.distance >= self.config.robot_body_m}
-        carrying = any(s.common_fate or s.robot_carrying for s in samples.values())
+        lifted = self.config.carried_min_height_m
+        carrying = any(s.carried(lifted) or s.robot_carrying for s in samples.values())
         out: dict[int, ObjectDocument] = {}
         for object_id, sample in samples.items():
             if carrying and not sample.robot_carrying:

@@ -423,6 +423,7 @@ def gestalt_samples(
             continuity=min(max(rel.continuity, 0.0), 4.0),
             relation_value=min(max(rel.value, 0.0), 1.0),
             object_radius=planar_radius(obj.size),
+            object_height=obj.position[2],  # world z: above the floor
         )
     return samples
 

@@ -28,6 +28,7 @@ def series(
     phi: Callable[[float], float] = lambda t: 0.0,
     common_fate: bool = False,
     carrying: bool = False,
+    height: float | None = None,
 ) -> list[GestaltSample]:
     return [
         GestaltSample(
@@ -37,6 +38,7 @@ def series(
             common_fate=common_fate,
             continuity=phi(t),
             robot_carrying=carrying,
+            object_height=height,
         )
         for t in STAMPS
     ]
@@ -117,6 +119,25 @@ def test_has_a_carried_object_and_nothing_else() -> None:
     assert sentence.tokens == ("robot_moving", "robot_carrying", "has")
     assert sentence.trend is Trend.HAS
     assert sentence.text == "robot has spray can; robot is moving"
+
+
+def test_an_object_moving_with_the_robot_low_over_the_floor_is_pushed_not_carried() -> None:
+    # The crate a collision ran into, shoved along at 0.14 m (its centre): no "has", no
+    # "robot_carrying" (nothing is in the gripper), and contact now.
+    pushed = build_sentence(series(lambda t: 0.55, common_fate=True, height=0.14), "crate")
+    assert pushed.tokens == ("robot_moving", "pushes")
+    assert pushed.trend is Trend.PUSHES and pushed.time_to_contact == 0.0
+    assert pushed.text == "robot pushes crate; robot is moving"
+    # the same in the gripper at 0.5 m, or at a height nobody measured: carried
+    for height in (0.5, None):
+        carried = build_sentence(series(lambda t: 0.55, common_fate=True, height=height), "pipe")
+        assert carried.tokens == ("robot_moving", "robot_carrying", "has"), height
+    # a standing robot pushes nothing: its relation is the distance's
+    still = build_sentence(
+        series(lambda t: 1.2, speed=lambda t: 0.0, common_fate=True, height=0.14), "cone"
+    )
+    assert still.trend is Trend.STEADY and "pushes" not in still.tokens
+    assert "robot_carrying" not in still.tokens
 
 
 def test_relations_of_a_loaded_robot_are_words_of_their_own() -> None:

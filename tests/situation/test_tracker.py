@@ -42,6 +42,14 @@ def test_a_carried_object_marks_every_object_of_the_frame() -> None:
     assert docs[2].tokens == ("robot_moving", "robot_carrying", "carrying_on_path_mid")
 
 
+def test_a_pushed_object_does_not_make_the_robot_a_carrier() -> None:
+    tracker = SituationTracker()
+    pushed = GestaltSample(0.0, 0.3, 0.55, True, 0.0, 0.5, object_height=0.14)
+    docs = tracker.update(0.0, {1: pushed, 2: sample(0.0, 1.0)})
+    assert docs[1].tokens == ("robot_moving", "pushes")
+    assert docs[2].tokens == ("robot_moving", "on_path_mid")
+
+
 def test_documents_are_the_recent_sentences() -> None:
     config = SituationConfig(document_max_sentences=3)
     tracker = SituationTracker(config)
