@@ -77,6 +77,11 @@ class SituationConfig:
     # ... and at most this many sentences, so documents keep one length whatever the frame
     # rate (θ sharpens with document length; training and run time must match).
     document_max_sentences: int = 15
+    # While the robot stands, its document keeps the words of its last motion if that ended
+    # at most this long ago (s) ...
+    stop_memory_s: float = 3.0
+    # ... at most this many of its sentences (agents.situation.tracker.document_tokens).
+    stop_memory_sentences: int = 8
     # An object unseen for this long (s, sim time) loses its history; a re-detection starts
     # fresh instead of trending against a stale position.
     forget_after_s: float = 2.0

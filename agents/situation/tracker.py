@@ -36,11 +36,15 @@ class ObjectDocument:
 def document_tokens(sentences: list[Sentence], config: SituationConfig) -> tuple[str, ...]:
     """The document of an object: the tokens of its sentences (oldest first) within the
     document window of the newest one, at most document_max_sentences of them, and only
-    those since the robot last set off or stopped.
+    those since the robot last set off or stopped; while it stands, after them, the words of
+    its last motion if it stopped less than stop_memory_s ago (`_last_motion`).
 
     A document that straddles a set-off is mostly the standing robot's words, the same in
     every situation, so θ would follow what the robot does now only once the window has
     passed: most of a second in which a robot driving at an obstacle reads as standing.
+    A stop is different: a standing robot's words are every standing robot's, and what it
+    was doing before it stopped (driving round an obstacle, into one, up to a pick) is what
+    it is doing still.
     """
     if not sentences:
         return ()
@@ -54,13 +58,39 @@ def document_tokens(sentences: list[Sentence], config: SituationConfig) -> tuple
         ):
             break
         kept.append(sentence)
-    return tuple(token for s in reversed(kept) for token in s.tokens)
+    kept.reverse()
+    if not newest.robot_moving:
+        kept = _last_motion(sentences, newest.stamp, config) + kept
+    return tuple(token for s in kept for token in s.tokens)
+
+
+def _last_motion(sentences: list[Sentence], now: float, config: SituationConfig) -> list[Sentence]:
+    """The sentences of the robot's last motion (its final document_window_s, at most
+    stop_memory_sentences), if it ended within stop_memory_s of `now`; else none."""
+    last = next((i for i in range(len(sentences) - 1, -1, -1) if sentences[i].robot_moving), None)
+    if last is None or sentences[last].stamp < now - config.stop_memory_s:
+        return []
+    end = sentences[last].stamp
+    out: list[Sentence] = []
+    for sentence in reversed(sentences[: last + 1]):
+        if (
+            not sentence.robot_moving
+            or sentence.stamp < end - config.document_window_s
+            or len(out) >= config.stop_memory_sentences
+        ):
+            break
+        out.append(sentence)
+    out.reverse()
+    return out
 
 
 class _ObjectHistory:
     def __init__(self, config: SituationConfig):
         self.series = SeriesWindow(config.window_s)
-        self.sentences: StampWindow[Sentence] = StampWindow(config.document_window_s)
+        kept_s = config.document_window_s + config.stop_memory_s
+        self.sentences: StampWindow[Sentence] = StampWindow(
+            kept_s, clock_reset_s=max(5.0, 2 * kept_s)
+        )
         self.last_seen = 0.0
 
 

@@ -62,6 +62,38 @@ def test_documents_are_the_recent_sentences() -> None:
     assert docs[5].tokens == tuple(t for s in sentences[-3:] for t in s.tokens)
 
 
+def test_a_set_off_starts_a_document_and_a_stop_keeps_the_last_motion_for_a_while() -> None:
+    config = SituationConfig(stop_memory_s=1.0, stop_memory_sentences=4)
+    tracker = SituationTracker(config)
+    docs: list[ObjectDocument] = []
+
+    def at(stamp: float, speed: float) -> ObjectDocument:
+        s = GestaltSample(stamp, speed, 1.0, False, 0.0, 0.5)
+        docs.append(tracker.update(stamp, {1: s})[1])
+        return docs[-1]
+
+    for k in range(5):  # 0.0-0.4 s standing, 0.5-1.4 s moving
+        at(k / 10, 0.0)
+    for k in range(5, 15):
+        at(k / 10, 0.3)
+    # the set-off: a moving robot's document holds no standing word
+    set_off = next(d for d in docs if d.sentence.robot_moving)
+    assert set_off.tokens == set_off.sentence.tokens
+    assert "robot_standing" not in docs[-1].tokens
+    # the stop: once the sentence says standing, the last 4 moving sentences come first
+    stamp = 1.5
+    while at(stamp, 0.0).sentence.robot_moving:
+        stamp = round(stamp + 0.1, 3)
+    moved = [d for d in docs if d.sentence.robot_moving]
+    memory = tuple(t for d in moved[-4:] for t in d.sentence.tokens)
+    assert docs[-1].tokens == memory + docs[-1].sentence.tokens
+    # up to stop_memory_s after the last motion it is still there; then standing words alone
+    last_motion = moved[-1].sentence.stamp
+    assert at(round(last_motion + 1.0, 3), 0.0).tokens[: len(memory)] == memory
+    late = at(round(last_motion + 1.1, 3), 0.0)
+    assert not any(d.sentence.tokens[0] in late.tokens for d in moved)  # no "robot_moving"
+
+
 def test_document_window_in_sim_time() -> None:
     tracker = SituationTracker(SituationConfig(document_window_s=0.5))
     for stamp in (0.0, 0.1, 0.2, 0.8):  # a gap: the first three are more than 0.5 s old
