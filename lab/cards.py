@@ -2,7 +2,9 @@
 
 `record(result)` writes the figures of one full `team eval all` run into the cards in
 models/ (the classifier's, the detector's, the situation model's), under `eval`, with the
-command and the episodes that produced them. Nothing else writes those fields.
+command and the episodes that produced them; `record_situation` those of one `team eval
+situation` run into the card of the situation model it scored. Nothing else writes those
+fields.
 """
 
 from __future__ import annotations
@@ -27,6 +29,16 @@ def _write(path: Path, update: dict[str, Any], where: tuple[str, ...]) -> None:
         node = node.setdefault(key, {})
     node[where[-1]] = update
     path.write_text(json.dumps(card, indent=2, default=float) + "\n")
+
+
+def record_situation(
+    result: dict[str, Any], model_dir: Path, command: str, scenario: str | None = None
+) -> None:
+    """`team eval situation`'s figures into the card of the model it scored: scores.eval for
+    every scenario, scores.eval_by_scenario.<name> for one (`--scenario`)."""
+    header = {"measured_by": command, "date": time.strftime("%Y-%m-%d", time.gmtime())}
+    where = ("scores", "eval") if scenario is None else ("scores", "eval_by_scenario", scenario)
+    _write(model_dir / "situation_model.json", {**header, **result}, where)
 
 
 def record(result: dict[str, Any], models: Path = MODELS) -> None:

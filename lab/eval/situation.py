@@ -708,4 +708,19 @@ def eval_situation(args: argparse.Namespace) -> dict[str, Any]:
     }
     result["model"] = situation_dir or str(resolve_model_dir(config.model_dir) / "situation")
     result["wall_s"] = round(time.perf_counter() - started, 1)
+    if getattr(args, "purpose", "eval") == "eval" and not quick:
+        from lab import cards
+
+        cards.record_situation(result, Path(result["model"]), _command(args), scenario)
     return result
+
+
+def _command(args: argparse.Namespace) -> str:
+    """The command line that gave an evaluation, as its card records it."""
+    parts = ["team eval situation --json"]
+    for flag in ("episodes", "seed", "scenario", "config", "out"):
+        value = getattr(args, flag, None)
+        if value is not None:
+            parts.append(f"--{flag} {value}")
+    parts.extend(f"--set {item}" for item in getattr(args, "set", None) or ())
+    return " ".join(parts)
