@@ -69,6 +69,10 @@ class SituationConfig:
     # (m) is in the gripper: the arm carries at 0.4-0.55 m. Lower, the robot pushes it along
     # the floor with its body, as after it ran into it ("pushes", a collision word).
     carried_min_height_m: float = 0.35
+    # ... and only within this gap (m) of the robot's front (centre distance less
+    # robot_front_m and the object's radius): common fate with an object farther off is a
+    # coincidence of velocities, not a push.
+    push_gap_m: float = 0.15
     # Robot speed falling at least this fast (m/s²): "robot_slowing". An operator slows for a
     # destination and does not for an obstacle it is about to hit.
     slowing: float = 0.15

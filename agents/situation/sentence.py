@@ -15,8 +15,9 @@ Every threshold lives in SituationConfig. The words:
   destination, not for an obstacle about to be hit.
 - has: common fate, the robot carries this object. A carried object gets no other relation
   word: it sits in the gripper, on the path and close, and would read as a collision.
-- pushes: common fate low over the floor (the centre under carried_min_height_m): the robot
-  shoves the object with its body, as after running into it. Read as "has", the frames after
+- pushes: common fate low over the floor (the centre under carried_min_height_m) and at the
+  robot's front (push_gap_m): the robot shoves the object with its body, as after running
+  into it. Read as "has", the frames after
   a collision's contact were transportation; it gets no other relation word either, and its
   time to contact is 0.
 - The relation word, one compound per sentence, `<trend>_<zone>`, e.g.
@@ -209,7 +210,12 @@ def build_sentence(
     carried = latest.carried(config.carried_min_height_m)
     carrying = latest.robot_carrying or carried
     # a standing robot pushes nothing: common fate at standstill is no relation of its own
-    pushed = robot_moving and latest.pushed(config.carried_min_height_m)
+    front_gap = latest.distance - config.robot_front_m - latest.object_radius
+    pushed = (
+        robot_moving
+        and latest.pushed(config.carried_min_height_m)
+        and front_gap <= config.push_gap_m
+    )
 
     has_trend = (
         len(window) >= config.min_trend_samples

@@ -124,7 +124,7 @@ def test_has_a_carried_object_and_nothing_else() -> None:
 def test_an_object_moving_with_the_robot_low_over_the_floor_is_pushed_not_carried() -> None:
     # The crate a collision ran into, shoved along at 0.14 m (its centre): no "has", no
     # "robot_carrying" (nothing is in the gripper), and contact now.
-    pushed = build_sentence(series(lambda t: 0.55, common_fate=True, height=0.14), "crate")
+    pushed = build_sentence(series(lambda t: 0.45, common_fate=True, height=0.14), "crate")
     assert pushed.tokens == ("robot_moving", "pushes")
     assert pushed.trend is Trend.PUSHES and pushed.time_to_contact == 0.0
     assert pushed.text == "robot pushes crate; robot is moving"
@@ -138,6 +138,9 @@ def test_an_object_moving_with_the_robot_low_over_the_floor_is_pushed_not_carrie
     )
     assert still.trend is Trend.STEADY and "pushes" not in still.tokens
     assert "robot_carrying" not in still.tokens
+    # common fate with a cone 1.2 m off: a coincidence of velocities, no push
+    far = build_sentence(series(lambda t: 1.2, common_fate=True, height=0.14), "cone")
+    assert "pushes" not in far.tokens and far.trend is Trend.STEADY
 
 
 def test_relations_of_a_loaded_robot_are_words_of_their_own() -> None:

@@ -44,7 +44,7 @@ def test_a_carried_object_marks_every_object_of_the_frame() -> None:
 
 def test_a_pushed_object_does_not_make_the_robot_a_carrier() -> None:
     tracker = SituationTracker()
-    pushed = GestaltSample(0.0, 0.3, 0.55, True, 0.0, 0.5, object_height=0.14)
+    pushed = GestaltSample(0.0, 0.3, 0.45, True, 0.0, 0.5, object_height=0.14)
     docs = tracker.update(0.0, {1: pushed, 2: sample(0.0, 1.0)})
     assert docs[1].tokens == ("robot_moving", "pushes")
     assert docs[2].tokens == ("robot_moving", "on_path_mid")
