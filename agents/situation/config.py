@@ -65,6 +65,14 @@ class SituationConfig:
     # footprint: a piece of the robot or its arm that perception split off, not an object.
     # Taken for a carried object it would prefix every word of the frame with "carrying_".
     robot_body_m: float = 0.2
+    # An object moving with the robot (common fate) whose centre stands at least this high
+    # (m) is in the gripper: the arm carries at 0.4-0.55 m. Lower, the robot pushes it along
+    # the floor with its body, as after it ran into it ("pushes", a collision word).
+    carried_min_height_m: float = 0.35
+    # ... and only within this gap (m) of the robot's front (centre distance less
+    # robot_front_m and the object's radius): common fate with an object farther off is a
+    # coincidence of velocities, not a push.
+    push_gap_m: float = 0.15
     # Robot speed falling at least this fast (m/s²): "robot_slowing". An operator slows for a
     # destination and does not for an obstacle it is about to hit.
     slowing: float = 0.15
@@ -73,6 +81,11 @@ class SituationConfig:
     # ... and at most this many sentences, so documents keep one length whatever the frame
     # rate (θ sharpens with document length; training and run time must match).
     document_max_sentences: int = 15
+    # While the robot stands, its document keeps the words of its last motion if that ended
+    # at most this long ago (s) ...
+    stop_memory_s: float = 3.0
+    # ... at most this many of its sentences (agents.situation.tracker.document_tokens).
+    stop_memory_sentences: int = 8
     # An object unseen for this long (s, sim time) loses its history; a re-detection starts
     # fresh instead of trending against a stale position.
     forget_after_s: float = 2.0
