@@ -156,6 +156,14 @@ def build_parser() -> argparse.ArgumentParser:
         )
         cmd.add_argument("--no-bound", action="store_true", help="viewpoint: skip the bound")
         cmd.add_argument("--report", metavar="FILE.md", help="all: write the README's table")
+        if name == "tune":
+            cmd.add_argument(
+                "--grid",
+                action="append",
+                metavar="KEY=V1,V2",
+                help="roi: score every combination of relation settings on one perception pass",
+            )
+            cmd.add_argument("--cache", metavar="DIR", help="roi --grid: keep perceived episodes")
     return parser
 
 

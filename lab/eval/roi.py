@@ -32,12 +32,12 @@ import time
 from collections import Counter
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 from agents.relations import FACTORS, UNKNOWN, Factor
 from agents.relations.team import TEAM_FACTORS
 from agents.wide_view.config import WideViewConfig
-from agents.wide_view.pipeline import WideViewPipeline
+from agents.wide_view.pipeline import WideViewOutput, WideViewPipeline
 from agents.worker_sim.reference_roi import ANNOTATORS
 from agents.worker_sim.scenario import SCENARIOS
 from lab import seeds
@@ -240,23 +240,59 @@ def roi_episode(job: RoiJob) -> RoiEpisode:
     run = EpisodeRun(
         job.scenario, job.episode, pipeline, setup=job.setup, time_limit_s=job.time_limit_s
     )
-    result = RoiEpisode(job.scenario, job.episode)
+    # its own latch, following the true objects
+    on_truth = pipeline_factory(job.config, situation=SituationConfig())()
+    result = score_frames(
+        pipeline, run.frames(), job.scenario, job.episode, ablation=job.ablation, on_truth=on_truth
+    )
+    result.stats = run.stats
+    return result
+
+
+class ScoredRecord(Protocol):
+    """What the scoring reads of a frame (lab.episodes.FrameRecord, or a replayed one)."""
+
+    @property
+    def frame(self) -> RgbdFrame: ...
+    @property
+    def truth(self) -> SimTruth: ...
+    @property
+    def output(self) -> WideViewOutput | None: ...
+
+
+def score_frames(
+    pipeline: WideViewPipeline,
+    records: Iterable[ScoredRecord],
+    scenario: str,
+    episode: int,
+    *,
+    ablation: bool = False,
+    on_truth: WideViewPipeline | None = None,
+) -> RoiEpisode:
+    """Eq. 15 of each frame of one episode, of `pipeline`'s ROI (the frames it processed),
+    of the paper's model on the same tracks, and, when asked, of every factor subset of both
+    (`ablation`) and of the relations fed ground truth (`on_truth`, a pipeline of its own)."""
+    result = RoiEpisode(scenario, episode)
     team_order = pipeline.model_factors()
-    subsets = _subsets(team_order) if job.ablation else []
-    paper_subsets = FACTOR_SUBSETS if job.ablation else ()
+    subsets = _subsets(team_order) if ablation else []
+    paper_subsets = FACTOR_SUBSETS if ablation else ()
     for subset in subsets:
         result.subsets[subset_key(subset, team_order)] = PanelAgreement()
     for key in map(subset_key, paper_subsets):
         result.paper_subsets[key] = PanelAgreement()
-    # its own latch, following the true objects
-    on_truth = pipeline_factory(job.config, situation=SituationConfig())()
-    for record in run.frames():
+    for record in records:
         result.frames += 1
         truth = record.truth
         visible = visible_objects(truth)
-        _truth_inputs_agreement(
-            on_truth, record.frame, truth, visible, result.truth_inputs, result.paper_truth_inputs
-        )
+        if on_truth is not None:
+            _truth_inputs_agreement(
+                on_truth,
+                record.frame,
+                truth,
+                visible,
+                result.truth_inputs,
+                result.paper_truth_inputs,
+            )
         out = record.output
         tracks = [o for o in out.objects.objects if o.source != "local"] if out else []
         association = associate_tracks(tracks, truth)
@@ -292,7 +328,6 @@ def roi_episode(job: RoiJob) -> RoiEpisode:
             result.paper_subsets[subset_key(paper_subset)].add(
                 [m.id for m in roi.members], association, truth, visible
             )
-    result.stats = run.stats
     return result
 
 
@@ -351,7 +386,12 @@ def plan_eval(
 
 
 def eval_roi(args: argparse.Namespace) -> dict[str, Any]:
-    """`team eval roi`: P overall, per scenario, and per factor subset, on fresh episodes."""
+    """`team eval roi`: P overall, per scenario, and per factor subset, on fresh episodes
+    (`team tune roi --grid`: a search over the relation settings, lab.eval.roi_tune)."""
+    if getattr(args, "grid", None):
+        from lab.eval.roi_tune import tune_roi_grid
+
+        return tune_roi_grid(args)
     quick = bool(getattr(args, "quick", False))
     scenario = getattr(args, "scenario", None)
     names = [scenario] if scenario else list(SCENARIOS)
