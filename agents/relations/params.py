@@ -59,6 +59,9 @@ class RelationParams:
     goal_similarity_floor: float = 0.8
     # ... and, while the robot moves, only within this cosine of its heading.
     goal_heading_cos: float = 0.8
+    # A carried object's disc: this share of half its long side (it may be held at any
+    # angle; 0 keeps its own mean radius).
+    load_reach: float = 1.0
     # The yaw rate's smoothing time constant (s).
     yaw_rate_tau_s: float = 0.4
     # A member stays while E is at least this (it entered at 1/2).
@@ -105,6 +108,7 @@ class RelationParams:
             "lam": self.lam,
             "goal_similarity_floor": self.goal_similarity_floor,
             "stay_threshold": self.stay_threshold,
+            "load_reach": self.load_reach,
         }
         if not (math.isfinite(self.goal_heading_cos) and -1.0 <= self.goal_heading_cos <= 1.0):
             raise ValueError(f"goal_heading_cos must lie in [-1, 1], got {self.goal_heading_cos!r}")

@@ -87,7 +87,8 @@ def margin_value(gap: npt.ArrayLike, margin: float) -> FloatArray:
 
 @dataclass(frozen=True, slots=True)
 class Motion:
-    """The robot's tracked motion: heading θ (rad), forward speed v (m/s), yaw rate ω (rad/s)."""
+    """The robot's tracked motion: heading θ (rad), forward speed v (m/s, negative while it
+    backs up), yaw rate ω (rad/s)."""
 
     heading: float
     speed: float
@@ -95,22 +96,33 @@ class Motion:
 
 
 class MotionEstimate:
-    """Heading and yaw rate from the robot track's velocities, frame by frame.
+    """Heading, signed forward speed and yaw rate from the robot track's velocities.
 
     The heading is the velocity's direction while the robot moves faster than v_min and is
-    held while it stands. The yaw rate is the heading's change per second, smoothed by an
+    held while it stands. A cart cannot turn about in one frame: a velocity more than
+    `reverse_angle` off the heading it holds is the robot *backing up*, so the heading
+    stays and the speed is negative (the capsule keeps its gripper end where it was, the
+    path runs backwards). The yaw rate is the heading's change per second, smoothed by an
     exponential filter of time constant `tau_s` (the tracker's velocities are noisy) and
     clamped to ±max_yaw_rate; it decays to 0 while the robot stands.
     """
 
-    def __init__(self, v_min: float, tau_s: float = 0.4, max_yaw_rate: float = 1.5) -> None:
+    def __init__(
+        self,
+        v_min: float,
+        tau_s: float = 0.4,
+        max_yaw_rate: float = 1.5,
+        reverse_angle: float = math.radians(120.0),
+    ) -> None:
         self.v_min = v_min
         self.tau_s = tau_s
         self.max_yaw_rate = max_yaw_rate
+        self.reverse_angle = reverse_angle
         self.heading = 0.0
         self.yaw_rate = 0.0
         self._stamp: float | None = None
         self._moving = False
+        self._has_heading = False
 
     def update(self, stamp: float, velocity: Sequence[float]) -> Motion:
         vx, vy = float(velocity[0]), float(velocity[1])
@@ -120,18 +132,21 @@ class MotionEstimate:
         if not (math.isfinite(speed) and math.isfinite(dt)):
             return Motion(self.heading, 0.0, 0.0)
         if speed >= self.v_min:
-            heading = math.atan2(vy, vx)
+            heading, forward = math.atan2(vy, vx), speed
+            off = abs(math.remainder(heading - self.heading, math.tau))
+            if self._has_heading and off > self.reverse_angle:  # backing up
+                heading, forward = math.remainder(heading + math.pi, math.tau), -speed
             if self._moving and dt > 0.0:
                 turn = math.remainder(heading - self.heading, math.tau) / dt
                 turn = min(self.max_yaw_rate, max(-self.max_yaw_rate, turn))
                 k = 1.0 - math.exp(-dt / self.tau_s)
                 self.yaw_rate += k * (turn - self.yaw_rate)
             self.heading = heading
-            self._moving = True
-        else:
-            self._moving = False
-            if dt > 0.0:
-                self.yaw_rate *= math.exp(-dt / self.tau_s)
+            self._moving = self._has_heading = True
+            return Motion(self.heading, forward, self.yaw_rate)
+        self._moving = False
+        if dt > 0.0:
+            self.yaw_rate *= math.exp(-dt / self.tau_s)
         return Motion(self.heading, speed, self.yaw_rate)
 
 
@@ -225,20 +240,28 @@ def team_relations(
     params: RelationParams,
     *,
     kept: Iterable[str] = ALL_TEAM_FACTORS,
+    object_length: npt.ArrayLike | None = None,
 ) -> TeamTable:
-    """The four factors and E of the module docstring for N objects at once."""
+    """The four factors and E of the module docstring for N objects at once.
+
+    object_length: each object's long side (m); a carried object's disc is half of it (it
+    may be held at any angle). Without it the load's disc is its own ρ_i."""
     factors = check_team_factors(kept)
     xy = np.asarray(object_xy, dtype=np.float64).reshape(-1, 2)
     radius = np.asarray(object_radius, dtype=np.float64).reshape(-1)
     cf = np.asarray(common_fate, dtype=np.bool_).reshape(-1)
     n = xy.shape[0]
-    moving = motion.speed >= params.v_min
+    reach = radius
+    if object_length is not None:
+        long_side = np.asarray(object_length, dtype=np.float64).reshape(-1)
+        reach = np.maximum(radius, params.load_reach * long_side / 2.0)
+    moving = abs(motion.speed) >= params.v_min
     horizon = params.sweep_horizon_s if moving else 0.0
     poses = path_poses(robot_xy, motion, horizon, params.sweep_step_s)
     c0, s0 = math.cos(motion.heading), math.sin(motion.heading)
     rel = xy[cf] - np.asarray(robot_xy[:2], dtype=np.float64)
     load = np.stack([c0 * rel[:, 0] + s0 * rel[:, 1], -s0 * rel[:, 0] + c0 * rel[:, 1]], -1)
-    gaps = footprint_gaps(poses, xy, radius, load.reshape(-1, 2), radius[cf], params)
+    gaps = footprint_gaps(poses, xy, radius, load.reshape(-1, 2), reach[cf], params)
     gaps[:, cf] = 0.0  # what it carries is part of the footprint
     clearance = margin_value(gaps[0], params.near_margin)
     if gaps.shape[0] > 1:

@@ -338,7 +338,15 @@ class WideViewPipeline:
         goals = (*handled, *partner_names(carried, handled, self._partners))
         similarity = np.array([self._semantic_of(c, goals) for c in candidates], dtype=np.float64)
         table = team_relations(
-            robot.position[:2], self._motion, xy, radius, cf, similarity, p, kept=factors
+            robot.position[:2],
+            self._motion,
+            xy,
+            radius,
+            cf,
+            similarity,
+            p,
+            kept=factors,
+            object_length=[max(o.size[0], o.size[1]) for o in objects],
         )
         return {o.id: float(e) for o, e in zip(objects, table.e, strict=True)}
 
