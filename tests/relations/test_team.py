@@ -29,9 +29,10 @@ P = RelationParams()
 STRAIGHT = Motion(heading=0.0, speed=0.5, yaw_rate=0.0)
 
 
-def relate(motion: Motion, xy, *, cf=None, radius=None, goal=None, kept=None):  # type: ignore[no-untyped-def]
+def relate(motion: Motion, xy, *, cf=None, radius=None, goal=None, kept=None, length=None):  # type: ignore[no-untyped-def]
     xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
     n = len(xy)
+    extra = {} if length is None else {"object_length": length}
     return team_relations(
         (0.0, 0.0),
         motion,
@@ -41,6 +42,7 @@ def relate(motion: Motion, xy, *, cf=None, radius=None, goal=None, kept=None):  
         np.zeros(n) if goal is None else np.asarray(goal),
         P,
         **({} if kept is None else {"kept": kept}),
+        **extra,
     )
 
 
@@ -125,6 +127,41 @@ def test_a_carried_pipe_and_its_valve() -> None:
     # Driving away from the valve (heading −x: cos β = −0.87 < 0.8) it is no goal.
     away = relate(Motion(math.pi, 0.5, 0.0), [(1.6, 0.9)], goal=[1.0])
     assert away.goal[0] == 0.0
+
+
+def test_a_carried_pipe_reaches_half_its_length_whichever_way_it_is_held() -> None:
+    # A 0.6 × 0.1 m pipe carried at (0.7, 0) (ρ = 0.175; held at any angle its disc is
+    # half its long side, 0.3) and debris at (0.7, 0.9) (ρ = 0.1), the robot standing.
+    # To the load: 0.9 − 0.3 − 0.1 = 0.5, C = 2^(−1) = 0.5 (in, at the margin); the
+    # capsule's front (0.45, 0) is √(0.25² + 0.9²) − 0.22 − 0.1 = 0.6141 off. With the
+    # pipe's own ρ instead the load is 0.9 − 0.175 − 0.1 = 0.625 off, so the capsule's
+    # front is nearest: C = 2^(−(0.6141/0.5)²) = 2^(−1.5085) = 0.3515 (out).
+    standing = Motion(0.0, 0.0, 0.0)
+    xy, cf, radius = [(0.7, 0.0), (0.7, 0.9)], [True, False], [0.175, 0.1]
+    table = relate(standing, xy, cf=cf, radius=radius, length=[0.6, 0.2])
+    assert table.clearance[1] == pytest.approx(0.5, abs=1e-6)
+    own = relate(standing, xy, cf=cf, radius=radius)
+    assert own.clearance[1] == pytest.approx(0.3515, abs=1e-3)
+    assert list(table.e >= 0.5) == [True, True] and list(own.e >= 0.5) == [True, False]
+
+
+def test_a_robot_backing_up_keeps_its_heading_and_sweeps_what_is_behind() -> None:
+    # Driving +x at 0.3 m/s, then the velocity turns to −x: a cart cannot turn about in one
+    # frame, so it backs up: heading 0 kept, speed −0.3.
+    motion = MotionEstimate(v_min=0.05)
+    for k in range(5):
+        motion.update(0.1 * k, (0.3, 0.0))
+    back = motion.update(0.5, (-0.3, 0.0))
+    assert back.heading == pytest.approx(0.0) and back.speed == pytest.approx(-0.3)
+    # Backing at 0.5 m/s towards an object at (−1, 0): at t the spine's rear end is at
+    # −0.1 − 0.5 t, gap 0.9 − 0.5 t − 0.22 − 0.1 = 0.58 − 0.5 t, 0 before H: S = 1, first
+    # within m_p = 0.3 at t = 0.56 → the 0.6 s sample. Driving forward instead, the gap only
+    # grows: its least, at 0.1 s, is 0.63, S = 2^(−(0.63/0.3)²) = 2^(−4.41) = 0.0471.
+    backing = relate(Motion(0.0, -0.5, 0.0), [(-1.0, 0.0)])
+    assert backing.sweep[0] == pytest.approx(1.0)
+    assert backing.time_to_reach[0] == pytest.approx(0.6)
+    forward = relate(STRAIGHT, [(-1.0, 0.0)])
+    assert forward.sweep[0] == pytest.approx(0.0471, abs=1e-3)
 
 
 def test_the_partner_of_the_carried_object_is_where_it_goes() -> None:
