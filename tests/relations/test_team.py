@@ -131,17 +131,17 @@ def test_a_carried_pipe_and_its_valve() -> None:
 
 def test_a_carried_pipe_reaches_half_its_length_whichever_way_it_is_held() -> None:
     # A 0.6 × 0.1 m pipe carried at (0.7, 0) (ρ = 0.175; held at any angle its disc is
-    # half its long side, 0.3) and debris at (0.7, 0.9) (ρ = 0.1), the robot standing.
-    # To the load: 0.9 − 0.3 − 0.1 = 0.5, C = 2^(−1) = 0.5 (in, at the margin); the
-    # capsule's front (0.45, 0) is √(0.25² + 0.9²) − 0.22 − 0.1 = 0.6141 off. With the
-    # pipe's own ρ instead the load is 0.9 − 0.175 − 0.1 = 0.625 off, so the capsule's
-    # front is nearest: C = 2^(−(0.6141/0.5)²) = 2^(−1.5085) = 0.3515 (out).
+    # half its long side, 0.3) and debris at (0.7, 0.88) (ρ = 0.1), the robot standing.
+    # To the load: 0.88 − 0.3 − 0.1 = 0.48, C = 2^(−0.96²) = 2^(−0.9216) = 0.5278 (in);
+    # the capsule's front (0.45, 0) is √(0.25² + 0.88²) − 0.22 − 0.1 = 0.5948 off. With
+    # the pipe's own ρ the load is 0.88 − 0.175 − 0.1 = 0.605 off, so the capsule's front
+    # is nearest: C = 2^(−(0.5948/0.5)²) = 2^(−1.4152) = 0.3748 (out).
     standing = Motion(0.0, 0.0, 0.0)
-    xy, cf, radius = [(0.7, 0.0), (0.7, 0.9)], [True, False], [0.175, 0.1]
+    xy, cf, radius = [(0.7, 0.0), (0.7, 0.88)], [True, False], [0.175, 0.1]
     table = relate(standing, xy, cf=cf, radius=radius, length=[0.6, 0.2])
-    assert table.clearance[1] == pytest.approx(0.5, abs=1e-6)
+    assert table.clearance[1] == pytest.approx(0.5278, abs=1e-3)
     own = relate(standing, xy, cf=cf, radius=radius)
-    assert own.clearance[1] == pytest.approx(0.3515, abs=1e-3)
+    assert own.clearance[1] == pytest.approx(0.3748, abs=1e-3)
     assert list(table.e >= 0.5) == [True, True] and list(own.e >= 0.5) == [True, False]
 
 
