@@ -62,6 +62,9 @@ class RelationParams:
     # A carried object's disc: this share of half its long side (it may be held at any
     # angle; 0 keeps its own mean radius).
     load_reach: float = 1.0
+    # A velocity turned about within this long (s) of the last motion is the robot backing
+    # up (after a longer stop it may have turned on the spot).
+    reverse_within_s: float = 1.0
     # The yaw rate's smoothing time constant (s).
     yaw_rate_tau_s: float = 0.4
     # A member stays while E is at least this (it entered at 1/2).
@@ -94,7 +97,12 @@ class RelationParams:
         for name, value in positive.items():
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {value!r}")
-        for name, value in {"robot_front": self.robot_front, "robot_back": self.robot_back}.items():
+        non_negative = {
+            "robot_front": self.robot_front,
+            "robot_back": self.robot_back,
+            "reverse_within_s": self.reverse_within_s,
+        }
+        for name, value in non_negative.items():
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
         if self.model not in get_args(RelationModel):

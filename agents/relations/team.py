@@ -10,15 +10,18 @@ velocities, sizes and names, the wide view's robot track, and the latched common
 
 Robot footprint: a capsule of radius r_c around the segment from W − a_b u to W + a_f u (u
 the robot's heading, from its tracked velocity; a_f covers the gripper), plus a disc of radius
-ρ_l around each carried object l (CF_l = 1), held at its offset in the robot's frame. Object i
-is a disc of radius ρ_i = (s_x + s_y) / 4 from its tracked size. gap(i, P) is the least
+ρ_l = max(ρ_l°, κ_l L_l / 2) around each carried object l (CF_l = 1), held at its offset in
+the robot's frame (L_l its tracked long side, κ_l = 1: held at any angle, a carried pipe
+reaches half its length each way; ρ_l° its own disc). Object i is a disc of radius
+ρ_i = (s_x + s_y) / 4 from its tracked size. gap(i, P) is the least
 distance between the object's disc and the robot's footprint at pose P, floored at 0.
 
-Path: the unicycle holding the tracked forward speed v = |v_r| and yaw rate ω (the heading's
-rate of change, smoothed over the recent frames; `MotionEstimate`):
+Path: the unicycle holding the tracked forward speed v (|v_r|, negative while the robot backs
+up: a velocity turned about within 1 s of its last motion keeps the heading) and yaw rate ω
+(the heading's rate of change, smoothed over the recent frames; `MotionEstimate`):
 P(t) = (x(t), y(t), θ(t)), θ(t) = θ_0 + ω t, x(t) = x_0 + (v/ω)(sin θ(t) − sin θ_0),
 y(t) = y_0 − (v/ω)(cos θ(t) − cos θ_0) (the straight line when ω → 0), sampled every Δt up to
-the horizon H. A robot slower than v_min has no path.
+the horizon H. A robot slower than v_min (|v|) has no path.
 
 **Clearance** (what the robot and its load touch now):
 C_i = 2^(−(g_i⁰ / m_n)²), g_i⁰ = gap(i, P(0)), m_n = 0.5 m.
@@ -100,11 +103,13 @@ class MotionEstimate:
 
     The heading is the velocity's direction while the robot moves faster than v_min and is
     held while it stands. A cart cannot turn about in one frame: a velocity more than
-    `reverse_angle` off the heading it holds is the robot *backing up*, so the heading
-    stays and the speed is negative (the capsule keeps its gripper end where it was, the
-    path runs backwards). The yaw rate is the heading's change per second, smoothed by an
-    exponential filter of time constant `tau_s` (the tracker's velocities are noisy) and
-    clamped to ±max_yaw_rate; it decays to 0 while the robot stands.
+    `reverse_angle` off the heading it held while moving at most `reverse_within_s` ago is
+    the robot *backing up*, so the heading stays and the speed is negative (the capsule
+    keeps its gripper end where it was, the path runs backwards); after a longer stop it may
+    have turned on the spot, and the velocity gives the heading again. The yaw rate is the
+    heading's change per second, smoothed by an exponential filter of time constant `tau_s`
+    (the tracker's velocities are noisy) and clamped to ±max_yaw_rate; it decays to 0 while
+    the robot stands.
     """
 
     def __init__(
@@ -113,16 +118,18 @@ class MotionEstimate:
         tau_s: float = 0.4,
         max_yaw_rate: float = 1.5,
         reverse_angle: float = math.radians(120.0),
+        reverse_within_s: float = 1.0,
     ) -> None:
         self.v_min = v_min
         self.tau_s = tau_s
         self.max_yaw_rate = max_yaw_rate
         self.reverse_angle = reverse_angle
+        self.reverse_within_s = reverse_within_s
         self.heading = 0.0
         self.yaw_rate = 0.0
         self._stamp: float | None = None
         self._moving = False
-        self._has_heading = False
+        self._last_moving: float | None = None  # stamp of the last frame it moved
 
     def update(self, stamp: float, velocity: Sequence[float]) -> Motion:
         vx, vy = float(velocity[0]), float(velocity[1])
@@ -134,7 +141,10 @@ class MotionEstimate:
         if speed >= self.v_min:
             heading, forward = math.atan2(vy, vx), speed
             off = abs(math.remainder(heading - self.heading, math.tau))
-            if self._has_heading and off > self.reverse_angle:  # backing up
+            recent = self._last_moving is not None and (
+                self._moving or stamp - self._last_moving <= self.reverse_within_s
+            )
+            if recent and off > self.reverse_angle:  # backing up
                 heading, forward = math.remainder(heading + math.pi, math.tau), -speed
             if self._moving and dt > 0.0:
                 turn = math.remainder(heading - self.heading, math.tau) / dt
@@ -142,7 +152,7 @@ class MotionEstimate:
                 k = 1.0 - math.exp(-dt / self.tau_s)
                 self.yaw_rate += k * (turn - self.yaw_rate)
             self.heading = heading
-            self._moving = self._has_heading = True
+            self._moving, self._last_moving = True, stamp
             return Motion(self.heading, forward, self.yaw_rate)
         self._moving = False
         if dt > 0.0:

@@ -111,7 +111,11 @@ class WideViewPipeline:
         self.params = params or RelationParams()
         # The relation model's factors (all of them unless an ablation says otherwise).
         self.factors = self.check(factors if factors is not None else self.model_factors())
-        self.motion = MotionEstimate(self.params.v_min, self.params.yaw_rate_tau_s)
+        self.motion = MotionEstimate(
+            self.params.v_min,
+            self.params.yaw_rate_tau_s,
+            reverse_within_s=self.params.reverse_within_s,
+        )
         self._motion = Motion(0.0, 0.0, 0.0)
         self._partners = parse_partners(self.params.partners)
         # The team model's last members, per factor set (hysteresis; ablations keep their own).

@@ -153,6 +153,17 @@ def test_a_robot_backing_up_keeps_its_heading_and_sweeps_what_is_behind() -> Non
         motion.update(0.1 * k, (0.3, 0.0))
     back = motion.update(0.5, (-0.3, 0.0))
     assert back.heading == pytest.approx(0.0) and back.speed == pytest.approx(-0.3)
+    # After standing 2 s (longer than reverse_within_s = 1 s) it may have turned on the
+    # spot: the velocity gives the heading again, forward.
+    for k in range(6, 26):
+        motion.update(0.1 * k, (0.0, 0.0))
+    turned = motion.update(2.6, (0.3, 0.0))
+    assert turned.heading == pytest.approx(0.0) and turned.speed == pytest.approx(0.3)
+    turned_about = MotionEstimate(v_min=0.05, reverse_within_s=1.0)
+    turned_about.update(0.0, (0.3, 0.0))
+    turned_about.update(0.1, (0.0, 0.0))
+    after_stop = turned_about.update(2.1, (-0.3, 0.0))
+    assert after_stop.heading == pytest.approx(math.pi) and after_stop.speed > 0
     # Backing at 0.5 m/s towards an object at (−1, 0): at t the spine's rear end is at
     # −0.1 − 0.5 t, gap 0.9 − 0.5 t − 0.22 − 0.1 = 0.58 − 0.5 t, 0 before H: S = 1, first
     # within m_p = 0.3 at t = 0.56 → the 0.6 s sample. Driving forward instead, the gap only
