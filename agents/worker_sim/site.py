@@ -675,6 +675,40 @@ class Site:
                     physicsClientId=self.client,
                 )
 
+    def first_hits(
+        self, starts: Sequence[Sequence[float]], ends: Sequence[Sequence[float]]
+    ) -> list[int]:
+        """For judges: the link-level segmentation value (`link_segment`) of what each ray
+        from `starts[i]` to `ends[i]` hits first now (collision shapes), -1 for nothing; the
+        local robot is out of the way, as in `render_from`."""
+        if not starts:
+            return []
+        hidden = self.local_uid >= 0
+        if hidden:
+            p.resetBasePositionAndOrientation(
+                self.local_uid, [100.0, 100.0, 0.0], [0, 0, 0, 1], physicsClientId=self.client
+            )
+        try:
+            hits: list[int] = []
+            size = p.MAX_RAY_INTERSECTION_BATCH_SIZE - 1
+            for i in range(0, len(starts), size):
+                batch = p.rayTestBatch(
+                    [[float(v) for v in a] for a in starts[i : i + size]],
+                    [[float(v) for v in b] for b in ends[i : i + size]],
+                    physicsClientId=self.client,
+                )
+                hits += [-1 if uid < 0 else link_segment(uid, link) for uid, link, *_ in batch]
+            return hits
+        finally:
+            if hidden:
+                x, y, yaw = self.local.pose
+                p.resetBasePositionAndOrientation(
+                    self.local_uid,
+                    [x, y, 0.0],
+                    list(quat_from_yaw(yaw)),
+                    physicsClientId=self.client,
+                )
+
     def save_state(self) -> int:
         """A snapshot of every body's pose now, for a judge to render this instant again
         later (`restore_state`); the Python-side state (time, drivers) is not in it."""

@@ -13,15 +13,24 @@ is left out:
 - a cell is free when a base standing within half a diagonal of it could clear every
   object's and the working robot's footprint (real footprints, no safety distance).
 
-Which cells see the whole ROI is found lazily: a cell that passes the necessary conditions
-(every member's centre within the camera's depth range and all of them within one field
-of view) counts as seeing it until it is rendered (`Site.render_from` on the restored
-snapshot, the judge of lab.judge). The best path through the grid by dynamic programming
-then renders only the samples it relies on, until it relies on none unrendered: the best
-share over the grid's poses, with the motion relaxed — an upper bound for any base of that
-speed and acceleration on those poses, however it is controlled and knowing the future.
-If the render budget runs out first the unrendered cells keep counting as seen: the bound
-stays a bound, only looser (`exact` false).
+Which poses see the whole ROI is found lazily. A pose (cell, heading) is a *candidate* when
+it passes cheap tests that a pose the judge accepts always passes: every member's centre
+projects into the image (with `PROJECTION_SLACK_PX` to spare) at a depth within the camera's
+range widened by the member's half-diagonal, and, for every member, at least one of the rays
+from the camera to `RAY_POINTS` points inside it (collision shapes, `Site.first_hits`)
+reaches it first (a member hidden at all of them is not seen whole; the floor hides
+nothing). A candidate counts as
+seeing the ROI until it is rendered (`Site.render_from` on the restored snapshot, the judge
+of lab.judge). The best path through the grid by dynamic programming (ties go to rendered
+views) then renders only the samples it relies on, until it relies on none unrendered: the
+best share over the grid's poses, with the motion relaxed — an upper bound for any base of
+that speed and acceleration on those poses, however it is controlled and knowing the future.
+
+The cheap tests are checked against the judge in every episode: up to `validate` poses they
+turned down (free cells, at random) are rendered too, and one the judge accepts is counted
+(`prefilter_wrong`) and makes the result not `exact`. If the render budget runs out first,
+the unrendered candidates keep counting as seen: the bound stays a bound, only looser
+(`exact` false).
 """
 
 from __future__ import annotations
@@ -42,9 +51,12 @@ if TYPE_CHECKING:
 
 #: Headings tried at a cell, relative to the bearing of the ROI's centroid (rad).
 HEADING_OFFSETS = (0.0, -0.3, 0.3)
-#: Slack on the necessary conditions: depth range (m) and field of view (rad).
-RANGE_SLACK_M = 0.5
-FOV_SLACK_RAD = 0.1
+#: Slack on the cheap tests: a member's centre may project this far outside the image (px).
+PROJECTION_SLACK_PX = 12.0
+#: What an unrendered candidate is worth below 1 (< 1 / samples: totals keep their order).
+UNRENDERED_TIE = 1e-4
+#: Points a ray aims at inside a member, as shares of its size along its own axes.
+RAY_POINTS = ((0, 0, 0), (0.3, 0, 0), (-0.3, 0, 0), (0, 0.3, 0), (0, -0.3, 0), (0, 0, 0.3))
 
 
 @dataclass(slots=True)
@@ -56,9 +68,15 @@ class BoundSample:
     fingers: tuple[int, ...]
     first_s: bool
     free: NDArray[np.bool_]  # (N,)
-    candidate: NDArray[np.bool_]  # (N,) may see the whole ROI
     yaws: NDArray[np.float64]  # (N, H) headings to try
+    passes: NDArray[np.bool_]  # (N, H) the pose passes the cheap tests
     known: dict[int, bool] = field(default_factory=dict)  # cell -> rendered verdict
+
+    @property
+    def candidate(self) -> NDArray[np.bool_]:
+        """(N,) cells that may see the whole ROI (free, and a heading passes)."""
+        out: NDArray[np.bool_] = self.free & self.passes.any(axis=1)
+        return out
 
 
 def accelerating_reach(t: float, speed: float, acceleration: float) -> float:
@@ -125,7 +143,9 @@ class UpperBoundJudge:
         period_s: float = 0.5,
         cell_m: float = 0.2,
         max_renders: int = 600,
+        validate: int = 12,
         visibility: VisibilityParams | None = None,
+        seed: int = 0,
     ) -> None:
         self.config = config
         self.period_s = period_s
@@ -144,6 +164,11 @@ class UpperBoundJudge:
         self.renders = 0
         self.exact = True
         self.seen: list[bool] = []
+        self.validate = validate
+        self.prefilter_checked = 0
+        self.prefilter_wrong = 0
+        self.candidates = 0  # candidate poses over all samples
+        self._rng = np.random.default_rng(seed)
 
     def observe(self, tick: Tick) -> None:
         from lab.eval.viewpoint import judged_frame
@@ -157,39 +182,103 @@ class UpperBoundJudge:
             return
         self.next_sample = tick.time + self.period_s
         site = tick.site
-        camera = site.renderers["local"].model
         by_uid = {o.uid: o for o in site.objects}
-        position = {o.id: o.position for o in frame.truth.objects}
-        centres = np.array([position[by_uid[b].id][:2] for b in frame.members])
+        truth_of = {o.id: o for o in frame.truth.objects}
+        members = [truth_of[by_uid[b].id] for b in frame.members]
+        centres = np.array([m.position for m in members], dtype=np.float64)  # (M, 3)
         free = self._free(site)
-        offsets = centres[None, :, :] - self.cells[:, None, :]  # (N, M, 2)
-        ranges = np.linalg.norm(offsets, axis=2)
-        in_range = (ranges >= camera.min_range - RANGE_SLACK_M) & (
-            ranges <= camera.max_range + RANGE_SLACK_M
-        )
-        bearings = np.arctan2(offsets[..., 1], offsets[..., 0])
-        centroid = centres.mean(axis=0)
+        centroid = centres[:, :2].mean(axis=0)
         towards = np.arctan2(centroid[1] - self.cells[:, 1], centroid[0] - self.cells[:, 0])
-        spread = np.abs(np.angle(np.exp(1j * (bearings - towards[:, None])))).max(axis=1)
-        fits = (
-            2 * spread
-            <= math.radians(camera.hfov_deg) + 2 * max(map(abs, HEADING_OFFSETS)) + FOV_SLACK_RAD
-        )
-        candidate = free & in_range.all(axis=1) & fits
         yaws = towards[:, None] + np.asarray(HEADING_OFFSETS)[None, :]
-        self.samples.append(
-            BoundSample(
-                tick.time,
-                site.save_state(),
-                frame.members,
-                frame.held,
-                frame.fingers,
-                frame.first_s,
-                free,
-                candidate,
-                yaws,
-            )
+        passes = np.zeros(yaws.shape, dtype=np.bool_)
+        for cell in np.flatnonzero(free):
+            for h, yaw in enumerate(yaws[cell]):
+                passes[cell, h] = self._projects(site, cell, float(yaw), members)
+        passes &= self._unhidden(site, yaws, passes, members, frame.members, frame.held)
+        sample = BoundSample(
+            tick.time,
+            site.save_state(),
+            frame.members,
+            frame.held,
+            frame.fingers,
+            frame.first_s,
+            free,
+            yaws,
+            passes,
         )
+        self.candidates += int(passes[free].sum())
+        self.samples.append(sample)
+
+    def _projects(self, site: Site, cell: int, yaw: float, members: list[Any]) -> bool:
+        """Every member's centre in the image (with slack) and within the depth range
+        widened by its half-diagonal, from the local camera at (cell, yaw)."""
+        from agents.worker_sim import robots as rb
+
+        camera = site.renderers["local"].model
+        K = camera.intrinsics()
+        x, y = (float(v) for v in self.cells[cell])
+        T = rb.local_camera_pose((x, y, yaw))
+        slack = PROJECTION_SLACK_PX
+        for m in members:
+            local = T[:3, :3].T @ (np.asarray(m.position, dtype=np.float64) - T[:3, 3])
+            reach = 0.5 * math.hypot(*m.size)
+            z = float(local[2])
+            if not camera.min_range - reach <= z <= camera.max_range + reach or z <= 1e-3:
+                return False
+            u = K[0, 0] * local[0] / z + K[0, 2]
+            v = K[1, 1] * local[1] / z + K[1, 2]
+            if not (-slack <= u <= camera.width - 1 + slack):
+                return False
+            if not (-slack <= v <= camera.height - 1 + slack):
+                return False
+        return True
+
+    def _unhidden(
+        self,
+        site: Site,
+        yaws: NDArray[np.float64],
+        passes: NDArray[np.bool_],
+        members: list[Any],
+        bodies: tuple[int, ...],
+        held: frozenset[int],
+    ) -> NDArray[np.bool_]:
+        """(N, H): no member is hidden at every one of its RAY_POINTS from the camera (what
+        blocks a ray is anything but the member itself, and a finger holding it)."""
+        from agents.worker_sim import robots as rb
+
+        out = passes.copy()
+        poses = np.argwhere(passes)
+        if not len(poses):
+            return out
+        targets = []
+        for m in members:
+            c, s = math.cos(m.yaw), math.sin(m.yaw)
+            for fx, fy, fz in RAY_POINTS:
+                dx, dy, dz = fx * m.size[0], fy * m.size[1], fz * m.size[2]
+                targets.append(
+                    (m.position[0] + c * dx - s * dy, m.position[1] + s * dx + c * dy,
+                     m.position[2] + dz)
+                )  # fmt: skip
+        starts, ends = [], []
+        for cell, h in poses:
+            x, y = (float(v) for v in self.cells[cell])
+            eye = rb.local_camera_pose((x, y, float(yaws[cell, h])))[:3, 3]
+            starts += [eye] * len(targets)
+            ends += targets
+        hits = np.array(site.first_hits(starts, ends), dtype=np.int64)
+        hits = hits.reshape(len(poses), len(members), len(RAY_POINTS))
+        body_of = np.where(hits >= 0, hits & ((1 << 24) - 1), -1)
+        floor = site.floor_uid
+        fingers = np.isin(hits, np.asarray(site.finger_segments(), dtype=np.int64))
+        reached = np.zeros(hits.shape, dtype=np.bool_)
+        for j, body in enumerate(bodies):
+            # the floor under a member's lower points does not hide it
+            reached[:, j] = (body_of[:, j] == body) | (hits[:, j] < 0) | (body_of[:, j] == floor)
+            if body in held:
+                reached[:, j] |= fingers[:, j]
+        visible = reached.any(axis=2).all(axis=1)
+        out[poses[:, 0], poses[:, 1]] = visible
+        return out
 
     def _free(self, site: Site) -> NDArray[np.bool_]:
         """Cells a base could stand within half a diagonal of without touching anything."""
@@ -207,17 +296,38 @@ class UpperBoundJudge:
         return gaps - radius >= -self.slack_m
 
     def _render(self, site: Site, sample: BoundSample, cell: int) -> bool:
+        """The judge's verdict at `cell`: some heading that passed the cheap tests sees all."""
+        return any(
+            self._seen_from(site, sample, cell, h) for h in np.flatnonzero(sample.passes[cell])
+        )
+
+    def _seen_from(self, site: Site, sample: BoundSample, cell: int, heading: int) -> bool:
         site.restore_state(sample.state)
         x, y = (float(v) for v in self.cells[cell])
-        for yaw in sample.yaws[cell]:
-            self.renders += 1
-            image = site.render_from((x, y, float(yaw)))
-            misses = roi_misses(
-                image.seg, image.depth, sample.members, sample.held, sample.fingers, self.visibility
-            )
-            if not misses:
-                return True
-        return False
+        self.renders += 1
+        image = site.render_from((x, y, float(sample.yaws[cell, heading])))
+        misses = roi_misses(
+            image.seg, image.depth, sample.members, sample.held, sample.fingers, self.visibility
+        )
+        return not misses
+
+    def _check_prefilter(self, site: Site) -> None:
+        """Render up to `validate` free poses the cheap tests turned down: the judge must
+        turn them down too, else the bound may be low there (not `exact`)."""
+        turned_down = [
+            (k, int(cell), int(h))
+            for k, s in enumerate(self.samples)
+            for cell, h in np.argwhere(s.free[:, None] & ~s.passes)
+        ]
+        if not turned_down or self.validate <= 0:
+            return
+        picks = self._rng.choice(len(turned_down), min(self.validate, len(turned_down)), False)
+        for i in picks:
+            k, cell, h = turned_down[int(i)]
+            self.prefilter_checked += 1
+            if self._seen_from(site, self.samples[k], cell, h):
+                self.prefilter_wrong += 1
+                self.exact = False
 
     def finish(self, site: Site) -> None:
         """The lazy search of the module doc, on the snapshots taken while observing."""
@@ -229,7 +339,9 @@ class UpperBoundJudge:
         while True:
             values = []
             for s in self.samples:
-                v = s.candidate.astype(np.float64)
+                # An unrendered candidate counts as seeing, a hair below a rendered one: among
+                # paths of the same total the search takes the one it need not render.
+                v = s.candidate.astype(np.float64) * (1.0 - UNRENDERED_TIE)
                 for cell, verdict in s.known.items():
                     v[cell] = float(verdict)
                 values.append(v)
@@ -249,6 +361,7 @@ class UpperBoundJudge:
             for s, cell in unknown:
                 s.known[cell] = self._render(site, s, cell)
         self.seen = [bool(values[k][cell] > 0.5) for k, cell in enumerate(path)]
+        self._check_prefilter(site)
 
     def result(self) -> Any:
         from lab.eval.viewpoint import Share
