@@ -339,6 +339,10 @@ class ViewpointEpisode:
     bound: Share = field(default_factory=Share)
     bound_renders: int = 0
     bound_exact: bool = True
+    # The bound's cheap tests checked against the judge: poses turned down and rendered,
+    # and those the judge saw whole after all (lab.eval.upper_bound).
+    bound_checked: int = 0
+    bound_wrong: int = 0
     wall_s: float = 0.0
 
 
@@ -442,6 +446,7 @@ def viewpoint_episode(job: ViewpointJob) -> ViewpointEpisode:
     out.causes = causes.causes
     if bound is not None:
         out.bound, out.bound_renders, out.bound_exact = bound.result(), bound.renders, bound.exact
+        out.bound_checked, out.bound_wrong = bound.prefilter_checked, bound.prefilter_wrong
     out.wall_s = time.perf_counter() - started
     return out
 
@@ -513,6 +518,8 @@ def eval_viewpoint(args: argparse.Namespace) -> dict[str, Any]:
             total.misses.update(ep.misses)
             total.causes.update(ep.causes)
             total.bound_renders += ep.bound_renders
+            total.bound_checked += ep.bound_checked
+            total.bound_wrong += ep.bound_wrong
             inexact += int(not ep.bound_exact)
             if ep.min_clearance < total.min_clearance:
                 total.min_clearance, total.closest = ep.min_clearance, ep.closest
@@ -571,6 +578,8 @@ def eval_viewpoint(args: argparse.Namespace) -> dict[str, Any]:
             **_short(total.bound),
             "renders": total.bound_renders,
             "episodes_not_exact": inexact,
+            "prefilter_checked": total.bound_checked,
+            "prefilter_wrong": total.bound_wrong,
         },
         "local_over_upper_bound": ratio,
         "episodes": {name: eps for name, eps in plan_eval(args).items()},
