@@ -63,6 +63,7 @@ class PerceiveJob:
     episode: int
     config: WideViewConfig
     setup: TeamSetup
+    time_limit_s: float | None = None
 
 
 def perceive_episode(job: PerceiveJob) -> PerceivedEpisode:
@@ -70,7 +71,9 @@ def perceive_episode(job: PerceiveJob) -> PerceivedEpisode:
     from agents.situation import SituationConfig
 
     pipeline = pipeline_factory(job.config, situation=SituationConfig())()
-    run = EpisodeRun(job.scenario, job.episode, pipeline, setup=job.setup)
+    run = EpisodeRun(
+        job.scenario, job.episode, pipeline, setup=job.setup, time_limit_s=job.time_limit_s
+    )
     frames = []
     for record in run.frames():
         out = record.output
