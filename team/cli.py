@@ -188,6 +188,14 @@ def build_parser() -> argparse.ArgumentParser:
             help="viewpoint: with --monitors, only the monitors' figures (no baselines, no bound)",
         )
         cmd.add_argument("--report", metavar="FILE.md", help="all: write the README's table")
+        if name == "tune":
+            cmd.add_argument(
+                "--grid",
+                action="append",
+                metavar="KEY=V1,V2",
+                help="roi: score every combination of relation settings on one perception pass",
+            )
+            cmd.add_argument("--cache", metavar="DIR", help="roi --grid: keep perceived episodes")
     return parser
 
 

@@ -10,15 +10,18 @@ velocities, sizes and names, the wide view's robot track, and the latched common
 
 Robot footprint: a capsule of radius r_c around the segment from W − a_b u to W + a_f u (u
 the robot's heading, from its tracked velocity; a_f covers the gripper), plus a disc of radius
-ρ_l around each carried object l (CF_l = 1), held at its offset in the robot's frame. Object i
-is a disc of radius ρ_i = (s_x + s_y) / 4 from its tracked size. gap(i, P) is the least
+ρ_l = max(ρ_l°, κ_l L_l / 2) around each carried object l (CF_l = 1), held at its offset in
+the robot's frame (L_l its tracked long side, κ_l = 1: held at any angle, a carried pipe
+reaches half its length each way; ρ_l° its own disc). Object i is a disc of radius
+ρ_i = (s_x + s_y) / 4 from its tracked size. gap(i, P) is the least
 distance between the object's disc and the robot's footprint at pose P, floored at 0.
 
-Path: the unicycle holding the tracked forward speed v = |v_r| and yaw rate ω (the heading's
-rate of change, smoothed over the recent frames; `MotionEstimate`):
+Path: the unicycle holding the tracked forward speed v (|v_r|, negative while the robot backs
+up: a velocity turned about within 1 s of its last motion keeps the heading) and yaw rate ω
+(the heading's rate of change, smoothed over the recent frames; `MotionEstimate`):
 P(t) = (x(t), y(t), θ(t)), θ(t) = θ_0 + ω t, x(t) = x_0 + (v/ω)(sin θ(t) − sin θ_0),
 y(t) = y_0 − (v/ω)(cos θ(t) − cos θ_0) (the straight line when ω → 0), sampled every Δt up to
-the horizon H. A robot slower than v_min has no path.
+the horizon H. A robot slower than v_min (|v|) has no path.
 
 **Clearance** (what the robot and its load touch now):
 C_i = 2^(−(g_i⁰ / m_n)²), g_i⁰ = gap(i, P(0)), m_n = 0.5 m.
@@ -87,7 +90,8 @@ def margin_value(gap: npt.ArrayLike, margin: float) -> FloatArray:
 
 @dataclass(frozen=True, slots=True)
 class Motion:
-    """The robot's tracked motion: heading θ (rad), forward speed v (m/s), yaw rate ω (rad/s)."""
+    """The robot's tracked motion: heading θ (rad), forward speed v (m/s, negative while it
+    backs up), yaw rate ω (rad/s)."""
 
     heading: float
     speed: float
@@ -95,22 +99,37 @@ class Motion:
 
 
 class MotionEstimate:
-    """Heading and yaw rate from the robot track's velocities, frame by frame.
+    """Heading, signed forward speed and yaw rate from the robot track's velocities.
 
     The heading is the velocity's direction while the robot moves faster than v_min and is
-    held while it stands. The yaw rate is the heading's change per second, smoothed by an
-    exponential filter of time constant `tau_s` (the tracker's velocities are noisy) and
-    clamped to ±max_yaw_rate; it decays to 0 while the robot stands.
+    held while it stands. A cart cannot turn about in one frame: a velocity more than
+    `reverse_angle` off the heading it held while moving at most `reverse_within_s` ago is
+    the robot *backing up*, so the heading stays and the speed is negative (the capsule
+    keeps its gripper end where it was, the path runs backwards); after a longer stop it may
+    have turned on the spot, and the velocity gives the heading again. The yaw rate is the
+    heading's change per second, smoothed by an exponential filter of time constant `tau_s`
+    (the tracker's velocities are noisy) and clamped to ±max_yaw_rate; it decays to 0 while
+    the robot stands.
     """
 
-    def __init__(self, v_min: float, tau_s: float = 0.4, max_yaw_rate: float = 1.5) -> None:
+    def __init__(
+        self,
+        v_min: float,
+        tau_s: float = 0.4,
+        max_yaw_rate: float = 1.5,
+        reverse_angle: float = math.radians(120.0),
+        reverse_within_s: float = 1.0,
+    ) -> None:
         self.v_min = v_min
         self.tau_s = tau_s
         self.max_yaw_rate = max_yaw_rate
+        self.reverse_angle = reverse_angle
+        self.reverse_within_s = reverse_within_s
         self.heading = 0.0
         self.yaw_rate = 0.0
         self._stamp: float | None = None
         self._moving = False
+        self._last_moving: float | None = None  # stamp of the last frame it moved
 
     def update(self, stamp: float, velocity: Sequence[float]) -> Motion:
         vx, vy = float(velocity[0]), float(velocity[1])
@@ -120,18 +139,24 @@ class MotionEstimate:
         if not (math.isfinite(speed) and math.isfinite(dt)):
             return Motion(self.heading, 0.0, 0.0)
         if speed >= self.v_min:
-            heading = math.atan2(vy, vx)
+            heading, forward = math.atan2(vy, vx), speed
+            off = abs(math.remainder(heading - self.heading, math.tau))
+            recent = self._last_moving is not None and (
+                self._moving or stamp - self._last_moving <= self.reverse_within_s
+            )
+            if recent and off > self.reverse_angle:  # backing up
+                heading, forward = math.remainder(heading + math.pi, math.tau), -speed
             if self._moving and dt > 0.0:
                 turn = math.remainder(heading - self.heading, math.tau) / dt
                 turn = min(self.max_yaw_rate, max(-self.max_yaw_rate, turn))
                 k = 1.0 - math.exp(-dt / self.tau_s)
                 self.yaw_rate += k * (turn - self.yaw_rate)
             self.heading = heading
-            self._moving = True
-        else:
-            self._moving = False
-            if dt > 0.0:
-                self.yaw_rate *= math.exp(-dt / self.tau_s)
+            self._moving, self._last_moving = True, stamp
+            return Motion(self.heading, forward, self.yaw_rate)
+        self._moving = False
+        if dt > 0.0:
+            self.yaw_rate *= math.exp(-dt / self.tau_s)
         return Motion(self.heading, speed, self.yaw_rate)
 
 
@@ -225,20 +250,28 @@ def team_relations(
     params: RelationParams,
     *,
     kept: Iterable[str] = ALL_TEAM_FACTORS,
+    object_length: npt.ArrayLike | None = None,
 ) -> TeamTable:
-    """The four factors and E of the module docstring for N objects at once."""
+    """The four factors and E of the module docstring for N objects at once.
+
+    object_length: each object's long side (m); a carried object's disc is half of it (it
+    may be held at any angle). Without it the load's disc is its own ρ_i."""
     factors = check_team_factors(kept)
     xy = np.asarray(object_xy, dtype=np.float64).reshape(-1, 2)
     radius = np.asarray(object_radius, dtype=np.float64).reshape(-1)
     cf = np.asarray(common_fate, dtype=np.bool_).reshape(-1)
     n = xy.shape[0]
-    moving = motion.speed >= params.v_min
+    reach = radius
+    if object_length is not None:
+        long_side = np.asarray(object_length, dtype=np.float64).reshape(-1)
+        reach = np.maximum(radius, params.load_reach * long_side / 2.0)
+    moving = abs(motion.speed) >= params.v_min
     horizon = params.sweep_horizon_s if moving else 0.0
     poses = path_poses(robot_xy, motion, horizon, params.sweep_step_s)
     c0, s0 = math.cos(motion.heading), math.sin(motion.heading)
     rel = xy[cf] - np.asarray(robot_xy[:2], dtype=np.float64)
     load = np.stack([c0 * rel[:, 0] + s0 * rel[:, 1], -s0 * rel[:, 0] + c0 * rel[:, 1]], -1)
-    gaps = footprint_gaps(poses, xy, radius, load.reshape(-1, 2), radius[cf], params)
+    gaps = footprint_gaps(poses, xy, radius, load.reshape(-1, 2), reach[cf], params)
     gaps[:, cf] = 0.0  # what it carries is part of the footprint
     clearance = margin_value(gaps[0], params.near_margin)
     if gaps.shape[0] > 1:
