@@ -171,22 +171,31 @@ class FloorTexture:
         base = np.asarray(base_rgb, dtype=np.float32)
         self.texels = np.clip(base[None, None, :] + shade[:, :, None], 0, 255).astype(np.uint8)
         self.outside = np.asarray(base_rgb, dtype=np.uint8)
+        # One texel of the base colour around the square (clipping an index onto it is the
+        # "outside" test), each texel packed into 4 bytes (RGB + 0) so a gather moves words.
+        padded = np.zeros((n + 2, n + 2, 4), dtype=np.uint8)
+        padded[:, :, :3] = self.outside
+        padded[1:-1, 1:-1, :3] = self.texels
+        self._packed = padded.reshape(-1).view(np.uint32)
 
     def sample(self, xy: np.ndarray) -> np.ndarray:
-        """Colours (N, 3) at floor points (N, 2)."""
+        """Colours (N, 3) at floor points (N, 2); the base colour outside the textured square."""
+        return self.sample_packed(xy).view(np.uint8).reshape(-1, 4)[:, :3]
+
+    def sample_packed(self, xy: np.ndarray) -> np.ndarray:
+        """Colours at floor points (N, 2) as (N,) uint32, the bytes R, G, B, 0."""
         n = self.texels.shape[0]
         idx = np.floor((xy + self.half_extent) / self.resolution).astype(np.int64)
-        inside = (idx >= 0).all(axis=1) & (idx < n).all(axis=1)
-        out = np.empty((len(xy), 3), dtype=np.uint8)
-        out[:] = self.outside
-        ii = idx[inside]
-        # texel rows run along world x, columns along world y
-        out[inside] = self.texels[ii[:, 0], ii[:, 1]]
-        return out
+        np.clip(idx, -1, n, out=idx)
+        idx += 1
+        flat = idx[:, 0] * (n + 2) + idx[:, 1]  # texel rows run along world x, columns along y
+        packed: np.ndarray = self._packed.take(flat)
+        return packed
 
 
 # Colour where a ray meets nothing (above the horizon): a dim far wall.
 _BACKGROUND_RGB = np.array([58, 60, 66], dtype=np.uint8)
+_BACKGROUND_PACKED = np.append(_BACKGROUND_RGB, np.uint8(0)).view(np.uint32)[0]
 
 
 @dataclass(slots=True)
@@ -198,7 +207,20 @@ class _FloorCache:
     rgb: np.ndarray  # (H, W, 3) uint8
 
 
-#: Camera poses whose floor a renderer keeps.
+@dataclass(slots=True)
+class _FloorGeometry:
+    """Where the rays of a camera at one height and tilt meet the floor, whatever its place
+    and heading on it: moving or turning the camera over the floor only moves those points."""
+
+    rotation: np.ndarray  # (3, 3) world_R_camera the offsets were computed at
+    pixels: np.ndarray  # (N,) flat indices of the pixels whose ray meets the floor
+    offsets: np.ndarray  # (N, 2) those floor points minus the camera's (x, y), at `rotation`
+    hit: np.ndarray  # (H, W) bool
+    no_hit: np.ndarray  # (H, W) bool
+    depth: np.ndarray  # (H, W) float32, the same at any place and heading
+
+
+#: Camera poses whose floor a renderer keeps (and as many heights and tilts).
 FLOOR_CACHE_POSES = 4
 
 #: pybullet's link-level segmentation value: body uid + (link index + 1) << LINK_SHIFT.
@@ -229,6 +251,7 @@ class Renderer:
         # The floor of the last few poses: a fixed camera hits one, a judge's camera moving
         # between a few fixed poses (the baselines) hits each of them.
         self._floor_cache: dict[bytes, _FloorCache] = {}
+        self._floor_geometry_cache: dict[bytes, _FloorGeometry] = {}
         h, w = model.height, model.width
         u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
         K = self._K
@@ -247,20 +270,45 @@ class Renderer:
             return cached
         R = world_T_camera[:3, :3]
         c = world_T_camera[:3, 3]
+        geometry = self._floor_geometry(R, float(c[2]))
+        # R = turn @ geometry.rotation with `turn` about the world z axis (same third row).
+        turn = (R @ geometry.rotation.T)[:2, :2]
+        points = c[:2] + geometry.offsets @ turn.T
+        h, w = geometry.hit.shape
+        packed = np.full(h * w, _BACKGROUND_PACKED, dtype=np.uint32)
+        packed[geometry.pixels] = self.floor.sample_packed(points)
+        rgb = packed.view(np.uint8).reshape(h, w, 4)[:, :, :3]
+        if len(self._floor_cache) >= FLOOR_CACHE_POSES:
+            self._floor_cache.pop(next(iter(self._floor_cache)))  # the oldest
+        floor = _FloorCache(key, geometry.hit, geometry.no_hit, geometry.depth, rgb)
+        self._floor_cache[key] = floor
+        return floor
+
+    def _floor_geometry(self, R: np.ndarray, height: float) -> _FloorGeometry:
+        """The floor's rays for a camera `height` above it whose axes have R's z components
+        (its tilt and roll): the local camera keeps both as its base drives and turns."""
+        key = np.round(np.append(R[2], height), 9).tobytes()
+        cached = self._floor_geometry_cache.get(key)
+        if cached is not None:
+            return cached
         dirs = self._rays @ R.T  # world directions, (H, W, 3)
         dz = dirs[..., 2]
         with np.errstate(divide="ignore", invalid="ignore"):
-            t = np.where(dz < -1e-9, -c[2] / dz, np.inf)
+            t = np.where(dz < -1e-9, -height / dz, np.inf)
         hit = np.isfinite(t) & (t > 0)
         depth = np.where(hit, t, 0.0).astype(np.float32)
-        rgb = np.empty(dirs.shape, dtype=np.uint8)
-        rgb[:] = _BACKGROUND_RGB
-        pts = c[:2] + dirs[..., :2][hit] * t[hit][:, None]
-        rgb[hit] = self.floor.sample(pts)
-        if len(self._floor_cache) >= FLOOR_CACHE_POSES:
-            self._floor_cache.pop(next(iter(self._floor_cache)))  # the oldest
-        self._floor_cache[key] = _FloorCache(key, hit, ~hit, depth, rgb)
-        return self._floor_cache[key]
+        geometry = _FloorGeometry(
+            rotation=R.copy(),
+            pixels=np.flatnonzero(hit),
+            offsets=dirs[..., :2][hit] * t[hit][:, None],
+            hit=hit,
+            no_hit=~hit,
+            depth=depth,
+        )
+        if len(self._floor_geometry_cache) >= FLOOR_CACHE_POSES:
+            self._floor_geometry_cache.pop(next(iter(self._floor_geometry_cache)))
+        self._floor_geometry_cache[key] = geometry
+        return geometry
 
     def render(
         self,

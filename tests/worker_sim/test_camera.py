@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pybullet as p
 import pytest
 
 from agents.worker_sim import robots as rb
@@ -12,6 +13,8 @@ from agents.worker_sim.camera import (
     SITE_HALF_X,
     SITE_HALF_Y,
     CameraModel,
+    FloorTexture,
+    Renderer,
     project,
     wide_camera_pose,
 )
@@ -127,3 +130,51 @@ def test_local_camera_pose_follows_the_base() -> None:
     )
     assert T[:3, 3] == pytest.approx([1.0, 2.0 + rb.LOCAL_CAMERA_XYZ[0], rb.LOCAL_CAMERA_XYZ[2]])
     assert np.linalg.det(T[:3, :3]) == pytest.approx(1.0)
+
+
+def _direct_floor(model: CameraModel, floor: FloorTexture, world_T_camera: np.ndarray) -> tuple:
+    """The floor a camera sees, ray-cast pixel by pixel with no cache (the reference)."""
+    K = model.intrinsics()
+    R, c = world_T_camera[:3, :3], world_T_camera[:3, 3]
+    depth = np.zeros((model.height, model.width), dtype=np.float32)
+    rgb = np.zeros((model.height, model.width, 3), dtype=np.uint8)
+    for v in range(0, model.height, 7):
+        for u in range(0, model.width, 7):
+            ray = R @ np.array([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], 1.0])
+            if ray[2] < -1e-9:
+                t = -c[2] / ray[2]
+                depth[v, u] = t
+                rgb[v, u] = floor.sample((c[:2] + t * ray[:2])[None, :])[0]
+    return depth, rgb
+
+
+def test_moving_camera_floor_matches_a_direct_ray_cast() -> None:
+    """The local camera's floor is computed once per height and tilt and turned and moved
+    with the base: at a new place and heading it is what casting each ray gives."""
+    model = CameraModel()
+    floor = FloorTexture(7, (120, 118, 110), half_extent=2.0)  # small: some rays land outside
+    client = p.connect(p.DIRECT)
+    renderer = Renderer(client, model, floor)
+    try:
+        for pose in ((0.0, 0.0, 0.0), (1.3, -0.7, 2.1), (-1.9, 1.1, -2.8)):
+            world_T_camera = rb.local_camera_pose(pose)
+            cached = renderer._floor(world_T_camera)
+            depth, rgb = _direct_floor(model, floor, world_T_camera)
+            rows, cols = np.nonzero(depth > 0)
+            assert len(rows) > 100
+            assert cached.hit[rows, cols].all()
+            assert np.allclose(cached.depth[rows, cols], depth[rows, cols], atol=1e-5)
+            same = (cached.rgb[rows, cols] == rgb[rows, cols]).all(axis=1)
+            assert same.mean() > 0.99  # a texel boundary may round either way
+    finally:
+        p.disconnect(client)
+    assert len(renderer._floor_geometry_cache) == 1  # one height and tilt for all three
+
+
+def test_floor_texture_outside_its_square_is_the_base_colour() -> None:
+    floor = FloorTexture(3, (100, 90, 80), half_extent=1.0)
+    colours = floor.sample(np.array([[5.0, 0.0], [0.0, -1.5], [0.2, 0.3]]))
+    assert colours.shape == (3, 3)
+    assert (colours[:2] == (100, 90, 80)).all()
+    ix, iy = np.floor((np.array([0.2, 0.3]) + 1.0) / floor.resolution).astype(int)
+    assert (colours[2] == floor.texels[ix, iy]).all()
