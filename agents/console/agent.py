@@ -116,6 +116,11 @@ class Console(Agent[ConsoleConfig]):
         self.last_stamp: float | None = None
         self.image_due = {keys.CAM_WIDE.suffix: 0.0, keys.CAM_LOCAL.suffix: 0.0}
         self.trail: collections.deque[Pose2] = collections.deque(maxlen=max(cfg.trail_length, 1))
+        # The map logs the newest of its messages at most at map_rate_hz.
+        self.map_due = 0.0
+        self.map_pending_worker: WorkerState | None = None
+        self.map_pending_odometry: LocalOdometry | None = None
+        self.map_pending_objects: WideObjects | None = None
         self.series_named: set[int] = set()
         self.known_agents: set[str] = set()
         # Archetypes logged per top-level entity (cam, wide, local, map, ...) and images per camera.
@@ -219,7 +224,7 @@ class Console(Agent[ConsoleConfig]):
             self.last_objects = objects
             self._at(objects.stamp)
             self._log_all(scene.wide_overlays(objects, self._roi_ids()))
-            self._log_all(scene.map_objects(objects, self._roi_ids()))
+            self.map_pending_objects = objects
             if self.last_roi is not None:
                 self._log_all(scene.roi_overlay(self.last_roi, objects))
         for proposal in self.rois.drain():
@@ -279,15 +284,31 @@ class Console(Agent[ConsoleConfig]):
             self.shown_level = level
 
     def _map(self) -> None:
+        # Drained every step (FIFO inboxes must not fill), logged at the map's rate: the
+        # newest state of each robot, so the map never ends on a stale pose.
         for state in self.worker.drain():
+            self.map_pending_worker = state
+        for odom in self.odometry.drain():
+            self.map_pending_odometry = odom
+        now = time.monotonic()
+        if now < self.map_due:
+            return  # the truth stays in its latest-only inbox
+        self.map_due = now + 1.0 / self.config.map_rate_hz
+        state, self.map_pending_worker = self.map_pending_worker, None
+        if state is not None:
             self._at(state.stamp)
             self._log_all(scene.map_worker(state, self.config.robot_size))
             self._log_all([(paths.WORKER, scene.markdown(text.worker_markdown(state)))])
-        for odom in self.odometry.drain():
-            self._at(odom.stamp)
-            self.trail.append(odom.pose)
+        odometry, self.map_pending_odometry = self.map_pending_odometry, None
+        if odometry is not None:
+            self._at(odometry.stamp)
+            self.trail.append(odometry.pose)
             trail = list(self.trail) if self.config.trail_length else []
-            self._log_all(scene.map_local_robot(odom.pose, self.config.local_robot_size, trail))
+            self._log_all(scene.map_local_robot(odometry.pose, self.config.local_robot_size, trail))
+        objects, self.map_pending_objects = self.map_pending_objects, None
+        if objects is not None:
+            self._at(objects.stamp)
+            self._log_all(scene.map_objects(objects, self._roi_ids()))
         truth = self.truth.take()
         if truth is not None:
             self._at(truth.stamp)

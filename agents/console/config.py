@@ -38,8 +38,11 @@ class ConsoleConfig:
     robot_size: tuple[float, float, float] = (0.6, 0.45, 0.5)
     # The local robot's footprint on the map (diameter, height), m.
     local_robot_size: tuple[float, float] = (0.35, 0.3)
-    # Poses of the local robot kept as its trail on the map.
+    # Poses of the local robot kept as its trail on the map (one per map update).
     trail_length: int = 200
+    # Map updates per second at most (robots, trail, wide objects, truth): their messages
+    # come at 15-30 Hz and each costs rerun work nobody watching can see.
+    map_rate_hz: float = 5.0
     # Candidate viewpoints drawn on the map, best first.
     max_candidates: int = 30
 
@@ -49,6 +52,8 @@ class ConsoleConfig:
                 raise ValueError(f"{name} must be within 1..65535")
         if not 0 < self.image_rate_hz <= 120:
             raise ValueError("image_rate_hz must be within (0, 120]")
+        if not 0 < self.map_rate_hz <= 120:
+            raise ValueError("map_rate_hz must be within (0, 120]")
         if not 0 <= self.jpeg_quality <= 100:
             raise ValueError("jpeg_quality must be within 0..100 (0 = raw)")
         if self.status_period_s <= 0:

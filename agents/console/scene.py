@@ -349,7 +349,8 @@ def map_local_robot(pose: Pose2, size: Sequence[float], trail: Sequence[Pose2]) 
         (paths.MAP_LOCAL_HEADING, _arrow(pose, diameter, LOCAL_ROBOT_RGB)),
     ]
     if len(trail) >= 2:
-        strip = [[x, y, 0.01] for x, y, _ in trail]
+        strip = np.full((len(trail), 3), 0.01, dtype=np.float32)
+        strip[:, :2] = np.asarray(trail, dtype=np.float32)[:, :2]
         logs.append(
             (paths.MAP_LOCAL_TRAIL, rr.LineStrips3D([strip], colors=LOCAL_ROBOT_RGB, radii=0.006))
         )

@@ -121,3 +121,23 @@ def test_a_fault_in_one_section_is_counted_and_spares_the_others(
     assert console.images_logged["cam/wide/rgbd"] == 1
     assert console.last_merged is not None  # so did the local view
     console.close()
+
+
+def test_the_map_logs_the_newest_robot_states_at_its_rate(tmp_path: Path) -> None:
+    console, bus = make_console(tmp_path, map_rate_hz=1.0)
+    s = synthetic
+    for seq in range(6):  # the simulator's 30 Hz: six states in one fifth of a second
+        bus.feed(keys.WORKER_STATE, s.worker(seq / 30))
+        bus.feed(keys.LOCAL_ODOM, s.odometry(seq / 30))
+        console.step()
+    assert console.logged["map"] == 4  # the first step: each robot footprint + heading
+    assert len(console.trail) == 1
+    # The newest undrawn state waits for the map's next turn, and is the one drawn then.
+    pending = console.map_pending_odometry
+    assert pending is not None and pending.stamp == pytest.approx(5 / 30)
+    console.map_due = 0.0
+    console.step()
+    assert console.logged["map"] == 9  # the trail now has two poses: drawn too
+    assert console.trail[-1] == pending.pose
+    assert console.map_pending_odometry is None and console.map_pending_worker is None
+    console.close()
