@@ -1,6 +1,8 @@
 """Object segmentation from depth and colour above the floor.
 
-Pixels higher than `min_height` above the floor plane are cut into pieces
+Pixels higher than `min_height` above the floor plane (and, lower down to
+`colour_min_height`, those whose colour the floor does not show: a thin object lying
+flat has its top inside the depth noise) are cut into pieces
 along depth discontinuities and colour edges, labelled by 4-connected
 components, and the cut pixels are given back to the neighbour they match.
 Small fragments that touch a bigger piece without a depth step (texture,
@@ -39,6 +41,13 @@ class SegmentationParams:
     fragment_area_m2: float = 0.01  # a piece this small may be texture on a bigger one ...
     fragment_enclosed: float = 0.5  # ... if that one holds this much of its outline
     blur: bool = False  # 3x3 box blur before colour edges (noisy cameras); it opens corners
+    # m; 0 = off. Between this and min_height a pixel is an object's where its colour is not
+    # the floor's: a thin object lying flat (a wrench, 18 mm) has its top inside the depth
+    # noise that sets min_height, but not the floor's colour.
+    colour_min_height: float = 0.004
+    floor_chroma_margin: float = 3.0  # x the floor's own p99 chroma distance from its median
+    floor_chroma_min: float = 0.004  # L1 chromaticity: never closer to the floor than this
+    floor_brightness_margin: float = 1.1  # beyond the floor's p0.5-p99.5 brightness by this
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,18 +83,25 @@ def segment_objects(
     p = params or SegmentationParams()
     h, w = depth.shape
     z = np.where(valid, depth, 0.0).astype(np.float32)
-    with np.errstate(invalid="ignore"):
-        fg = valid & (heights > p.min_height) & (heights < p.max_height)
-
-    # A cut between 4-neighbours marks one pixel of the pair: the farther one for a
-    # depth step (the near object keeps its outline), the lower/right one for colour.
-    # Every cut pair then has a marked pixel, so no 4-path crosses a cut.
-    marked = np.zeros((h, w), dtype=bool)
     # Colour edges compare hue (chromaticity), not intensity: the faces of one object
     # differ in shading, two objects in hue (or by far in brightness).
     colour = (cv2.blur(rgb, (3, 3)) if p.blur else rgb).astype(np.float32)
     bright = colour.sum(axis=-1) + 1.0
     chroma = colour[..., :2] / bright[..., None]  # r and g; b = 1 - r - g
+    with np.errstate(invalid="ignore"):
+        fg = valid & (heights > p.min_height) & (heights < p.max_height)
+        low = np.zeros((h, w), dtype=bool)
+        if p.colour_min_height > 0:
+            low = valid & (heights > p.colour_min_height) & ~fg
+            if low.any():
+                surely_floor = valid & (np.abs(heights) < p.colour_min_height)
+                low &= _unlike_floor(chroma, bright, surely_floor, p)
+                fg |= low
+
+    # A cut between 4-neighbours marks one pixel of the pair: the farther one for a
+    # depth step (the near object keeps its outline), the lower/right one for colour.
+    # Every cut pair then has a marked pixel, so no 4-path crosses a cut.
+    marked = np.zeros((h, w), dtype=bool)
     for axis in (0, 1):
         za, zb = _pairs(z, axis)
         step = np.abs(za - zb) > np.maximum(p.depth_jump_abs, p.depth_jump_rel * np.maximum(za, zb))
@@ -96,7 +112,10 @@ def segment_objects(
         d_chroma = np.abs(dc[..., 0]) + np.abs(dc[..., 1]) + np.abs(dc[..., 0] + dc[..., 1])
         hue = (d_chroma > p.chroma_jump) & (np.minimum(ba, bb) > p.dark)
         ratio = np.maximum(ba, bb) > p.brightness_ratio * np.minimum(ba, bb)
-        cedge = hue | ratio
+        # Between two pixels of a thin lying object its colour parts (a wrench's handle and
+        # steel head) stay one piece: without height to tell them apart, hue would split it.
+        la, lb = _pairs(low, axis)
+        cedge = (hue | ratio) & ~(la & lb)
         ma, mb = _pairs(marked, axis)
         # views into `marked`: writing through them marks the pixels
         ma |= step & (za > zb)
@@ -122,6 +141,32 @@ def segment_objects(
     labels = _reassign_cut_pixels(labels, fg & marked, z, p, passes=2)
     labels = _merge_fragments(labels, z, n - 1, K, p)
     return _collect(labels, z, K, p, fg, contact)
+
+
+def _unlike_floor(
+    chroma: FloatArray, bright: FloatArray, floor: BoolImage, p: SegmentationParams
+) -> BoolImage:
+    """Pixels whose hue or brightness the floor of this frame does not show (its texture
+    varies in brightness, little in hue), measured on the pixels surely floor."""
+    sample = floor[::2, ::2]
+    if sample.sum() < 100:
+        return np.zeros(floor.shape, dtype=bool)
+    floor_chroma = chroma[::2, ::2][sample]
+    floor_bright = bright[::2, ::2][sample]
+    centre = np.median(floor_chroma, axis=0)
+    tol = max(p.floor_chroma_min, p.floor_chroma_margin * _percentile_99(floor_chroma - centre))
+    dc = chroma - centre
+    dist = np.abs(dc[..., 0]) + np.abs(dc[..., 1]) + np.abs(dc[..., 0] + dc[..., 1])
+    lo, hi = np.percentile(floor_bright, (0.5, 99.5))
+    m = p.floor_brightness_margin
+    out: BoolImage = ((dist > tol) & (bright > p.dark)) | (bright < lo / m) | (bright > hi * m)
+    return out
+
+
+def _percentile_99(dc: FloatArray) -> float:
+    """The 99th percentile of the L1 chromaticity distance of (N, 2) r, g differences."""
+    dist = np.abs(dc[:, 0]) + np.abs(dc[:, 1]) + np.abs(dc[:, 0] + dc[:, 1])
+    return float(np.percentile(dist, 99))
 
 
 def _pairs(a: NDArray, axis: int) -> tuple[NDArray, NDArray]:
