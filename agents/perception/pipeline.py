@@ -80,7 +80,8 @@ class PerceptionParams:
     min_object_pixels: int = 8  # at work resolution; fewer is noise
     depth_median: int = 5  # px median on depth against sensor noise (3 or 5; 0 = off)
     noise_sigmas: float = 3.5  # thresholds stay this many floor-noise std above the noise
-    colour_noise_sigmas: float = 1.5  # ... and the colour-gated height threshold this many
+    # ... and the colour-gated height threshold this many (chosen on 60 tune-range scenes)
+    colour_noise_sigmas: float = 1.75
     robot_box_margin: float = 0.1  # of the box size: robot parts just outside still count
     robot_min_score: float = 0.2  # the site has one working robot: take its best box above this
     robot_max_height: float = 0.35  # m: points below this give the robot's floor centre
