@@ -286,10 +286,10 @@ class Console(Agent[ConsoleConfig]):
     def _map(self) -> None:
         # Drained every step (FIFO inboxes must not fill), logged at the map's rate: the
         # newest state of each robot, so the map never ends on a stale pose.
-        for state in self.worker.drain():
-            self.map_pending_worker = state
-        for odom in self.odometry.drain():
-            self.map_pending_odometry = odom
+        for fresh_state in self.worker.drain():
+            self.map_pending_worker = fresh_state
+        for fresh_odometry in self.odometry.drain():
+            self.map_pending_odometry = fresh_odometry
         now = time.monotonic()
         if now < self.map_due:
             return  # the truth stays in its latest-only inbox

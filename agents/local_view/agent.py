@@ -151,6 +151,7 @@ class LocalView(Agent[LocalViewConfig]):
             "based_on": str(merge.based_on) if merge else "-1",
             "roi": ", ".join(f"{m.name}({m.source})" for m in merge.members) if merge else "",
             "frames": str(core.frames_seen),
+            "perception_skipped": str(core.perception_gate.skipped),
             "rejected": str(self.frames_rejected),
             "switches": str(core.selector.switches),
             "fetched": str(self.fetched),

@@ -32,6 +32,11 @@ class LocalViewConfig:
     # Run the shared perception on the local camera (needs the trained models); off, the
     # local view works from the wide view's proposal alone and cannot add hidden objects.
     own_perception: bool = True
+    # While the camera stands, its own perception runs at most this often and only on
+    # frames that changed, and at least every own_perception_refresh_s (s); moving, on every
+    # frame. The networks are most of the local view's CPU.
+    own_perception_standing_hz: float = 5.0
+    own_perception_refresh_s: float = 1.0
     # Where the classifier and the robot detector live (relative to the repository).
     model_dir: str = "models"
     # Torch threads for the networks: one core per agent leaves the others to the team.
@@ -75,6 +80,10 @@ class LocalViewConfig:
     def __post_init__(self) -> None:
         if not 0 < self.rate_hz <= 200:
             raise ValueError("rate_hz must be within (0, 200]")
+        for name in ("own_perception_standing_hz", "own_perception_refresh_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be > 0, got {value!r}")
         if not 1 <= self.torch_threads <= 64:
             raise ValueError("torch_threads must be within 1..64")
         if not (math.isfinite(self.viewpoint_period_s) and self.viewpoint_period_s >= 0):

@@ -21,7 +21,7 @@ from agents.local_view.kinematics import body_to_world, wheel_speeds, world_to_b
 from agents.local_view.merge import LocalObject, MergeResult, local_member_id, merge_roi
 from agents.local_view.motion import MotionCommand, MotionController, Obstacle, safety_filter
 from agents.local_view.override import OverrideLease
-from agents.local_view.own_view import OwnRelations, PerceptionStep
+from agents.local_view.own_view import OwnRelations, PerceptionGate, PerceptionStep
 from agents.local_view.viewpoint import (
     CameraModel,
     Scene,
@@ -92,6 +92,9 @@ class LocalViewCore:
         self._selected_ids: frozenset[int] = frozenset()
         self.last_motion: MotionCommand | None = None
         self.frames_seen = 0
+        self.perception_gate = PerceptionGate(
+            config.own_perception_standing_hz, config.own_perception_refresh_s
+        )
 
     # --- inputs -------------------------------------------------------------
 
@@ -130,11 +133,12 @@ class LocalViewCore:
         self._refresh_camera(frame)
         if self.perception is None:
             return
-        tracks, robot, _ = self.perception.step(frame)
-        self.own_tracks = tracks
-        self.own_robot = robot
+        if not self.perception_gate.can_skip(frame):
+            self.own_tracks, self.own_robot, _ = self.perception.step(frame)
+            self.perception_gate.perceived(frame)
+        # Skipped, the tracks still hold; the relations follow the working robot anyway.
         robot_xy, robot_v = self._robot_for_relations(now_wall)
-        self.own_objects = self.relations.evaluate(tracks, robot_xy, robot_v)
+        self.own_objects = self.relations.evaluate(self.own_tracks, robot_xy, robot_v)
         self.own_wall = now_wall
         self.own_stamp = frame.stamp
         self.frames_seen += 1

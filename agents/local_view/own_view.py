@@ -94,3 +94,73 @@ def _local(obj: TrackedObject, value: float) -> LocalObject:
 
 def near(xy: Vec2, centre: Vec2, radius: float) -> bool:
     return math.hypot(xy[0] - centre[0], xy[1] - centre[1]) <= radius
+
+
+class PerceptionGate:
+    """Whether a local frame needs the own perception, or the last result still holds.
+
+    A standing camera that sees what it saw needs no new perception: the networks are most
+    of the local view's CPU. While the camera moves every frame is perceived; while it
+    stands at most `standing_hz` frames a second, and then only those whose depth or colour
+    changed, with one at least every `refresh_s` (the tracks must not go stale). Times are
+    the frames' stamps, so an evaluation at any speed decides as the agent does.
+    """
+
+    # Pixels compared: every STRIDE-th row and column.
+    STRIDE = 8
+    # The camera stands while its pose moves less than this (m, and rad through the matrix).
+    STILL_M = 0.005
+    # A pixel changed when its depth moved by more than max(abs, rel * depth), its return
+    # came or went, or its grey level moved by more than this many levels ...
+    DEPTH_ABS_M = 0.03
+    DEPTH_REL = 0.02
+    GREY_LEVELS = 24.0
+    # ... and the frame changed when more than this share of the pixels did.
+    CHANGED_FRAC = 0.005
+
+    def __init__(self, standing_hz: float, refresh_s: float) -> None:
+        self.period = 1.0 / standing_hz
+        self.refresh_s = refresh_s
+        self._stamp: float | None = None
+        self._pose: np.ndarray | None = None
+        self._depth: np.ndarray | None = None
+        self._grey: np.ndarray | None = None
+        self.skipped = 0
+
+    def can_skip(self, frame: Any) -> bool:
+        """True: the last perception still shows this frame (counted in `skipped`)."""
+        if self._stamp is None or self._pose is None:
+            return False
+        elapsed = float(frame.stamp) - self._stamp
+        if not 0 <= elapsed < self.refresh_s:
+            return False  # due for a refresh, or the clock went back (a new episode)
+        if not np.allclose(np.asarray(frame.world_T_camera), self._pose, atol=self.STILL_M):
+            return False
+        skip = elapsed < self.period or not self._changed(frame)
+        self.skipped += int(skip)
+        return skip
+
+    def perceived(self, frame: Any) -> None:
+        """The own perception ran on this frame: the next ones are compared with it."""
+        self._stamp = float(frame.stamp)
+        self._pose = np.array(frame.world_T_camera, dtype=np.float64)
+        self._depth, self._grey = self._sample(frame)
+
+    def _sample(self, frame: Any) -> tuple[np.ndarray, np.ndarray]:
+        s = self.STRIDE
+        depth = np.array(frame.depth[::s, ::s], dtype=np.float32)
+        grey = np.asarray(frame.rgb[::s, ::s], dtype=np.float32).sum(axis=-1) * (1.0 / 3.0)
+        return depth, grey
+
+    def _changed(self, frame: Any) -> bool:
+        assert self._depth is not None and self._grey is not None
+        depth, grey = self._sample(frame)
+        before = self._depth
+        if depth.shape != before.shape:
+            return True
+        returns = (depth > 0) & (before > 0)
+        tolerance = np.maximum(self.DEPTH_ABS_M, self.DEPTH_REL * before)
+        moved = returns & (np.abs(depth - before) > tolerance)
+        moved |= (depth > 0) != (before > 0)
+        moved |= np.abs(grey - self._grey) > self.GREY_LEVELS
+        return float(moved.mean()) > self.CHANGED_FRAC
