@@ -29,7 +29,7 @@ from agents.local_view.kinematics import body_to_world, wheel_speeds, world_to_b
 from agents.local_view.merge import LocalObject, MergeResult, local_member_id, merge_roi
 from agents.local_view.motion import MotionCommand, MotionController, Obstacle, safety_filter
 from agents.local_view.override import OverrideLease
-from agents.local_view.own_view import OwnRelations, PerceptionStep
+from agents.local_view.own_view import OwnRelations, PerceptionGate, PerceptionStep
 from agents.local_view.viewpoint import (
     CameraModel,
     Scene,
@@ -129,6 +129,9 @@ class LocalViewCore:
         self.last_motion: MotionCommand | None = None
         self.frames_seen = 0
         self.coverage: CoverageState | None = None
+        self.perception_gate = PerceptionGate(
+            config.own_perception_standing_hz, config.own_perception_refresh_s
+        )
 
     # --- several monitors (DESIGN §7) -----------------------------------------
 
@@ -238,11 +241,12 @@ class LocalViewCore:
         self._refresh_camera(frame)
         if self.perception is None:
             return
-        tracks, robot, _ = self.perception.step(frame)
-        self.own_tracks = tracks
-        self.own_robot = robot
+        if not self.perception_gate.can_skip(frame):
+            self.own_tracks, self.own_robot, _ = self.perception.step(frame)
+            self.perception_gate.perceived(frame)
+        # Skipped, the tracks still hold; the relations follow the working robot anyway.
         robot_xy, robot_v = self._robot_for_relations(now_wall)
-        self.own_objects = self.relations.evaluate(tracks, robot_xy, robot_v)
+        self.own_objects = self.relations.evaluate(self.own_tracks, robot_xy, robot_v)
         self.own_wall = now_wall
         self.own_stamp = frame.stamp
         self.frames_seen += 1
