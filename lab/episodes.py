@@ -31,7 +31,15 @@ from agents.worker_sim.camera import CameraImage, rgbd_frame
 from agents.worker_sim.operator import ScriptedOperator
 from agents.worker_sim.scenario import ScenarioSpec, load_scenario, resolve
 from agents.worker_sim.site import LOCAL, WIDE, Site, SiteConfig
-from team.messages import LocalOdometry, RgbdFrame, RoiProposal, SimTruth, WideObjects
+from team.messages import (
+    LocalOdometry,
+    RgbdFrame,
+    RoiProposal,
+    SimTruth,
+    TaskEstimate,
+    TaskMode,
+    WideObjects,
+)
 
 if TYPE_CHECKING:
     from agents.local_view.config import LocalViewConfig
@@ -136,6 +144,8 @@ class Tick:
     local: LocalViewCore | None  # its state, for judges (last merge, selection, switches)
     odometry: LocalOdometry
     site: Site  # judges only: render_from, finger_segments, the simulator's state
+    # judges only: what the scripted operator's plan is doing, the task mode's ground truth
+    operator_phase: TaskMode = TaskMode.NAVIGATION
 
 
 @dataclass(slots=True)
@@ -305,6 +315,7 @@ class EpisodeRun:
                     local=core,
                     odometry=odometry,
                     site=site,
+                    operator_phase=operator.phase,
                 )
             for finish in self._at_end:
                 finish(site)

@@ -32,6 +32,7 @@ WIDE_RELATIONS = Topic("wide/relations", m.Relations)
 WIDE_ROI = Topic("wide/roi", m.RoiProposal)
 LOCAL_ROI = Topic("local/roi", m.MergedRoi)
 WIDE_SITUATION = Topic("wide/situation", m.SituationReport)
+WIDE_TASK = Topic("wide/task", m.TaskEstimate)
 WARNING = Topic("warning", m.DangerWarning)
 LOCAL_VIEWPOINT = Topic("local/viewpoint", m.Viewpoint)
 LOCAL_OVERRIDE = Topic("local/override", m.LocalOverride)
@@ -50,6 +51,7 @@ ALL_TOPICS = (
     WIDE_ROI,
     LOCAL_ROI,
     WIDE_SITUATION,
+    WIDE_TASK,
     WARNING,
     LOCAL_VIEWPOINT,
     LOCAL_OVERRIDE,

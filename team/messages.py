@@ -45,6 +45,21 @@ class Situation(StrEnum):
     COLLISION = "collision"
 
 
+class TaskMode(StrEnum):
+    """What the working robot is doing, as the wide view sees it (DESIGN §7, task mode)."""
+
+    NAVIGATION = "navigation"  # driving, turning, or standing idle
+    APPROACH = "approach"  # the last slow stretch to an object it will work on
+    MANIPULATION = "manipulation"  # the base stands while the arm works at an object
+    GRASP = "grasp"  # the gripper rests at an object it does not hold yet
+    RELEASE = "release"  # the gripper rests where it sets down what it holds
+
+    @property
+    def manipulating(self) -> bool:
+        """The modes in which the main monitor frames the end effector (the close view)."""
+        return self in (TaskMode.MANIPULATION, TaskMode.GRASP, TaskMode.RELEASE)
+
+
 class WarningLevel(StrEnum):
     GREEN = "green"
     YELLOW = "yellow"
@@ -311,6 +326,31 @@ class MergedRoi:
     threshold: float
     members: list[MergedMember]
     mode: Literal["merged", "own_roi", "override"]
+    sent_wall: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class TaskObject:
+    """An object the working robot works on: what it holds, or what it works at."""
+
+    id: int  # the wide view's track id (P/wide/objects)
+    role: Literal["held", "target"]
+    position: Vec3
+    size: Vec3
+
+
+@message("wide_task", 1)
+@dataclass(frozen=True, slots=True)
+class TaskEstimate:
+    """The working robot's task mode from the wide view's own perception (P/wide/task)."""
+
+    stamp: float
+    frame_seq: int
+    mode: TaskMode
+    since: float  # sim time the mode began
+    end_effector: Vec3 | None  # the gripper, world; None when the wide view cannot tell
+    objects: list[TaskObject]
+    robot: Vec3 | None = None  # the base's floor centre, world
     sent_wall: float = 0.0
 
 

@@ -44,6 +44,7 @@ from team.messages import (
     SimClock,
     SimTruth,
     SituationReport,
+    TaskEstimate,
     Viewpoint,
     WarningLevel,
     WideObjects,
@@ -94,6 +95,7 @@ class Console(Agent[ConsoleConfig]):
         self.rois: Inbox[RoiProposal] = self._fifo(keys.WIDE_ROI)
         self.merged: Inbox[MergedRoi] = self._fifo(keys.LOCAL_ROI)
         self.situations: Inbox[SituationReport] = self._fifo(keys.WIDE_SITUATION)
+        self.tasks: Inbox[TaskEstimate] = bus.subscribe(keys.WIDE_TASK, mode="latest")
         self.warnings: Inbox[DangerWarning] = self._fifo(keys.WARNING)
         self.viewpoints: Inbox[Viewpoint] = self._fifo(keys.LOCAL_VIEWPOINT)
         self.odometry: Inbox[LocalOdometry] = self._fifo(keys.LOCAL_ODOM)
@@ -240,6 +242,10 @@ class Console(Agent[ConsoleConfig]):
         for report in self.situations.drain():
             self._at(report.stamp)
             self._log_all([(paths.SITUATION, scene.markdown(text.situation_markdown(report)))])
+        task = self.tasks.take()
+        if task is not None:
+            self._at(task.stamp)
+            self._log_all([(paths.TASK, scene.markdown(text.task_markdown(task)))])
 
     def _local(self) -> None:
         for merged in self.merged.drain():

@@ -38,6 +38,7 @@ def build_blueprint(config: ConsoleConfig) -> rrb.Blueprint:
         rrb.TextDocumentView(origin=paths.ROI, name="ROI"),
         rrb.TextDocumentView(origin=paths.LOCAL_ROI, name="merged ROI"),
         rrb.TextDocumentView(origin=paths.SITUATION, name="situation"),
+        rrb.TextDocumentView(origin=paths.TASK, name="task mode"),
         rrb.TextDocumentView(origin=paths.VIEWPOINT, name="viewpoint"),
         rrb.TextDocumentView(origin=paths.WORKER, name="working robot"),
     )

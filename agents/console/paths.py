@@ -27,6 +27,7 @@ T_SERIES = f"{RELATIONS}/T"  # T over time
 E_SERIES = f"{RELATIONS}/objects"  # E of each object over time: .../<id>/E
 ROI = keys.WIDE_ROI.suffix  # the proposal as a table
 SITUATION = keys.WIDE_SITUATION.suffix
+TASK = keys.WIDE_TASK.suffix  # the working robot's task mode and what it works on
 
 # --- warning ----------------------------------------------------------------------
 WARNING = keys.WARNING.suffix  # level, sentence, dangerous objects

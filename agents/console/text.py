@@ -13,6 +13,7 @@ from team.messages import (
     MergedRoi,
     RoiProposal,
     SituationReport,
+    TaskEstimate,
     Viewpoint,
     WarningLevel,
     WorkerState,
@@ -116,6 +117,16 @@ def situation_markdown(report: SituationReport) -> str:
     for e in report.entries:
         thetas = " | ".join(f"{e.theta.get(s, 0.0):.2f}" for s in situations)
         lines.append(f"| #{e.id} {_escape(e.name)} | {_escape(e.sentence)} | {thetas} |")
+    return "\n".join(lines)
+
+
+def task_markdown(task: TaskEstimate) -> str:
+    """The task mode (DESIGN §7), since when, the gripper and what the robot works on."""
+    lines = [f"## task · {task.mode.value} since {task.since:.2f} s (sim time {task.stamp:.2f} s)"]
+    if task.end_effector is not None:
+        x, y, z = task.end_effector
+        lines.append(f"end effector x {x:.2f} m, y {y:.2f} m, height {z:.2f} m")
+    lines += [f"- #{o.id} {o.role}" for o in task.objects]
     return "\n".join(lines)
 
 

@@ -34,6 +34,7 @@ from agents.perception.classifier import (
     size_features,
 )
 from agents.perception.detector import RobotDetection, RobotDetector
+from agents.perception.end_effector import ArmObservation, robot_arm
 from agents.perception.floor import FloorModel, FloorNotFoundError, Plane
 from agents.perception.geometry import FloatArray, backproject
 from agents.perception.measure import ObjectGeometry, measure_object
@@ -155,6 +156,8 @@ class RobotObservation:
     score: float
     position: tuple[float, float, float] | None  # world, floor-projected centre; None: no depth
     detector_box: tuple[float, float, float, float]  # the detector's own box
+    # the body and the gripper (agents.perception.end_effector), for the task mode
+    arm: ArmObservation | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -587,7 +590,8 @@ class WidePerception:
             ]
             pos = self._robot_position(dets[0], robot_pixels, pieces)
             box = refine_robot_box(dets[0].box, pieces, classes, self.params.robot_box_margin)
-            robot = RobotObservation(box, dets[0].score, pos, dets[0].box)
+            arm = robot_arm(robot_pixels, pieces, box)
+            robot = RobotObservation(box, dets[0].score, pos, dets[0].box, arm)
         t5 = time.perf_counter()
         timings = {
             "validate": (t1 - t0) * 1e3,

@@ -3,8 +3,8 @@
 Subscribes P/cam/wide/rgbd (latest only: a late frame is worth nothing), P/local/roi and
 P/local/base/odom (the local monitor is no object of the site); publishes P/wide/objects,
 P/wide/relations, P/wide/roi (and answers queries for the latest proposal, for a local
-view that joins late), P/wide/situation and P/warning. When frames stop it publishes
-`stale`, never a silent green.
+view that joins late), P/wide/situation, P/wide/task (the robot's task mode) and
+P/warning. When frames stop it publishes `stale`, never a silent green.
 """
 
 from __future__ import annotations
@@ -42,6 +42,7 @@ class WideView(Agent[WideViewConfig]):
         self.pub_roi = self.bus.publisher(keys.WIDE_ROI)
         self.pub_situation = self.bus.publisher(keys.WIDE_SITUATION)
         self.pub_warning = self.bus.publisher(keys.WARNING)
+        self.pub_task = self.bus.publisher(keys.WIDE_TASK)
         self.latest_roi: RoiProposal | None = None
         self.bus.declare_queryable(keys.key(self.team.team, keys.WIDE_ROI), self._latest_roi)
         self.last_frame_wall = time.time()
@@ -86,6 +87,8 @@ class WideView(Agent[WideViewConfig]):
                 self.pub_roi.put(out.roi)
             if out.situation is not None:
                 self.pub_situation.put(out.situation)
+            if out.task is not None:
+                self.pub_task.put(out.task)
             if out.warning is not None:
                 warning = _sent(out.warning)
                 self.last_warning = warning
@@ -115,6 +118,7 @@ class WideView(Agent[WideViewConfig]):
             "rejected": str(self.frames_rejected),
             "roi": ", ".join(m.name for m in roi.members) if roi else "",
             "level": level,
+            "task": self.pipeline.task.mode.value,
         }
 
 

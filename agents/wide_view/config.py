@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from agents.relations.params import RelationParams
+from agents.wide_view.task_mode import TaskModeParams
 
 if TYPE_CHECKING:
     from team.config import TeamConfig
@@ -24,6 +25,9 @@ class WideViewConfig:
     # The gestalt relations, DESIGN §5 ([agents.wide_view.settings.relations]): the tool
     # names and the constants; the local view judges with the same ones.
     relations: RelationParams = field(default_factory=RelationParams)
+    # The task mode, DESIGN §7 ([agents.wide_view.settings.task]): when the robot drives,
+    # approaches, manipulates, grasps, releases, from the wide view's own perception.
+    task: TaskModeParams = field(default_factory=TaskModeParams)
 
     def __post_init__(self) -> None:
         for name in ("warning_valid_s", "frame_timeout_s"):

@@ -8,6 +8,7 @@ run the very same object in-process, built by the same `build_pipeline`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Iterable, Sequence
@@ -17,6 +18,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from agents.model_files import SITUATION_DIR, resolve_model_dir
+from agents.perception.end_effector import ArmObservation
 from agents.relations import (
     FACTORS,
     CommonFateLatch,
@@ -47,6 +49,7 @@ from agents.situation import (
     assess_frame,
 )
 from agents.wide_view.config import WideViewConfig
+from agents.wide_view.task_mode import TaskModeEstimator, TaskModeParams
 from team.messages import (
     DangerWarning,
     LocalOdometry,
@@ -60,6 +63,7 @@ from team.messages import (
     RoiOther,
     RoiProposal,
     SituationReport,
+    TaskEstimate,
     TrackedObject,
     WideObjects,
 )
@@ -86,6 +90,7 @@ class WideViewOutput:
     situation: SituationReport | None
     warning: DangerWarning | None
     timings_ms: dict[str, float] = field(default_factory=dict)
+    task: TaskEstimate | None = None  # None when the robot is not in view
 
 
 class WideViewPipeline:
@@ -105,8 +110,10 @@ class WideViewPipeline:
         factors: Iterable[str] | None = None,
         warning_valid_s: float = 0.5,
         situation_config: SituationConfig | None = None,
+        task: TaskModeParams | None = None,
     ) -> None:
         self.perception = perception
+        self.task = TaskModeEstimator(task)
         self.situation_model = situation_model
         self.params = params or RelationParams()
         # The relation model's factors (all of them unless an ablation says otherwise).
@@ -175,9 +182,10 @@ class WideViewPipeline:
     def process(self, frame: RgbdFrame, now: float) -> WideViewOutput:
         timings: dict[str, float] = {}
         t0 = time.perf_counter()
-        objects, robot, _ = self.perception.step(frame, self._teammates(frame.stamp))
+        objects, robot, perceived = self.perception.step(frame, self._teammates(frame.stamp))
         t1 = time.perf_counter()
         timings["perceive"] = (t1 - t0) * 1e3
+        task = self._task(frame, objects, robot, perceived)
         reported = WideObjects(
             stamp=frame.stamp,
             frame_seq=frame.seq,
@@ -192,13 +200,31 @@ class WideViewPipeline:
             self._members = {}  # no ROI was published: nothing to hold on to
             self.last_documents = {}
             self.last_assessment = None
-            return WideViewOutput(reported, None, None, None, None, timings)
+            return WideViewOutput(reported, None, None, None, None, timings, task)
         relations, roi = self._relate(frame, objects, robot)
         t2 = time.perf_counter()
         timings["relate"] = (t2 - t1) * 1e3
         situation, warning = self._interpret(frame, objects, robot, relations, now)
         timings["interpret"] = (time.perf_counter() - t2) * 1e3
-        return WideViewOutput(reported, relations, roi, situation, warning, timings)
+        return WideViewOutput(reported, relations, roi, situation, warning, timings, task)
+
+    def _task(
+        self,
+        frame: RgbdFrame,
+        objects: Sequence[TrackedObject],
+        robot: RobotTrack | None,
+        perceived: Any,
+    ) -> TaskEstimate | None:
+        """The task mode of this frame (agents.wide_view.task_mode), from the robot's body
+        and gripper as perception saw them (a perception without them: the robot's track)."""
+        observation = getattr(perceived, "robot", None)
+        arm = getattr(observation, "arm", None)
+        estimate = self.task.update(
+            frame.stamp, robot, arm if isinstance(arm, ArmObservation) else None, objects
+        )
+        if estimate is None:
+            return None
+        return dataclasses.replace(estimate, frame_seq=frame.seq, sent_wall=frame.sent_wall)
 
     def relate(
         self,
@@ -471,4 +497,5 @@ def build_pipeline(
         params=config.relations,
         warning_valid_s=config.warning_valid_s,
         situation_config=situation if isinstance(situation, SituationConfig) else None,
+        task=config.task,
     )

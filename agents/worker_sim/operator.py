@@ -28,7 +28,7 @@ from agents.worker_sim.catalog import build_learned, is_learned
 from agents.worker_sim.geometry import wrap_angle
 from agents.worker_sim.layout import Layout, PlacedObject
 from agents.worker_sim.scenario import ScenarioSpec, Step
-from team.messages import WorkerCommand, WorkerState
+from team.messages import TaskMode, WorkerCommand, WorkerState
 
 REACH = 0.62  # m from the cart centre to the grasp point when picking from the floor
 STANDOFF = 0.35  # m: line up this far before the final approach
@@ -91,6 +91,9 @@ class ScriptedOperator:
         self.step_name = ""
         self.done = False
         self.failed = ""
+        # What the plan is doing now, the ground truth of the task mode (DESIGN §7): for the
+        # evaluation only, which compares the wide view's estimate with it.
+        self.phase = TaskMode.NAVIGATION
         self._arm = tuple(rb.stow_pose())
         self._gripper = 0.0
         self._held: ObjectInfo | None = None
@@ -124,6 +127,7 @@ class ScriptedOperator:
             self._last = self._script.send(state)
         except StopIteration:
             self.done = True
+            self.phase = TaskMode.NAVIGATION
             self._last = Control(arm=self._arm, gripper=self._gripper)
         return self._last
 
@@ -241,9 +245,11 @@ class ScriptedOperator:
         lined_up = (
             along < -0.05 and abs(lateral) < 0.12 and abs(wrap_angle(state.pose[2] - heading)) < 0.4
         )
+        self.phase = TaskMode.NAVIGATION
         if not lined_up:  # already on the approach line: no detour to the standoff point
             state = yield from self._drive_to(state, pre, speed or DRIVE_SPEED)
         state = yield from self._turn_to(state, heading)
+        self.phase = TaskMode.APPROACH
         state = yield from self._drive_to(state, base, APPROACH_SPEED)
         return (yield from self._turn_to(state, heading))
 
@@ -280,19 +286,23 @@ class ScriptedOperator:
     # verbs
 
     def _do_wait(self, state: WorkerState, step: Step) -> Script:
+        self.phase = TaskMode.NAVIGATION
         return (yield from self._wait(state, step.seconds))
 
     def _do_via(self, state: WorkerState, step: Step) -> Script:
+        self.phase = TaskMode.NAVIGATION
         for point in step.points:
             state = yield from self._drive_to(state, point, step.speed or DRIVE_SPEED)
         return state
 
     def _do_back(self, state: WorkerState, step: Step) -> Script:
+        self.phase = TaskMode.NAVIGATION
         x, y, yaw = state.pose
         point = (x - step.distance * math.cos(yaw), y - step.distance * math.sin(yaw))
         return (yield from self._drive_to(state, point, step.speed or APPROACH_SPEED, reverse=True))
 
     def _do_ram(self, state: WorkerState, step: Step) -> Script:
+        self.phase = TaskMode.NAVIGATION
         info = self.info[step.object]
         ox, oy = info.position
         heading = math.atan2(oy - state.pose[1], ox - state.pose[0])
@@ -313,8 +323,10 @@ class ScriptedOperator:
         state = yield from self._line_up(state, info.position, heading, step.speed)
         roll = self._roll_for(state, info)
         ox, oy = info.position
+        self.phase = TaskMode.MANIPULATION
         state = yield from self._reach(state, (ox, oy, info.grip_height + HOVER), roll)
         state = yield from self._reach(state, (ox, oy, info.grip_height), roll)
+        self.phase = TaskMode.GRASP
         self._gripper = 1.0
         end = state.stamp + GRASP_TIMEOUT_S
         while not state.holding and state.stamp < end:
@@ -324,6 +336,7 @@ class ScriptedOperator:
                 f"step {self.step_index} (pick {step.object}): the gripper closed on nothing"
             )
         self._held = info
+        self.phase = TaskMode.MANIPULATION
         state = yield from self._reach(state, (ox, oy, info.grip_height + HOVER), roll)
         carry = rb.arm_inverse(rb.CARRY_POINT)
         assert carry is not None
@@ -334,11 +347,14 @@ class ScriptedOperator:
     ) -> Generator[Control, WorkerState, WorkerState]:
         heading = math.atan2(point[1] - state.pose[1], point[0] - state.pose[0])
         state = yield from self._line_up(state, point, heading, step.speed)
+        self.phase = TaskMode.MANIPULATION
         state = yield from self._reach(state, (point[0], point[1], height + HOVER))
         state = yield from self._reach(state, (point[0], point[1], height))
+        self.phase = TaskMode.RELEASE
         state = yield from self._move_arm(state, self._arm, gripper=0.0)
         state = yield from self._wait(state, 0.3)
         self._held = None
+        self.phase = TaskMode.MANIPULATION
         state = yield from self._reach(state, (point[0], point[1], height + HOVER))
         state = yield from self._move_arm(state, tuple(rb.stow_pose()))
         return (yield from self._do_back(state, Step(do="back", distance=0.3)))

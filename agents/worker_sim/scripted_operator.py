@@ -56,6 +56,7 @@ class ScriptedOperator(Agent[ScriptedOperatorConfig]):
             "scenario": self.spec.name,
             "episode": str(self.episode),
             "step": f"{policy.step_index}:{policy.step_name}",
+            "phase": policy.phase.value,
             "done": str(policy.done),
             "failed": policy.failed,
         }
