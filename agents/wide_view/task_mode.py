@@ -47,8 +47,10 @@ class TaskModeParams:
     # Driving slower than this (m/s) is an approach when there is something to work on: the
     # operator's last stretch runs at 0.15 m/s, its cruise at 0.35 m/s.
     approach_max_mps: float = 0.22
-    # ...an object whose footprint comes within this of the gripper (m), ahead of it.
-    approach_radius_m: float = 0.6
+    # ...an object whose centre lies within this of the gripper (m), ahead of it (within
+    # 60° of the way it drives), while it drives straight: the gripper moves with the body
+    # (turning on the spot, the body's median wanders while the gripper sweeps round).
+    approach_radius_m: float = 1.0
     # The arm works when the gripper's reach or height changes faster than this (m/s), and
     # counts as working for arm_memory_s after it stopped (the rest between two moves).
     arm_rate_mps: float = 0.08
@@ -60,9 +62,11 @@ class TaskModeParams:
     work_radius_m: float = 0.12
     # An object whose bottom is this far above the floor (m) is off it.
     lift_m: float = 0.03
-    # A lifted object whose footprint comes this near the gripper (m) is held; one the
-    # gripper left by more than release_gap_m is let go.
+    # A lifted object whose footprint comes this near the gripper (m) and that moves (faster
+    # than hold_speed_mps: an upright object the fingers surround reads lifted too) is held;
+    # one the gripper left by more than release_gap_m is let go.
     hold_radius_m: float = 0.12
+    hold_speed_mps: float = 0.05
     release_gap_m: float = 0.2
     # A target farther than this from what it holds (m) is not what it works on.
     target_radius_m: float = 1.0
@@ -129,7 +133,11 @@ class TaskModeEstimator:
         self._driving = False
         self._arm_active_at = -math.inf
         self.held: int | None = None
+        # Something was picked up and not yet set down, whether its track is seen or not (a
+        # pencil in the fingers is a few pixels from above).
+        self.holding = False
         self.target: int | None = None
+        self._target_last: TrackedObject | None = None  # the target as last seen
         self._last_stamp = -math.inf
 
     def update(
@@ -163,14 +171,22 @@ class TaskModeEstimator:
         self._update_held(gripper, by_id)
         held = by_id.get(self.held) if self.held is not None else None
         mode = self._decide(stamp, body, body_v, gripper, held, objects)
+        if self.mode is TaskMode.RELEASE and mode is not TaskMode.RELEASE:
+            self.holding = False  # set down: the gripper leaves it
+            self.held = None
         if mode.manipulating != self.mode.manipulating or mode is TaskMode.APPROACH:
             self.target = None  # a new stretch of work: its target is chosen afresh
         if mode is not self.mode:
             self.mode, self.since = mode, stamp
-        if self.target not in by_id or self.target == self.held:
-            # lost, or picked up: what it now works on is where the held object goes
+        if self.target == self.held or (self.target not in by_id and not mode.manipulating):
+            # picked up, or lost on the way: what it now works on is chosen afresh (while it
+            # manipulates, a target hidden by the arm stays the target, as last seen)
             self.target = self._choose_target(gripper, held, objects)
-        return self._estimate(stamp, robot, gripper, held, by_id.get(self.target or -1))
+        target = by_id.get(self.target) if self.target is not None else None
+        if target is None and self._target_last is not None:
+            target = self._target_last if self._target_last.id == self.target else None
+        self._target_last = target
+        return self._estimate(stamp, robot, gripper, held, target)
 
     # --- the parts ---------------------------------------------------------------
 
@@ -181,15 +197,19 @@ class TaskModeEstimator:
         if gripper is None:
             return
         current = by_id.get(self.held) if self.held is not None else None
-        if current is None or gripper_gap(gripper, current) > p.release_gap_m:
+        if current is not None and gripper_gap(gripper, current) > p.release_gap_m:
             self.held = None
+        if current is None:
             lifted = [
                 o
                 for o in by_id.values()
-                if is_lifted(o, p.lift_m) and gripper_gap(gripper, o) <= p.hold_radius_m
+                if is_lifted(o, p.lift_m)
+                and gripper_gap(gripper, o) <= p.hold_radius_m
+                and math.hypot(*o.velocity) > p.hold_speed_mps
             ]
             if lifted:
                 self.held = min(lifted, key=lambda o: gripper_gap(gripper, o)).id
+                self.holding = True
 
     def _decide(
         self,
@@ -201,16 +221,20 @@ class TaskModeEstimator:
         objects: Sequence[TrackedObject],
     ) -> TaskMode:
         p = self.params
+        samples = [s for s in self._samples if s.gripper is not None]
+        stamps = [s.stamp for s in samples]
+        tips = np.array([s.gripper for s in samples], dtype=np.float64).reshape(-1, 3)
         if self._driving:
-            slow = math.hypot(body_v[0], body_v[1]) <= p.approach_max_mps
-            if slow and (held is not None or self._object_ahead(gripper, body_v, objects)):
+            speed = math.hypot(body_v[0], body_v[1])
+            if speed > p.approach_max_mps or gripper is None:
+                return TaskMode.NAVIGATION
+            tip_v = fitted_rate(stamps, tips[:, :2])
+            straight = math.hypot(tip_v[0] - body_v[0], tip_v[1] - body_v[1]) <= 0.5 * speed
+            if straight and self._object_ahead(gripper, body_v, objects):
                 return TaskMode.APPROACH
             return TaskMode.NAVIGATION
         if gripper is None:
             return TaskMode.NAVIGATION
-        samples = [s for s in self._samples if s.gripper is not None]
-        stamps = [s.stamp for s in samples]
-        tips = np.array([s.gripper for s in samples], dtype=np.float64).reshape(-1, 3)
         reach = np.hypot(tips[:, 0] - body[0], tips[:, 1] - body[1])
         reach_rate = abs(float(fitted_rate(stamps, reach)[0]))
         height_rate = abs(float(fitted_rate(stamps, tips[:, 2])[0]))
@@ -219,9 +243,9 @@ class TaskModeEstimator:
         resting = float(np.linalg.norm(fitted_rate(stamps, tips))) < p.rest_mps
         was_working = self.mode.manipulating
         if resting and was_working:
-            if held is not None and self._set_down(held, objects):
+            if self.holding and self._set_down(gripper, held, objects):
                 return TaskMode.RELEASE
-            if held is None and self._at_object(gripper, objects) is not None:
+            if not self.holding and self._at_object(gripper, self._with_target(objects)):
                 return TaskMode.GRASP
         if stamp - self._arm_active_at <= p.arm_memory_s:
             return TaskMode.MANIPULATION
@@ -235,28 +259,47 @@ class TaskModeEstimator:
     ) -> bool:
         if gripper is None:
             return False
+        speed = math.hypot(body_v[0], body_v[1])
         for o in objects:
-            ahead = (o.position[0] - gripper[0]) * body_v[0] + (o.position[1] - gripper[1]) * (
-                body_v[1]
-            )
-            if ahead > 0 and footprint_gap(gripper, o) <= self.params.approach_radius_m:
+            dx, dy = o.position[0] - gripper[0], o.position[1] - gripper[1]
+            distance = math.hypot(dx, dy)
+            if distance > self.params.approach_radius_m:
+                continue
+            # within 60° of the way it drives (or right at the gripper)
+            if distance < 0.05 or (dx * body_v[0] + dy * body_v[1]) >= 0.5 * distance * speed:
                 return True
         return False
+
+    def _with_target(self, objects: Sequence[TrackedObject]) -> list[TrackedObject]:
+        """The objects, and the target as last seen if its track is gone (under the arm)."""
+        out = list(objects)
+        last = self._target_last
+        if last is not None and all(o.id != last.id for o in out):
+            out.append(last)
+        return out
 
     def _at_object(
         self, gripper: tuple[float, float, float], objects: Sequence[TrackedObject]
     ) -> TrackedObject | None:
-        """The object the gripper rests at (within work_radius_m of its footprint, below its
-        top plus that), the nearest; None when it rests at none."""
+        """The object the gripper rests at (within work_radius_m of its footprint and of its
+        top), the nearest; None when it rests at none."""
         p = self.params
         near = [o for o in objects if gripper_gap(gripper, o) <= p.work_radius_m]
         return min(near, key=lambda o: gripper_gap(gripper, o)) if near else None
 
-    def _set_down(self, held: TrackedObject, objects: Sequence[TrackedObject]) -> bool:
-        """What it holds is down: near the floor, or over another object's footprint."""
-        if not is_lifted(held, 2.0 * self.params.lift_m):
+    def _set_down(
+        self,
+        gripper: tuple[float, float, float],
+        held: TrackedObject | None,
+        objects: Sequence[TrackedObject],
+    ) -> bool:
+        """What it holds is down: near the floor, or it (or, unseen, the gripper) over
+        another object's footprint: the holder, the hole."""
+        if held is not None and not is_lifted(held, 2.0 * self.params.lift_m):
             return True
-        return any(o.id != held.id and footprint_gap(held.position, o) <= 0.0 for o in objects)
+        point = held.position if held is not None else gripper
+        others = [o for o in self._with_target(objects) if held is None or o.id != held.id]
+        return any(footprint_gap(point, o) <= 0.0 for o in others)
 
     def _choose_target(
         self,

@@ -20,12 +20,17 @@ from team.messages import NameProbability, TaskEstimate, TaskMode, TrackedObject
 DT = 1.0 / 15.0
 
 
-def track(object_id: int, position: tuple[float, float, float], size: tuple[float, ...]):
+def track(
+    object_id: int,
+    position: tuple[float, float, float],
+    size: tuple[float, ...],
+    velocity: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> TrackedObject:
     return TrackedObject(
         id=object_id,
         names=[NameProbability("pipe", 1.0)],
         position=position,
-        velocity=(0.0, 0.0, 0.0),
+        velocity=velocity,
         size=(size[0], size[1], size[2]),
         box=(0.0, 0.0, 1.0, 1.0),
     )
@@ -133,41 +138,45 @@ def test_a_slow_drive_to_an_object_is_an_approach() -> None:
 
 def test_a_grasp_then_a_lift_holds_the_object_and_a_set_down_releases_it() -> None:
     # The whole grasp, standing: the gripper descends onto a pencil (0.5 s), rests on it for
-    # 0.8 s (grasp), then lifts it 0.2 m in 0.5 s: the pencil's bottom leaves the floor
-    # (above 0.03 m) next to the gripper, so it is held, and the arm works: manipulation.
+    # 0.8 s (grasp: the fingers round it, the upright pencil may read lifted, but it does
+    # not move), then lifts it 0.2 m in 0.5 s: the pencil's bottom leaves the floor (above
+    # 0.03 m) next to the gripper and it moves (0.375 m/s > 0.05), so it is held, and the
+    # arm works: manipulation.
     # Then the gripper lowers it over a holder until the pencil stands in it and rests:
     # holding, down over another object's footprint: release. Then it rises without it
     # (0.25 m away, more than 0.2): nothing held any more.
     est = TaskModeEstimator()
     body = (0.0, 0.0)
     holder = track(9, (0.62, 0.3, 0.05), (0.1, 0.1, 0.1))
-    frames: list[tuple[float, float, float, float]] = []  # t, gripper height, pencil z, y
+    # t, gripper height, pencil z, y, the pencil's speed (vertical, sideways)
+    frames: list[tuple[float, float, float, float, float, float]] = []
     t = 0.0
+    lift = 0.2 / (8 * DT)
     for k in range(8):  # descend 0.35 -> 0.15
-        frames.append((t, 0.35 - 0.2 * k / 7, 0.1, 0.0))
+        frames.append((t, 0.35 - 0.2 * k / 7, 0.1, 0.0, 0.0, 0.0))
         t += DT
     for _ in range(12):  # rest on it
-        frames.append((t, 0.15, 0.1, 0.0))
+        frames.append((t, 0.15, 0.1, 0.0, 0.0, 0.0))
         t += DT
     for k in range(8):  # lift 0.2 m with the pencil
-        frames.append((t, 0.15 + 0.2 * (k + 1) / 8, 0.1 + 0.2 * (k + 1) / 8, 0.0))
+        frames.append((t, 0.15 + 0.2 * (k + 1) / 8, 0.1 + 0.2 * (k + 1) / 8, 0.0, lift, 0.0))
         t += DT
     for k in range(8):  # carry across to the holder, 0.3 m sideways, at that height
         y = 0.3 * (k + 1) / 8
-        frames.append((t, 0.35, 0.3, y))
+        frames.append((t, 0.35, 0.3, y, 0.0, 1.5 * lift))
         t += DT
     for k in range(8):  # lower it into the holder: its bottom 0.08 m up, inside the rim
-        frames.append((t, 0.35 - 0.1 * (k + 1) / 8, 0.3 - 0.1 * (k + 1) / 8, 0.3))
+        frames.append((t, 0.35 - 0.1 * (k + 1) / 8, 0.3 - 0.1 * (k + 1) / 8, 0.3, -lift / 2, 0.0))
         t += DT
     for _ in range(12):  # rest: the fingers open
-        frames.append((t, 0.25, 0.2, 0.3))
+        frames.append((t, 0.25, 0.2, 0.3, 0.0, 0.0))
         t += DT
     for k in range(8):  # rise without it
-        frames.append((t, 0.25 + 0.3 * (k + 1) / 8, 0.2, 0.3))
+        frames.append((t, 0.25 + 0.3 * (k + 1) / 8, 0.2, 0.3, 0.0, 0.0))
         t += DT
     modes = []
-    for stamp, height, pencil_z, y in frames:
-        pencil = track(4, (0.62, y, pencil_z), (0.04, 0.04, 0.2))
+    for stamp, height, pencil_z, y, vz, vy in frames:
+        pencil = track(4, (0.62, y, pencil_z), (0.04, 0.04, 0.2), (0.0, vy, vz))
         gripper = ArmObservation(body, (0.62, y, height))
         out = est.update(stamp, None, gripper, [pencil, holder])
         assert out is not None
@@ -184,7 +193,7 @@ def test_a_grasp_then_a_lift_holds_the_object_and_a_set_down_releases_it() -> No
     # while it releases, the objects it works on: the pencil held, the holder its target
     roles = {(o.id, o.role) for o in releasing[-1].objects}
     assert roles == {(4, "held"), (9, "target")}
-    assert est.held is None  # after rising 0.3 m above it
+    assert est.held is None and not est.holding  # after rising 0.3 m above it
 
 
 def test_without_the_robot_there_is_no_estimate_and_bad_settings_are_refused() -> None:
