@@ -77,6 +77,11 @@ EVALUATIONS: dict[str, Entry] = {
         "lab.eval.viewpoint:plan_eval",
         "the local view, baselines, the bound",
     ),
+    "task": Entry(
+        "lab.eval.task:eval_task",
+        "lab.eval.task:plan_eval",
+        "task mode accuracy, the close view while manipulating",
+    ),
     "all": Entry("lab.eval.all:eval_all", "lab.eval.all:plan_all", "every figure of DESIGN §9"),
 }
 #: `team tune WHAT`: the evaluation on the tune range, for any parameter search (`--set`).

@@ -249,6 +249,7 @@ class EpisodeRun:
             inbox_objects: WideObjects | None = None
             inbox_proposal: RoiProposal | None = None
             inbox_frame: RgbdFrame | None = None
+            inbox_task: TaskEstimate | None = None
             while not site.judge.done and site.time < end:
                 site.apply_worker_command(operator.command(site.worker_state(), time.time()))
                 site.step()
@@ -279,6 +280,7 @@ class EpisodeRun:
                         stats.rejected += bool(record.rejected)
                         if record.output is not None and self.proposal == "wide":
                             inbox_objects = record.output.objects
+                            inbox_task = record.output.task or inbox_task
                             if record.output.roi is not None:
                                 inbox_proposal = record.output.roi
                     if self.proposal == "reference":
@@ -296,9 +298,10 @@ class EpisodeRun:
                     next_local = max(next_local + local_period, now + 0.5 * local_period)
                     t1 = time.perf_counter()
                     local_tick = self._tick_local(
-                        core, now, odometry, inbox_proposal, inbox_objects, inbox_frame
+                        core, now, odometry, inbox_proposal, inbox_objects, inbox_frame, inbox_task
                     )
                     inbox_proposal = inbox_objects = inbox_frame = None
+                    inbox_task = None
                     stats.local_s += time.perf_counter() - t1
                     if local_tick.command is not None:
                         site.apply_local_command(local_tick.command)
@@ -333,9 +336,10 @@ class EpisodeRun:
         proposal: RoiProposal | None,
         objects: WideObjects | None,
         frame: RgbdFrame | None,
+        task: TaskEstimate | None = None,
     ) -> TickOutput:
         """One step of the local view's agent loop: observe (odometry, proposal, wide
-        objects, frame, in the agent's order), then think."""
+        objects, task mode, frame, in the agent's order), then think."""
         from agents.perception.pipeline import FrameRejected
 
         core.on_odometry(odometry)
@@ -343,6 +347,8 @@ class EpisodeRun:
             core.on_proposal(proposal, now)
         if objects is not None:
             core.on_wide_objects(objects, now)
+        if task is not None:
+            core.on_task(task, now)
         if frame is not None:
             with contextlib.suppress(FrameRejected):  # the agent drops such a frame
                 core.on_frame(frame, now)

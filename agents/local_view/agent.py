@@ -1,6 +1,6 @@
 """The local-view monitor (DESIGN §7): its own camera, the ROI merge, the viewpoint, the base.
 
-Subscribes P/cam/local/rgbd, P/local/base/odom, P/wide/roi, P/wide/objects and
+Subscribes P/cam/local/rgbd, P/local/base/odom, P/wide/roi, P/wide/objects, P/wide/task and
 P/local/override (latest only: each is a state, the newest supersedes the rest); publishes
 P/local/roi, P/local/viewpoint and P/local/base/cmd. A local view that starts late asks the
 wide view's queryable for the latest proposal. The work itself is `LocalViewCore`; this class
@@ -48,6 +48,7 @@ class LocalView(Agent[LocalViewConfig]):
         self.odom = self.bus.subscribe(keys.LOCAL_ODOM, mode="latest")
         self.proposals = self.bus.subscribe(keys.WIDE_ROI, mode="latest")
         self.wide_objects = self.bus.subscribe(keys.WIDE_OBJECTS, mode="latest")
+        self.tasks = self.bus.subscribe(keys.WIDE_TASK, mode="latest")
         self.overrides = self.bus.subscribe(keys.LOCAL_OVERRIDE, mode="latest")
         self.pub_roi = self.bus.publisher(keys.LOCAL_ROI)
         self.pub_viewpoint = self.bus.publisher(keys.LOCAL_VIEWPOINT)
@@ -108,6 +109,9 @@ class LocalView(Agent[LocalViewConfig]):
             wide = self.wide_objects.take()
             if wide is not None:
                 self.core.on_wide_objects(wide, now)
+            task = self.tasks.take()
+            if task is not None:
+                self.core.on_task(task, now)
             override = self.overrides.take()
             if override is not None:
                 self.core.on_override(override, now)
@@ -154,6 +158,7 @@ class LocalView(Agent[LocalViewConfig]):
             "rejected": str(self.frames_rejected),
             "switches": str(core.selector.switches),
             "fetched": str(self.fetched),
+            "close_view": str(core.close_view.active),
         }
         if selection is not None:
             x, y, yaw = selection.target

@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
 
+from agents.local_view.close_view import CloseViewParams
 from agents.local_view.kinematics import OmniGeometry
 from agents.local_view.merge import MergeParams
 from agents.local_view.motion import MotionParams
@@ -56,6 +57,8 @@ class LocalViewConfig:
     camera: CameraModel = field(default_factory=CameraModel)
     # The operator's override lease.
     override: OverrideParams = field(default_factory=OverrideParams)
+    # DESIGN §7, task mode: the main monitor's close view while the robot works.
+    close_view: CloseViewParams = field(default_factory=CloseViewParams)
 
     # --- how the viewpoint follows the ROI ----------------------------------------------
     # Objects within watch_gap_m of the robot's way over the next watch_horizon_s (at its

@@ -16,6 +16,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+from agents.local_view.close_view import CloseView
 from agents.local_view.config import LocalViewConfig
 from agents.local_view.kinematics import body_to_world, wheel_speeds, world_to_body
 from agents.local_view.merge import LocalObject, MergeResult, local_member_id, merge_roi
@@ -41,6 +42,7 @@ from team.messages import (
     RgbdFrame,
     RobotTrack,
     RoiProposal,
+    TaskEstimate,
     TrackedObject,
     Viewpoint,
     WideObjects,
@@ -72,6 +74,7 @@ class LocalViewCore:
         self.steady = SteadyMembers(config.member_join_s, config.member_leave_s)
         self.motion = MotionController(config.motion, config.base, config.safety, config.dt)
         self.lease = OverrideLease(config.override.max_lease_s)
+        self.close_view = CloseView(config.close_view, config.viewpoint, config.safety)
         self.geometry = config.base
         self.proposal: RoiProposal | None = None
         self.proposal_wall: float | None = None
@@ -118,6 +121,9 @@ class LocalViewCore:
     def on_wide_objects(self, objects: WideObjects, now_wall: float) -> None:
         self.wide = objects
         self.wide_wall = now_wall
+
+    def on_task(self, task: TaskEstimate, now_wall: float) -> None:
+        self.close_view.on_task(task, now_wall)
 
     def on_odometry(self, odom: LocalOdometry) -> None:
         self.odom = odom
@@ -303,8 +309,15 @@ class LocalViewCore:
         if working is not None:
             obstacles.append(Obstacle(*working.position, working.radius, *working.velocity))
 
+        # DESIGN §7, task mode: while the robot works and this is the main monitor, its
+        # target is the close view (agents.local_view.close_view), not the ROI view's.
+        close = (
+            self.close_view.target(scene, odom.pose, self.selector.camera, now_wall)
+            if lease is None
+            else None
+        )
         selection = None
-        if lease is None and members:
+        if close is None and lease is None and members:
             # The viewpoint is chosen every viewpoint_period_s (scoring is the costly part;
             # the motion runs every tick) and at once when the ROI's membership changes.
             ids = frozenset(member_ids)
@@ -321,6 +334,7 @@ class LocalViewCore:
             elif self.last_selection is not None:
                 selection = self.selector.follow(self.last_selection, scene)
         self.last_selection = selection
+        selection = close or selection
 
         mode: ViewpointMode
         if lease is not None:
@@ -357,6 +371,8 @@ class LocalViewCore:
                 safety = c.safety
                 reach = c.motion.roi_keep_away_m - safety.footprint_radius_m - safety.distance_m
                 go_around.append(Obstacle(*aim, max(reach - c.motion.detour_margin_m, 0.0)))
+        if close is not None:
+            aim, go_around = self.close_view.work_point(), []
         motion = self.motion.step(
             odom.pose,
             odom.velocity,

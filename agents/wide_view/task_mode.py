@@ -53,8 +53,11 @@ class TaskModeParams:
     approach_radius_m: float = 1.0
     # The arm works when the gripper's reach or height changes faster than this (m/s), and
     # counts as working for arm_memory_s after it stopped (the rest between two moves).
-    arm_rate_mps: float = 0.08
-    arm_memory_s: float = 0.4
+    arm_rate_mps: float = 0.06
+    arm_memory_s: float = 0.7
+    # The gripper sweeping round faster than this (m/s) and three times faster than its
+    # reach or height change is the robot turning on the spot, not the arm working.
+    turn_sweep_mps: float = 0.2
     # The gripper rests below this world speed (m/s).
     rest_mps: float = 0.05
     # The gripper is at an object when its position lies within this of the object's
@@ -178,7 +181,8 @@ class TaskModeEstimator:
             self.target = None  # a new stretch of work: its target is chosen afresh
         if mode is not self.mode:
             self.mode, self.since = mode, stamp
-        if self.target == self.held or (self.target not in by_id and not mode.manipulating):
+        lost = self.target not in by_id and not mode.manipulating
+        if self.target is None or self.target == self.held or lost:
             # picked up, or lost on the way: what it now works on is chosen afresh (while it
             # manipulates, a target hidden by the arm stays the target, as last seen)
             self.target = self._choose_target(gripper, held, objects)
@@ -229,7 +233,8 @@ class TaskModeEstimator:
             if speed > p.approach_max_mps or gripper is None:
                 return TaskMode.NAVIGATION
             tip_v = fitted_rate(stamps, tips[:, :2])
-            straight = math.hypot(tip_v[0] - body_v[0], tip_v[1] - body_v[1]) <= 0.5 * speed
+            slip = math.hypot(tip_v[0] - body_v[0], tip_v[1] - body_v[1])
+            straight = slip <= 0.5 * speed + p.arm_rate_mps
             if straight and self._object_ahead(gripper, body_v, objects):
                 return TaskMode.APPROACH
             return TaskMode.NAVIGATION
@@ -238,7 +243,12 @@ class TaskModeEstimator:
         reach = np.hypot(tips[:, 0] - body[0], tips[:, 1] - body[1])
         reach_rate = abs(float(fitted_rate(stamps, reach)[0]))
         height_rate = abs(float(fitted_rate(stamps, tips[:, 2])[0]))
-        if max(reach_rate, height_rate) > p.arm_rate_mps:
+        tip_v = fitted_rate(stamps, tips[:, :2])
+        sweep = math.sqrt(max(float(tip_v @ tip_v) - reach_rate**2, 0.0))
+        turning = sweep > p.turn_sweep_mps and sweep > 3.0 * max(reach_rate, height_rate)
+        if turning:
+            self._arm_active_at = -math.inf  # the robot turns: whatever the arm did is over
+        elif max(reach_rate, height_rate) > p.arm_rate_mps:
             self._arm_active_at = stamp
         resting = float(np.linalg.norm(fitted_rate(stamps, tips))) < p.rest_mps
         was_working = self.mode.manipulating

@@ -40,9 +40,6 @@ JOINT_TOLERANCE = 0.01  # rad
 HOVER = 0.12  # m above the grasp height before descending
 GRASP_TIMEOUT_S = 3.0
 CREEP = 0.15  # m: closer than this the operator only inches forward or back
-# m: lining up to work at an object, the drive is its approach once the grasp point comes
-# this near the object (the task mode's ground truth, DESIGN §7)
-APPROACH_RANGE = 1.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,7 +94,6 @@ class ScriptedOperator:
         # What the plan is doing now, the ground truth of the task mode (DESIGN §7): for the
         # evaluation only, which compares the wide view's estimate with it.
         self.phase = TaskMode.NAVIGATION
-        self._approach_to: tuple[float, float] | None = None  # lining up to work there
         self._arm = tuple(rb.stow_pose())
         self._gripper = 0.0
         self._held: ObjectInfo | None = None
@@ -129,11 +125,6 @@ class ScriptedOperator:
             return Control(arm=self._arm, gripper=self._gripper)
         try:
             self._last = self._script.send(state)
-            if self._approach_to is not None:
-                x, y, yaw = state.pose
-                reach = (x + REACH * math.cos(yaw), y + REACH * math.sin(yaw))
-                near = math.dist(reach, self._approach_to) <= APPROACH_RANGE
-                self.phase = TaskMode.APPROACH if near else TaskMode.NAVIGATION
         except StopIteration:
             self.done = True
             self.phase = TaskMode.NAVIGATION
@@ -243,15 +234,10 @@ class ScriptedOperator:
         return (yield from self._move_arm(state, q))
 
     def _line_up(
-        self,
-        state: WorkerState,
-        target: tuple[float, float],
-        heading: float,
-        speed: float,
-        work_at: tuple[float, float] | None = None,
+        self, state: WorkerState, target: tuple[float, float], heading: float, speed: float
     ) -> Generator[Control, WorkerState, WorkerState]:
-        """Bring the cart to where the grasp point can reach `target` straight ahead; the
-        drive is an approach once the grasp point nears `work_at` (default `target`)."""
+        """Bring the cart to where the grasp point can reach `target` straight ahead: the
+        drive to the standoff point is navigation, the slow last stretch the approach."""
         u = (math.cos(heading), math.sin(heading))
         base = (target[0] - REACH * u[0], target[1] - REACH * u[1])
         pre = (base[0] - STANDOFF * u[0], base[1] - STANDOFF * u[1])
@@ -260,14 +246,13 @@ class ScriptedOperator:
         lined_up = (
             along < -0.05 and abs(lateral) < 0.12 and abs(wrap_angle(state.pose[2] - heading)) < 0.4
         )
-        self._approach_to = work_at or target
+        self.phase = TaskMode.NAVIGATION
         if not lined_up:  # already on the approach line: no detour to the standoff point
             state = yield from self._drive_to(state, pre, speed or DRIVE_SPEED)
         state = yield from self._turn_to(state, heading)
+        self.phase = TaskMode.APPROACH
         state = yield from self._drive_to(state, base, APPROACH_SPEED)
-        state = yield from self._turn_to(state, heading)
-        self._approach_to = None
-        return state
+        return (yield from self._turn_to(state, heading))
 
     def _approach_heading(self, state: WorkerState, info: ObjectInfo) -> float:
         ox, oy = info.position
@@ -359,15 +344,10 @@ class ScriptedOperator:
         return (yield from self._move_arm(state, carry))
 
     def _set_down(
-        self,
-        state: WorkerState,
-        point: tuple[float, float],
-        height: float,
-        step: Step,
-        work_at: tuple[float, float],
+        self, state: WorkerState, point: tuple[float, float], height: float, step: Step
     ) -> Generator[Control, WorkerState, WorkerState]:
         heading = math.atan2(point[1] - state.pose[1], point[0] - state.pose[0])
-        state = yield from self._line_up(state, point, heading, step.speed, work_at)
+        state = yield from self._line_up(state, point, heading, step.speed)
         self.phase = TaskMode.MANIPULATION
         state = yield from self._reach(state, (point[0], point[1], height + HOVER))
         state = yield from self._reach(state, (point[0], point[1], height))
@@ -385,14 +365,14 @@ class ScriptedOperator:
         held = self._held
         height = (held.grip_height if held else 0.05) + 0.01
         point = (dest.position[0] + step.offset[0], dest.position[1] + step.offset[1])
-        return (yield from self._set_down(state, point, height, step, dest.position))
+        return (yield from self._set_down(state, point, height, step))
 
     def _do_peg(self, state: WorkerState, step: Step) -> Script:
         holder = self.info[step.object]
         held = self._held
         # the held object's bottom 2 cm inside the holder's rim, then let go
         height = holder.size[2] - 0.02 + (held.grip_height if held else 0.15)
-        return (yield from self._set_down(state, holder.position, height, step, holder.position))
+        return (yield from self._set_down(state, holder.position, height, step))
 
 
 def run_episode(

@@ -693,6 +693,11 @@ class Site:
             link_segment(self.robot_uid, self._joint[name]) for name in ("finger_a", "finger_b")
         )
 
+    def gripper_segments(self) -> tuple[int, ...]:
+        """The link-level segmentation values of the end effector: the palm and the fingers
+        (`render(links=True)`), for judges of the task mode's close view."""
+        return (link_segment(self.robot_uid, self._palm), *self.finger_segments())
+
     def worker_state(self) -> WorkerState:
         w = self.worker
         return WorkerState(
