@@ -56,8 +56,9 @@ class TaskModeParams:
     arm_rate_mps: float = 0.06
     arm_memory_s: float = 0.7
     # The gripper sweeping round faster than this (m/s) and three times faster than its
-    # reach or height change is the robot turning on the spot, not the arm working.
-    turn_sweep_mps: float = 0.2
+    # reach or height change is the robot turning on the spot, not the arm working (a turn
+    # sweeps it at 0.45-0.6 m/s; a wrist roll shifts its farthest points at less than 0.2).
+    turn_sweep_mps: float = 0.3
     # The gripper rests below this world speed (m/s).
     rest_mps: float = 0.05
     # The gripper is at an object when its position lies within this of the object's

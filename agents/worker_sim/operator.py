@@ -40,6 +40,9 @@ JOINT_TOLERANCE = 0.01  # rad
 HOVER = 0.12  # m above the grasp height before descending
 GRASP_TIMEOUT_S = 3.0
 CREEP = 0.15  # m: closer than this the operator only inches forward or back
+# m: lining up from this near where the cart will stand, the whole drive is the approach;
+# from farther, the drive to the standoff point is navigation (the task mode's ground truth)
+APPROACH_RANGE = 1.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -237,7 +240,7 @@ class ScriptedOperator:
         self, state: WorkerState, target: tuple[float, float], heading: float, speed: float
     ) -> Generator[Control, WorkerState, WorkerState]:
         """Bring the cart to where the grasp point can reach `target` straight ahead: the
-        drive to the standoff point is navigation, the slow last stretch the approach."""
+        slow last stretch is the approach, and so is all of it from nearby."""
         u = (math.cos(heading), math.sin(heading))
         base = (target[0] - REACH * u[0], target[1] - REACH * u[1])
         pre = (base[0] - STANDOFF * u[0], base[1] - STANDOFF * u[1])
@@ -246,7 +249,8 @@ class ScriptedOperator:
         lined_up = (
             along < -0.05 and abs(lateral) < 0.12 and abs(wrap_angle(state.pose[2] - heading)) < 0.4
         )
-        self.phase = TaskMode.NAVIGATION
+        near = math.dist(state.pose[:2], base) <= APPROACH_RANGE
+        self.phase = TaskMode.APPROACH if near else TaskMode.NAVIGATION
         if not lined_up:  # already on the approach line: no detour to the standoff point
             state = yield from self._drive_to(state, pre, speed or DRIVE_SPEED)
         state = yield from self._turn_to(state, heading)

@@ -67,3 +67,39 @@ def test_scripted_operator_copes_with_other_seeds(name: str, episode: int) -> No
     site, operator, _ = _run(name, episode)
     with site:
         assert site.judge.success and not operator.failed
+
+
+@pytest.mark.slow
+def test_the_operators_phase_follows_its_plan_for_the_task_mode_ground_truth() -> None:
+    # peg_in_hole: pick the pencil (approach on the line it stands on, reach, close the
+    # gripper until it holds, lift), drive via a waypoint, line up at the holder (the drive
+    # to its standoff point is navigation, the slow last stretch the approach), lower,
+    # open, rise, stow, back off, wait (the episode may end, the pencil settled, before
+    # the backing off). The phases in the order they come, each while the robot does what
+    # it names: grasp ends once the gripper holds, release while it opens.
+    from team.messages import TaskMode
+
+    spec = load_scenario("peg_in_hole")
+    layout = resolve(spec, 0)
+    phases: list[TaskMode] = []
+    held_in: dict[TaskMode, set[bool]] = {}
+    with Site(layout, episode=0) as site:
+        operator = ScriptedOperator(spec, layout, site.config.control_hz)
+        while not site.judge.done:
+            state = site.worker_state()
+            site.apply_worker_command(operator.command(state))
+            site.step()
+            if not phases or phases[-1] is not operator.phase:
+                phases.append(operator.phase)
+            held_in.setdefault(operator.phase, set()).add(state.holding)
+    n, a, m, g, r = (
+        TaskMode.NAVIGATION,
+        TaskMode.APPROACH,
+        TaskMode.MANIPULATION,
+        TaskMode.GRASP,
+        TaskMode.RELEASE,
+    )
+    assert phases[:10] == [n, a, m, g, m, n, a, m, r, m], phases
+    assert phases[10:] in ([], [n]), phases
+    assert held_in[g] == {False}  # the grasp ends as the gripper holds the pencil
+    assert True in held_in[r]  # it lets go while releasing
