@@ -55,6 +55,8 @@ HEADLINE = {
     "transportation": (TaskMode.GRASP, TaskMode.RELEASE),
 }
 VIEWERS = ("local", "fixed_corners", "follow_behind")
+#: The scripted operator's verbs that work with the arm (agents.worker_sim.operator).
+MANIPULATING_VERBS = frozenset({"pick", "place", "peg"})
 
 
 @dataclass(slots=True)
@@ -246,12 +248,17 @@ class TaskEpisode:
 def task_episode(job: TaskJob) -> TaskEpisode:
     """One episode through the loop, every judge observing its ticks."""
     from agents.local_view.core import LocalViewCore
+    from agents.worker_sim.scenario import load_scenario
     from lab.episodes import EpisodeRun
     from lab.eval.viewpoint import load_models
 
     started = time.perf_counter()
     pipeline, perception = load_models(job.setup, "wide")
-    core = LocalViewCore(job.setup.local, perception)
+    # A plan that never manipulates has no close view to judge: the wide view alone
+    # (its mode is still judged), which spares the local camera's renders.
+    spec = load_scenario(job.scenario)
+    manipulates = any(step.do in MANIPULATING_VERBS for step in spec.operator)
+    core = LocalViewCore(job.setup.local, perception) if manipulates else None
     run = EpisodeRun(
         job.scenario,
         job.episode,
