@@ -25,6 +25,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from agents.local_view.motion import MotionParams
 from agents.local_view.safety import SafetyParams
 from agents.local_view.viewpoint import (
     CameraModel,
@@ -63,12 +64,21 @@ class CloseViewParams:
     task_timeout_s: float = 1.0
     # Navigation must hold this long (s, the estimate's sim time) before the close view ends.
     leave_after_s: float = 1.0
+    # The base's planar limits while it takes and holds the close view (m/s, m/s², m/s³):
+    # gentler than the ROI view's, so the view the operator works by stays steady.
+    max_speed: float = 0.4
+    max_acceleration: float = 0.4
+    max_jerk: float = 1.0
 
     def __post_init__(self) -> None:
         if not self.radii or any(not (math.isfinite(r) and 0.5 <= r <= 3.5) for r in self.radii):
             raise ValueError(f"close_view.radii must lie within [0.5, 3.5] m, got {self.radii!r}")
         if self.bearings < 4:
             raise ValueError(f"close_view.bearings must be >= 4, got {self.bearings!r}")
+        for name in ("max_speed", "max_acceleration", "max_jerk"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"close_view.{name} must be > 0, got {value!r}")
         for name in ("gap_weight", "task_timeout_s", "leave_after_s", "end_effector_drop_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
@@ -244,6 +254,16 @@ class CloseView:
             chosen = replace(chosen, switched=True)
         self.current, self.active = chosen, True
         return chosen
+
+    def motion_limits(self, motion: MotionParams) -> MotionParams:
+        """The motion's settings with the close view's gentler planar limits."""
+        p = self.params
+        return replace(
+            motion,
+            max_speed=min(motion.max_speed, p.max_speed),
+            max_acceleration=min(motion.max_acceleration, p.max_acceleration),
+            max_jerk=min(motion.max_jerk, p.max_jerk),
+        )
 
     def work_point(self) -> tuple[float, float] | None:
         """Where the camera faces while the close view holds: the end effector and what it

@@ -75,6 +75,7 @@ class LocalViewCore:
         self.motion = MotionController(config.motion, config.base, config.safety, config.dt)
         self.lease = OverrideLease(config.override.max_lease_s)
         self.close_view = CloseView(config.close_view, config.viewpoint, config.safety)
+        self._close_motion = self.close_view.motion_limits(config.motion)
         self.geometry = config.base
         self.proposal: RoiProposal | None = None
         self.proposal_wall: float | None = None
@@ -373,6 +374,7 @@ class LocalViewCore:
                 go_around.append(Obstacle(*aim, max(reach - c.motion.detour_margin_m, 0.0)))
         if close is not None:
             aim, go_around = self.close_view.work_point(), []
+        self.motion.params = self._close_motion if close is not None else c.motion
         motion = self.motion.step(
             odom.pose,
             odom.velocity,

@@ -137,3 +137,52 @@ def test_the_close_view_holds_while_the_robot_works_and_ends_when_it_drives_on()
     assert other.target(scene, (2.0, 0.0, math.pi), CameraModel(), 100.0) is None
     view.on_task(estimate([holder]), 100.0)
     assert view.target(scene, (2.0, 0.0, math.pi), CameraModel(), 102.0) is None
+
+
+def test_the_core_takes_the_close_view_while_the_robot_works_and_then_the_roi_view() -> None:
+    # The local view's core with a ROI proposal (a valve) and the robot's track: with a
+    # manipulation estimate the main monitor's target is the close view (its key and the
+    # breakdown's close_view say so), and the base moves under the close view's gentler
+    # limits; 1.2 s of navigation later the ROI view's selector has it again.
+    from agents.local_view.close_view import CLOSE
+    from agents.local_view.config import LocalViewConfig
+    from agents.local_view.core import LocalViewCore
+    from team.messages import (
+        LocalOdometry,
+        RelationEntry,
+        RobotTrack,
+        RoiMember,
+        RoiProposal,
+    )
+
+    config = LocalViewConfig(own_perception=False)
+    core = LocalViewCore(config, None)
+    robot = RobotTrack((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0, 1.0), 0.9)
+    valve = RoiMember(
+        9,
+        "holder",
+        (0.62, 0.0, 0.05),
+        (0.1, 0.1, 0.1),
+        RelationEntry(9, "holder", False, 0.1, 0.0, 0.9, 0.7, 0.85),
+    )
+    holder = TaskObject(9, "target", (0.62, 0.0, 0.05), (0.1, 0.1, 0.1))
+    pose = (2.2, -1.0, math.pi)
+    for k in range(3):
+        now = 100.0 + 0.05 * k
+        core.on_odometry(LocalOdometry(10.0 + 0.05 * k, pose, (0.0, 0.0, 0.0)))
+        core.on_proposal(RoiProposal(k + 1, 10.0 + 0.05 * k, 0.5, [valve], [], robot=robot), now)
+        core.on_task(estimate([holder], stamp=10.0 + 0.05 * k), now)
+        out = core.tick(now)
+        assert out.selection is not None and out.selection.key == CLOSE
+        assert out.viewpoint is not None and out.viewpoint.breakdown["close_view"] == 1.0
+        assert core.motion.params.max_jerk == config.close_view.max_jerk
+    core.on_task(estimate([holder], TaskMode.NAVIGATION, stamp=10.2), 100.2)
+    core.on_odometry(LocalOdometry(10.2, pose, (0.0, 0.0, 0.0)))
+    core.on_proposal(RoiProposal(5, 10.2, 0.5, [valve], [], robot=robot), 100.2)
+    assert core.tick(100.2).selection.key == CLOSE  # type: ignore[union-attr]
+    core.on_task(estimate([holder], TaskMode.NAVIGATION, stamp=11.4), 101.4)
+    core.on_odometry(LocalOdometry(11.4, pose, (0.0, 0.0, 0.0)))
+    core.on_proposal(RoiProposal(6, 11.4, 0.5, [valve], [], robot=robot), 101.4)
+    out = core.tick(101.4)
+    assert out.selection is not None and out.selection.key != CLOSE
+    assert core.motion.params == config.motion
