@@ -247,6 +247,11 @@ class TaskModeEstimator:
         tip_v = fitted_rate(stamps, tips[:, :2])
         sweep = math.sqrt(max(float(tip_v @ tip_v) - reach_rate**2, 0.0))
         turning = sweep > p.turn_sweep_mps and sweep > 3.0 * max(reach_rate, height_rate)
+        # A slow turn (a small heading correction) sweeps the gripper round too and moves
+        # the cart's median, which reads as a change of reach; a change of height does not:
+        # while the gripper sweeps faster than its reach changes, only its height counts.
+        if sweep >= reach_rate:
+            reach_rate = 0.0
         if turning:
             self._arm_active_at = -math.inf  # the robot turns: whatever the arm did is over
         elif max(reach_rate, height_rate) > p.arm_rate_mps:

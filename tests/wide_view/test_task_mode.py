@@ -113,6 +113,16 @@ def test_a_driving_base_navigates_and_turning_on_the_spot_is_no_manipulation() -
         t = k * DT
         out = est.update(t, None, arm((1.0, 1.0), 0.58, 0.48, heading=1.0 * t), [])
         assert out is not None and out.mode is TaskMode.NAVIGATION
+    # A slow correction (0.3 rad/s: the gripper sweeps round at 0.17 m/s, under the 0.3 of
+    # a turn) while its farthest points, seen turning, shift 2 cm in and out each second:
+    # the reach seems to change at up to 0.13 m/s (> 0.06), but slower than the gripper
+    # sweeps round, and its height stays: navigation.
+    est = TaskModeEstimator()
+    for k in range(30):
+        t = k * DT
+        reach = 0.58 + 0.02 * math.sin(2 * math.pi * t)
+        out = est.update(t, None, arm((1.0, 1.0), reach, 0.48, heading=0.3 * t), [])
+        assert out is not None and out.mode is TaskMode.NAVIGATION, t
 
 
 def test_a_slow_drive_to_an_object_is_an_approach() -> None:
