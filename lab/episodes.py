@@ -31,7 +31,16 @@ from agents.worker_sim.camera import CameraImage, rgbd_frame
 from agents.worker_sim.operator import ScriptedOperator
 from agents.worker_sim.scenario import ScenarioSpec, load_scenario, resolve
 from agents.worker_sim.site import LOCAL, WIDE, Site, SiteConfig
-from team.messages import Coverage, LocalOdometry, RgbdFrame, RoiProposal, SimTruth, WideObjects
+from team.messages import (
+    Coverage,
+    LocalOdometry,
+    RgbdFrame,
+    RoiProposal,
+    SimTruth,
+    TaskEstimate,
+    TaskMode,
+    WideObjects,
+)
 
 if TYPE_CHECKING:
     from agents.local_view.config import LocalViewConfig
@@ -179,6 +188,8 @@ class Tick:
     # Several monitors: each one's render (if due) and odometry, by name, the first included.
     monitor_images: Mapping[str, CameraImage] = field(default_factory=dict)
     monitor_odometry: Mapping[str, LocalOdometry] = field(default_factory=dict)
+    # judges only: what the scripted operator's plan is doing, the task mode's ground truth
+    operator_phase: TaskMode = TaskMode.NAVIGATION
 
 
 @dataclass(slots=True)
@@ -299,6 +310,7 @@ class EpisodeRun:
             inbox_proposal: RoiProposal | None = None
             inbox_frames: dict[str, RgbdFrame] = {}
             coverage_out: list[Coverage] = []  # published at the last tick, heard at the next
+            inbox_task: TaskEstimate | None = None
             while not site.judge.done and site.time < end:
                 site.apply_worker_command(operator.command(site.worker_state(), time.time()))
                 site.step()
@@ -332,6 +344,7 @@ class EpisodeRun:
                         stats.rejected += bool(record.rejected)
                         if record.output is not None and self.proposal == "wide":
                             inbox_objects = record.output.objects
+                            inbox_task = record.output.task or inbox_task
                             if record.output.roi is not None:
                                 inbox_proposal = record.output.roi
                     if self.proposal == "reference":
@@ -364,6 +377,7 @@ class EpisodeRun:
                             inbox_proposal,
                             inbox_objects,
                             inbox_frames.pop(name, None),
+                            inbox_task,
                         )
                         if out.command is not None:
                             site.apply_local_command(out.command, name)
@@ -372,6 +386,7 @@ class EpisodeRun:
                         if name == first:
                             local_tick = out
                     inbox_proposal = inbox_objects = None
+                    inbox_task = None
                     stats.local_s += time.perf_counter() - t1
                 yield Tick(
                     scenario=spec.name,
@@ -388,6 +403,7 @@ class EpisodeRun:
                     site=site,
                     monitor_images=monitor_images,
                     monitor_odometry=odometries,
+                    operator_phase=operator.phase,
                 )
             for finish in self._at_end:
                 finish(site)
@@ -405,9 +421,10 @@ class EpisodeRun:
         proposal: RoiProposal | None,
         objects: WideObjects | None,
         frame: RgbdFrame | None,
+        task: TaskEstimate | None = None,
     ) -> TickOutput:
         """One step of the local view's agent loop: observe (odometry, proposal, wide
-        objects, frame, in the agent's order), then think."""
+        objects, task mode, frame, in the agent's order), then think."""
         from agents.perception.pipeline import FrameRejected
 
         core.on_odometry(odometry)
@@ -415,6 +432,8 @@ class EpisodeRun:
             core.on_proposal(proposal, now)
         if objects is not None:
             core.on_wide_objects(objects, now)
+        if task is not None:
+            core.on_task(task, now)
         if frame is not None:
             with contextlib.suppress(FrameRejected):  # the agent drops such a frame
                 core.on_frame(frame, now)

@@ -1,13 +1,14 @@
 """The local-view monitor (DESIGN §7): its own camera, the ROI merge, the viewpoint, the base.
 
 Local monitor m (`local` for the team file's first, DESIGN §2) subscribes P/cam/<m>/rgbd,
-P/<m>/base/odom, P/wide/roi, P/wide/objects and P/<m>/override (latest only: each is a state,
-the newest supersedes the rest); publishes P/<m>/roi, P/<m>/viewpoint and P/<m>/base/cmd. A
-local view that starts late asks the wide view's queryable for the latest proposal. In a team
-of several monitors it also hears its teammates' P/<m>/coverage and P/<m>/base/odom and their
-liveliness tokens, and publishes its own P/<m>/coverage: they share the ROI out (coverage.py).
-The work itself is `LocalViewCore`; this class only moves messages between the bus and it,
-and times the loop."""
+P/<m>/base/odom, P/wide/roi, P/wide/objects, P/wide/task and P/<m>/override (latest only:
+each is a state, the newest supersedes the rest); publishes P/<m>/roi, P/<m>/viewpoint and
+P/<m>/base/cmd. A local view that starts late asks the wide view's queryable for the latest
+proposal. In a team of several monitors it also hears its teammates' P/<m>/coverage and
+P/<m>/base/odom and their liveliness tokens, and publishes its own P/<m>/coverage: they share
+the ROI out (coverage.py). The work itself is `LocalViewCore`; this class only moves messages
+between the bus and it, and times the loop.
+"""
 
 from __future__ import annotations
 
@@ -62,6 +63,7 @@ class LocalView(Agent[LocalViewConfig]):
         self.odom = self.bus.subscribe(mine(keys.LOCAL_ODOM), mode="latest")
         self.proposals = self.bus.subscribe(keys.WIDE_ROI, mode="latest")
         self.wide_objects = self.bus.subscribe(keys.WIDE_OBJECTS, mode="latest")
+        self.tasks = self.bus.subscribe(keys.WIDE_TASK, mode="latest")
         self.overrides = self.bus.subscribe(mine(keys.LOCAL_OVERRIDE), mode="latest")
         self.pub_roi = self.bus.publisher(mine(keys.LOCAL_ROI))
         self.pub_viewpoint = self.bus.publisher(mine(keys.LOCAL_VIEWPOINT))
@@ -164,6 +166,9 @@ class LocalView(Agent[LocalViewConfig]):
             wide = self.wide_objects.take()
             if wide is not None:
                 self.core.on_wide_objects(wide, now)
+            task = self.tasks.take()
+            if task is not None:
+                self.core.on_task(task, now)
             override = self.overrides.take()
             if override is not None:
                 self.core.on_override(override, now)
@@ -229,6 +234,7 @@ class LocalView(Agent[LocalViewConfig]):
             "rejected": str(self.frames_rejected),
             "switches": str(core.selector.switches),
             "fetched": str(self.fetched),
+            "close_view": str(core.close_view.active),
         }
         if selection is not None:
             x, y, yaw = selection.target

@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
 
+from agents.local_view.close_view import CloseViewParams
 from agents.local_view.coverage import CoverageParams
 from agents.local_view.kinematics import OmniGeometry
 from agents.local_view.merge import MergeParams
@@ -64,6 +65,8 @@ class LocalViewConfig:
     override: OverrideParams = field(default_factory=OverrideParams)
     # DESIGN §7, several local monitors: how they share the ROI out (coverage.py).
     coverage: CoverageParams = field(default_factory=CoverageParams)
+    # DESIGN §7, task mode: the main monitor's close view while the robot works.
+    close_view: CloseViewParams = field(default_factory=CloseViewParams)
 
     # --- how the viewpoint follows the ROI ----------------------------------------------
     # Objects within watch_gap_m of the robot's way over the next watch_horizon_s (at its

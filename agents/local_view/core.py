@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
+from agents.local_view.close_view import CloseView
 from agents.local_view.config import LocalViewConfig
 from agents.local_view.coverage import (
     CoverageBook,
@@ -50,6 +51,7 @@ from team.messages import (
     RgbdFrame,
     RobotTrack,
     RoiProposal,
+    TaskEstimate,
     TrackedObject,
     Viewpoint,
     WideObjects,
@@ -108,6 +110,8 @@ class LocalViewCore:
         self.steady = SteadyMembers(config.member_join_s, config.member_leave_s)
         self.motion = MotionController(config.motion, config.base, config.safety, config.dt)
         self.lease = OverrideLease(config.override.max_lease_s)
+        self.close_view = CloseView(config.close_view, config.viewpoint, config.safety)
+        self._close_motion = self.close_view.motion_limits(config.motion)
         self.geometry = config.base
         self.proposal: RoiProposal | None = None
         self.proposal_wall: float | None = None
@@ -229,6 +233,9 @@ class LocalViewCore:
     def on_wide_objects(self, objects: WideObjects, now_wall: float) -> None:
         self.wide = objects
         self.wide_wall = now_wall
+
+    def on_task(self, task: TaskEstimate, now_wall: float) -> None:
+        self.close_view.on_task(task, now_wall)
 
     def on_odometry(self, odom: LocalOdometry) -> None:
         self.odom = odom
@@ -464,8 +471,17 @@ class LocalViewCore:
         if working is not None:
             obstacles.append(Obstacle(*working.position, working.radius, *working.velocity))
 
+        # DESIGN §7, task mode: while the robot works and this is the main monitor, its
+        # target is the close view (agents.local_view.close_view), not the ROI view's.
+        # The other monitors keep covering the ROI (their share of it).
+        is_main = self.coverage is None or self.coverage.main
+        close = (
+            self.close_view.target(scene, odom.pose, self.selector.camera, now_wall)
+            if lease is None and is_main
+            else None
+        )
         selection = None
-        if lease is None and members:
+        if close is None and lease is None and members:
             # The viewpoint is chosen every viewpoint_period_s (scoring is the costly part;
             # the motion runs every tick) and at once when the ROI's membership changes.
             ids = frozenset(member_ids)
@@ -482,6 +498,7 @@ class LocalViewCore:
             elif self.last_selection is not None:
                 selection = self.selector.follow(self.last_selection, scene)
         self.last_selection = selection
+        selection = close or selection
 
         mode: ViewpointMode
         if lease is not None:
@@ -519,6 +536,9 @@ class LocalViewCore:
                 safety = c.safety
                 reach = c.motion.roi_keep_away_m - safety.footprint_radius_m - safety.distance_m
                 go_around.append(Obstacle(*aim, max(reach - c.motion.detour_margin_m, 0.0)))
+        if close is not None:
+            aim, go_around = self.close_view.work_point(), []
+        self.motion.params = self._close_motion if close is not None else c.motion
         motion = self.motion.step(
             odom.pose,
             odom.velocity,
