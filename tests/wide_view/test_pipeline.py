@@ -56,6 +56,7 @@ class ScriptedPerception:
     def __init__(self) -> None:
         self.robot: tuple[np.ndarray, np.ndarray] | None = None
         self.objects: dict[int, tuple[str, np.ndarray, np.ndarray]] = {}
+        self.heights: dict[int, float] = {}  # centre height of an object (m), else 0.1
 
     def step(
         self, frame: Any, teammates: Any = ()
@@ -64,7 +65,7 @@ class ScriptedPerception:
             TrackedObject(
                 id=i,
                 names=[NameProbability(name, 0.9), NameProbability("unknown", 0.1)],
-                position=(float(p[0]), float(p[1]), 0.1),
+                position=(float(p[0]), float(p[1]), self.heights.get(i, 0.1)),
                 velocity=(float(v[0]), float(v[1]), 0.0),
                 size=(0.2, 0.2, 0.2),
                 box=(0.0, 0.0, 10.0, 10.0),
@@ -140,6 +141,7 @@ def test_robot_driving_at_an_obstacle_turns_red_and_ranks_it_first(pipeline: Any
 
 def test_carried_object_has_common_fate_and_stays_in_the_roi(pipeline: Any) -> None:
     pipe, perception = pipeline
+    perception.heights[7] = 0.5  # in the gripper: the arm carries at 0.4-0.55 m
     for seq in range(20):
         t = seq * DT
         robot_p = np.array([0.4 * t, 0.0])
