@@ -440,7 +440,7 @@ def eval_roi(args: argparse.Namespace) -> dict[str, Any]:
             disagreements.update(result.disagreements)
             if result.stats is not None:
                 runs.append(result.stats)
-    return {
+    result = {
         "P": overall.P,
         "P_by_annotator": overall.P_by_annotator(),
         "false_members_per_frame": overall.false_members / overall.frames
@@ -481,6 +481,63 @@ def eval_roi(args: argparse.Namespace) -> dict[str, Any]:
         "episode_wall_s_median": _median([r.wall_s for r in runs]),
         "wall_s": round(time.perf_counter() - started, 1),
     }
+    if getattr(args, "report", None):
+        from pathlib import Path
+
+        Path(args.report).write_text(report_roi(result))
+    return result
+
+
+def report_roi(result: Mapping[str, Any], command: str = "team eval roi --json") -> str:
+    """The figures of one `team eval roi` result as Markdown (`--report FILE.md`): both
+    models through perception and fed ground truth, per scenario, and both ablations."""
+
+    def f(value: Any) -> str:
+        return "—" if value is None else f"{value:.3f}"
+
+    def row(name: str, r: Mapping[str, Any], truth: Any, changes: Any, false: Any) -> str:
+        by = r["P_by_annotator"]
+        cells = [f(r["P"]), f(by["near"]), f(by["task"]), f(by["plan"]), f(truth)]
+        return f"| {name} | " + " | ".join([*cells, f(false), f(changes)]) + " |"
+
+    paper = result["paper"]
+    episodes = result["episodes"]
+    count = sum(len(e) for e in episodes.values())
+    first = next((e[0] for e in episodes.values() if e), None)
+    where = seeds.range_of(first) if first is not None else None
+    range_name = where.name if where is not None else "no"
+    lines = [
+        f"# ROI agreement P (`{command}`)",
+        "",
+        f"{count} {range_name} episodes ({', '.join(f'{k} {v}' for k, v in episodes.items())}), "
+        f"{result['frames']} frames, through perception unless said. Written by "
+        "lab.eval.roi.report_roi from the evaluation's own result.",
+        "",
+        "| model | P (mean) | near | task | plan | P fed ground truth | false members / frame "
+        "| member changes / s |",
+        "|---|---|---|---|---|---|---|---|",
+        row(
+            f"{result['model']} (default)",
+            result,
+            result["P_truth_inputs"],
+            result["member_changes_per_s"],
+            result["false_members_per_frame"],
+        ),
+        row("paper", paper, paper["P_truth_inputs"], paper["member_changes_per_s"], None),
+        "",
+        "| scenario | default P | near / task / plan | paper P | member changes / s |",
+        "|---|---|---|---|---|",
+    ]
+    for name, r in result["per_scenario"].items():
+        by = " / ".join(f(r["P_by_annotator"][a]) for a in ANNOTATORS)
+        lines.append(
+            f"| {name} | {f(r['P'])} | {by} | {f(r['paper_P'])} | {f(r['member_changes_per_s'])} |"
+        )
+    for title, table in (("default model", result["ablation"]), ("paper", paper["ablation"])):
+        lines += ["", f"Ablation, {title} (P, the panel's mean, per factor subset):", ""]
+        lines += ["| factors | P |", "|---|---|"]
+        lines += [f"| {key} | {f(value)} |" for key, value in table.items()]
+    return "\n".join(lines) + "\n"
 
 
 def _subsets(order: tuple[str, ...]) -> list[tuple[str, ...]]:
