@@ -30,7 +30,9 @@ The cheap tests are checked against the judge in every episode: up to `validate`
 turned down (free cells, at random) are rendered too, and one the judge accepts is counted
 (`prefilter_wrong`) and makes the result not `exact`. If the render budget runs out first,
 the unrendered candidates keep counting as seen: the bound stays a bound, only looser
-(`exact` false).
+(`exact` false). The budget is `renders_per_sample` (15) per sample: the search above, on
+a 12 s tune episode of avoidance, needed 162 renders for 21 samples (the cheap tests checked
+on 12 turned-down poses, none seen).
 """
 
 from __future__ import annotations
@@ -142,7 +144,8 @@ class UpperBoundJudge:
         *,
         period_s: float = 0.5,
         cell_m: float = 0.2,
-        max_renders: int = 600,
+        renders_per_sample: int = 15,
+        max_renders: int | None = None,
         validate: int = 12,
         visibility: VisibilityParams | None = None,
         seed: int = 0,
@@ -150,6 +153,9 @@ class UpperBoundJudge:
         self.config = config
         self.period_s = period_s
         self.cell_m = cell_m
+        # The search's render budget: so many per sample (a long episode gets more), or a
+        # fixed cap when given.
+        self.renders_per_sample = renders_per_sample
         self.max_renders = max_renders
         self.visibility = visibility or VisibilityParams()
         x0, y0, x1, y1 = config.viewpoint.site
@@ -311,6 +317,11 @@ class UpperBoundJudge:
         )
         return not misses
 
+    def _budget(self) -> int:
+        if self.max_renders is not None:
+            return self.max_renders
+        return self.renders_per_sample * len(self.samples)
+
     def _check_prefilter(self, site: Site) -> None:
         """Render up to `validate` free poses the cheap tests turned down: the judge must
         turn them down too, else the bound may be low there (not `exact`)."""
@@ -355,7 +366,7 @@ class UpperBoundJudge:
             ]
             if not unknown:
                 break
-            if self.renders >= self.max_renders:
+            if self.renders >= self._budget():
                 self.exact = False
                 break
             for s, cell in unknown:
