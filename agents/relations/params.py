@@ -63,8 +63,9 @@ class RelationParams:
     # angle; 0 keeps its own mean radius).
     load_reach: float = 1.0
     # A velocity turned about within this long (s) of the last motion is the robot backing
-    # up (after a longer stop it may have turned on the spot).
-    reverse_within_s: float = 1.0
+    # up (after a longer stop it may have turned on the spot); 0: only between frames it
+    # moved in (docs/tuning.md: 0 beat 1 s on the tune range).
+    reverse_within_s: float = 0.0
     # The yaw rate's smoothing time constant (s).
     yaw_rate_tau_s: float = 0.4
     # A member stays while E is at least this (it entered at 1/2).

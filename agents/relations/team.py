@@ -17,7 +17,7 @@ reaches half its length each way; ρ_l° its own disc). Object i is a disc of ra
 distance between the object's disc and the robot's footprint at pose P, floored at 0.
 
 Path: the unicycle holding the tracked forward speed v (|v_r|, negative while the robot backs
-up: a velocity turned about within 1 s of its last motion keeps the heading) and yaw rate ω
+up: a velocity turned about from one moving frame to the next keeps the heading) and yaw rate ω
 (the heading's rate of change, smoothed over the recent frames; `MotionEstimate`):
 P(t) = (x(t), y(t), θ(t)), θ(t) = θ_0 + ω t, x(t) = x_0 + (v/ω)(sin θ(t) − sin θ_0),
 y(t) = y_0 − (v/ω)(cos θ(t) − cos θ_0) (the straight line when ω → 0), sampled every Δt up to
@@ -118,7 +118,7 @@ class MotionEstimate:
         tau_s: float = 0.4,
         max_yaw_rate: float = 1.5,
         reverse_angle: float = math.radians(120.0),
-        reverse_within_s: float = 1.0,
+        reverse_within_s: float = 0.0,
     ) -> None:
         self.v_min = v_min
         self.tau_s = tau_s
