@@ -440,7 +440,7 @@ def eval_roi(args: argparse.Namespace) -> dict[str, Any]:
             disagreements.update(result.disagreements)
             if result.stats is not None:
                 runs.append(result.stats)
-    result = {
+    out: dict[str, Any] = {
         "P": overall.P,
         "P_by_annotator": overall.P_by_annotator(),
         "false_members_per_frame": overall.false_members / overall.frames
@@ -484,8 +484,8 @@ def eval_roi(args: argparse.Namespace) -> dict[str, Any]:
     if getattr(args, "report", None):
         from pathlib import Path
 
-        Path(args.report).write_text(report_roi(result))
-    return result
+        Path(args.report).write_text(report_roi(out))
+    return out
 
 
 def report_roi(result: Mapping[str, Any], command: str = "team eval roi --json") -> str:

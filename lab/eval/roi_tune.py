@@ -111,8 +111,8 @@ class ReplayPerception:
 
 _PIXEL = np.zeros((1, 1, 3), np.uint8)
 _DEPTH = np.zeros((1, 1), np.float32)
-_EYE = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
-_EYE4 = tuple(tuple(float(i == j) for j in range(4)) for i in range(4))
+_EYE = np.eye(3)
+_EYE4 = np.eye(4)
 
 
 @dataclass(frozen=True, slots=True)
@@ -227,7 +227,7 @@ def tune_roi_grid(args: argparse.Namespace) -> dict[str, Any]:
     cache = Path(args.cache) if getattr(args, "cache", None) else None
     episodes = perceived_episodes(setup, setup.wide, plan, cache)
     perceived_s = time.perf_counter() - started
-    rows = []
+    rows: list[dict[str, Any]] = []
     for point, params in zip(points, variants, strict=True):
         from lab.eval.roi import MemberChanges, PanelAgreement
 
@@ -249,7 +249,7 @@ def tune_roi_grid(args: argparse.Namespace) -> dict[str, Any]:
             }
         )
     scored_rows = [r for r in rows if r["P"] is not None]
-    best = max(scored_rows, key=lambda r: r["P"]) if scored_rows else None
+    best = max(scored_rows, key=lambda r: float(r["P"])) if scored_rows else None
     return {
         "grid": rows,
         "best": best,

@@ -199,7 +199,7 @@ class UpperBoundJudge:
         passes = np.zeros(yaws.shape, dtype=np.bool_)
         for cell in np.flatnonzero(free):
             for h, yaw in enumerate(yaws[cell]):
-                passes[cell, h] = self._projects(site, cell, float(yaw), members)
+                passes[cell, h] = self._projects(site, int(cell), float(yaw), members)
         passes &= self._unhidden(site, yaws, passes, members, frame.members, frame.held)
         sample = BoundSample(
             tick.time,
@@ -265,11 +265,12 @@ class UpperBoundJudge:
                     (m.position[0] + c * dx - s * dy, m.position[1] + s * dx + c * dy,
                      m.position[2] + dz)
                 )  # fmt: skip
-        starts, ends = [], []
+        starts: list[tuple[float, ...]] = []
+        ends: list[tuple[float, ...]] = []
         for cell, h in poses:
             x, y = (float(v) for v in self.cells[cell])
             eye = rb.local_camera_pose((x, y, float(yaws[cell, h])))[:3, 3]
-            starts += [eye] * len(targets)
+            starts += [tuple(float(v) for v in eye)] * len(targets)
             ends += targets
         hits = np.array(site.first_hits(starts, ends), dtype=np.int64)
         hits = hits.reshape(len(poses), len(members), len(RAY_POINTS))
@@ -282,7 +283,7 @@ class UpperBoundJudge:
             reached[:, j] = (body_of[:, j] == body) | (hits[:, j] < 0) | (body_of[:, j] == floor)
             if body in held:
                 reached[:, j] |= fingers[:, j]
-        visible = reached.any(axis=2).all(axis=1)
+        visible = np.all(np.any(reached, axis=2), axis=1)
         out[poses[:, 0], poses[:, 1]] = visible
         return out
 
@@ -304,7 +305,7 @@ class UpperBoundJudge:
     def _render(self, site: Site, sample: BoundSample, cell: int) -> bool:
         """The judge's verdict at `cell`: some heading that passed the cheap tests sees all."""
         return any(
-            self._seen_from(site, sample, cell, h) for h in np.flatnonzero(sample.passes[cell])
+            self._seen_from(site, sample, cell, int(h)) for h in np.flatnonzero(sample.passes[cell])
         )
 
     def _seen_from(self, site: Site, sample: BoundSample, cell: int, heading: int) -> bool:
