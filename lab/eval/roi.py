@@ -482,9 +482,11 @@ def eval_roi(args: argparse.Namespace) -> dict[str, Any]:
         "wall_s": round(time.perf_counter() - started, 1),
     }
     if getattr(args, "report", None):
+        import sys
         from pathlib import Path
 
-        Path(args.report).write_text(report_roi(out))
+        command = " ".join(["team", *sys.argv[1:]])  # as it was typed
+        Path(args.report).write_text(report_roi(out, command))
     return out
 
 
