@@ -30,7 +30,9 @@ The cheap tests are checked against the judge in every episode: up to `validate`
 turned down (free cells, at random) are rendered too, and one the judge accepts is counted
 (`prefilter_wrong`) and makes the result not `exact`. If the render budget runs out first,
 the unrendered candidates keep counting as seen: the bound stays a bound, only looser
-(`exact` false).
+(`exact` false). The budget is `renders_per_sample` (15) per sample: the search above, on
+a 12 s tune episode of avoidance, needed 162 renders for 21 samples (the cheap tests checked
+on 12 turned-down poses, none seen).
 """
 
 from __future__ import annotations
@@ -142,7 +144,8 @@ class UpperBoundJudge:
         *,
         period_s: float = 0.5,
         cell_m: float = 0.2,
-        max_renders: int = 600,
+        renders_per_sample: int = 15,
+        max_renders: int | None = None,
         validate: int = 12,
         visibility: VisibilityParams | None = None,
         seed: int = 0,
@@ -150,6 +153,9 @@ class UpperBoundJudge:
         self.config = config
         self.period_s = period_s
         self.cell_m = cell_m
+        # The search's render budget: so many per sample (a long episode gets more), or a
+        # fixed cap when given.
+        self.renders_per_sample = renders_per_sample
         self.max_renders = max_renders
         self.visibility = visibility or VisibilityParams()
         x0, y0, x1, y1 = config.viewpoint.site
@@ -193,7 +199,7 @@ class UpperBoundJudge:
         passes = np.zeros(yaws.shape, dtype=np.bool_)
         for cell in np.flatnonzero(free):
             for h, yaw in enumerate(yaws[cell]):
-                passes[cell, h] = self._projects(site, cell, float(yaw), members)
+                passes[cell, h] = self._projects(site, int(cell), float(yaw), members)
         passes &= self._unhidden(site, yaws, passes, members, frame.members, frame.held)
         sample = BoundSample(
             tick.time,
@@ -259,11 +265,12 @@ class UpperBoundJudge:
                     (m.position[0] + c * dx - s * dy, m.position[1] + s * dx + c * dy,
                      m.position[2] + dz)
                 )  # fmt: skip
-        starts, ends = [], []
+        starts: list[tuple[float, ...]] = []
+        ends: list[tuple[float, ...]] = []
         for cell, h in poses:
             x, y = (float(v) for v in self.cells[cell])
             eye = rb.local_camera_pose((x, y, float(yaws[cell, h])))[:3, 3]
-            starts += [eye] * len(targets)
+            starts += [tuple(float(v) for v in eye)] * len(targets)
             ends += targets
         hits = np.array(site.first_hits(starts, ends), dtype=np.int64)
         hits = hits.reshape(len(poses), len(members), len(RAY_POINTS))
@@ -276,7 +283,7 @@ class UpperBoundJudge:
             reached[:, j] = (body_of[:, j] == body) | (hits[:, j] < 0) | (body_of[:, j] == floor)
             if body in held:
                 reached[:, j] |= fingers[:, j]
-        visible = reached.any(axis=2).all(axis=1)
+        visible = np.all(np.any(reached, axis=2), axis=1)
         out[poses[:, 0], poses[:, 1]] = visible
         return out
 
@@ -298,7 +305,7 @@ class UpperBoundJudge:
     def _render(self, site: Site, sample: BoundSample, cell: int) -> bool:
         """The judge's verdict at `cell`: some heading that passed the cheap tests sees all."""
         return any(
-            self._seen_from(site, sample, cell, h) for h in np.flatnonzero(sample.passes[cell])
+            self._seen_from(site, sample, cell, int(h)) for h in np.flatnonzero(sample.passes[cell])
         )
 
     def _seen_from(self, site: Site, sample: BoundSample, cell: int, heading: int) -> bool:
@@ -310,6 +317,11 @@ class UpperBoundJudge:
             image.seg, image.depth, sample.members, sample.held, sample.fingers, self.visibility
         )
         return not misses
+
+    def _budget(self) -> int:
+        if self.max_renders is not None:
+            return self.max_renders
+        return self.renders_per_sample * len(self.samples)
 
     def _check_prefilter(self, site: Site) -> None:
         """Render up to `validate` free poses the cheap tests turned down: the judge must
@@ -355,7 +367,7 @@ class UpperBoundJudge:
             ]
             if not unknown:
                 break
-            if self.renders >= self.max_renders:
+            if self.renders >= self._budget():
                 self.exact = False
                 break
             for s, cell in unknown:
