@@ -40,6 +40,9 @@ class TaskModeParams:
     # s of frames the rates are fitted over: at 15 frames/s, enough for a steady fit of a
     # body whose median moves a centimetre from frame to frame, short against a reach (1 s).
     window_s: float = 0.5
+    # s of frames a rate needs before it counts: two frames 1/15 s apart turn a centimetre
+    # of noise into 0.15 m/s (a standing robot read as working for its first second).
+    min_span_s: float = 0.25
     # The base drives above this planar speed of its body (m/s), and stands again below
     # drive_leave_mps (hysteresis against the fit's noise).
     drive_enter_mps: float = 0.06
@@ -167,6 +170,10 @@ class TaskModeEstimator:
             samples.popleft()
 
         stamps = [s.stamp for s in samples]
+        if stamps[-1] - stamps[0] < p.min_span_s:
+            # too short a track for rates: whatever it does, it is not yet known to move
+            self._driving = False
+            return self._estimate(stamp, robot, gripper, None, None)
         body_v = fitted_rate(stamps, np.array([s.body for s in samples]))
         body_speed = float(np.hypot(body_v[0], body_v[1]))
         self._driving = body_speed > (p.drive_leave_mps if self._driving else p.drive_enter_mps)

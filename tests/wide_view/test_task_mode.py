@@ -67,10 +67,11 @@ def test_the_farthest_points_of_the_robot_are_its_gripper() -> None:
 def test_a_standing_base_with_a_moving_gripper_manipulates_then_grasps() -> None:
     # The body stands at the origin. The gripper comes down from the stow point (0.45 m out,
     # 0.55 m up) to a pipe lying 0.62 m ahead, in 1 s: its reach grows 0.17 m/s and its
-    # height falls 0.40 m/s, both above 0.08: manipulation from the second frame (a slope
-    # needs two). Then it rests on the pipe (0.15 m up: below the pipe's top 0.05 plus
-    # 0.12). Once the 0.5 s window holds only resting frames, the fitted speed is 0 < 0.05
-    # and the gripper rests at an object it does not hold: grasp.
+    # height falls 0.40 m/s, both above 0.06: manipulation once the frames span 0.25 s
+    # (before that no rate counts: the first frame at 0.267 s). Then it rests on the pipe
+    # (0.15 m up: below the pipe's top 0.05 plus 0.12). Once the 0.5 s window holds only
+    # resting frames, the fitted speed is 0 < 0.05 and the gripper rests at an object it
+    # does not hold: grasp.
     pipe = track(7, (0.62, 0.0, 0.025), (0.05, 0.8, 0.05))
     est = TaskModeEstimator()
     modes: dict[float, TaskEstimate] = {}
@@ -81,8 +82,8 @@ def test_a_standing_base_with_a_moving_gripper_manipulates_then_grasps() -> None
         assert out is not None
         modes[round(t, 3)] = out
     by_time = sorted(modes.items())
-    assert by_time[0][1].mode is TaskMode.NAVIGATION  # one frame: no rate yet
-    assert all(e.mode is TaskMode.MANIPULATION for t, e in by_time if 0.05 < t <= 1.0)
+    assert all(e.mode is TaskMode.NAVIGATION for t, e in by_time if t < 0.25)  # no rate yet
+    assert all(e.mode is TaskMode.MANIPULATION for t, e in by_time if 0.25 < t <= 1.0)
     resting = [e for t, e in by_time if t >= 1.55]
     assert resting and all(e.mode is TaskMode.GRASP for e in resting)
     # the object it works on is the pipe, a target (nothing is held yet), and the message
@@ -128,14 +129,14 @@ def test_a_driving_base_navigates_and_turning_on_the_spot_is_no_manipulation() -
 def test_a_slow_drive_to_an_object_is_an_approach() -> None:
     # 0.15 m/s (above 0.06, below 0.22) towards a pipe lying across the way 1.1 m ahead of
     # the body: its footprint circle (radius (0.05 + 0.8) / 4 = 0.21 m) starts 1.1 - 0.45 -
-    # 0.21 = 0.44 m ahead of the gripper, within 0.6 m: approach, once the fit has the
-    # speed (second frame).
+    # 0.21 = 0.44 m ahead of the gripper, within 1.0 m: approach, once the frames span
+    # 0.25 s (the fifth frame, at 0.267 s).
     pipe = track(5, (1.1, 0.0, 0.025), (0.05, 0.8, 0.05))
     est = TaskModeEstimator()
     outs = [
         est.update(k * DT, None, arm((0.15 * k * DT, 0.0), 0.45, 0.55), [pipe]) for k in range(10)
     ]
-    assert all(o is not None and o.mode is TaskMode.APPROACH for o in outs[1:])
+    assert all(o is not None and o.mode is TaskMode.APPROACH for o in outs[4:])
     # the same speed backing away from it (facing it, the gripper 0.35 m from its edge,
     # driving -x): the pipe lies behind the way it goes: navigation
     est = TaskModeEstimator()
@@ -143,7 +144,7 @@ def test_a_slow_drive_to_an_object_is_an_approach() -> None:
         est.update(k * DT, None, arm((0.3 - 0.15 * k * DT, 0.0), 0.45, 0.55), [pipe])
         for k in range(10)
     ]
-    assert all(o is not None and o.mode is TaskMode.NAVIGATION for o in outs[1:])
+    assert all(o is not None and o.mode is TaskMode.NAVIGATION for o in outs)
 
 
 def test_a_grasp_then_a_lift_holds_the_object_and_a_set_down_releases_it() -> None:
