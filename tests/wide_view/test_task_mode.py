@@ -3,8 +3,8 @@
 Frames at 15 per second. The body is the cart's floor centre, the gripper its reach point
 (x, y, height); objects are the wide view's tracks. Each sequence says in its comments what
 the estimator must make of it, from its defaults: the body drives above 0.06 m/s, the arm
-works when the gripper's reach or height changes faster than 0.08 m/s (fitted over 0.5 s),
-and the gripper rests below 0.05 m/s.
+works when the gripper's reach or height changes faster than 0.06 m/s (fitted over 0.5 s,
+once the frames span 0.25 s), and the gripper rests below 0.05 m/s.
 """
 
 from __future__ import annotations
