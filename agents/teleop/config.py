@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True, slots=True)
 class TeleopConfig:
-    # Commands per second; well above 1 / the worker's deadman timeout (0.5 s).
+    # Commands per second; well above 1 / the worker's deadman timeout (0.4 s).
     rate_hz: float = 20.0
     # A motion key counts as held this long after its last press: a terminal repeats a held
     # key only after ~0.5 s, so a shorter hold would stutter on the first press.

@@ -48,8 +48,10 @@ class WorkerSimConfig:
     real_time_factor: float = 1.0
     control_hz: int = 30  # drivers, deadman and published state
     physics_hz: int = 240  # fixed physics step
-    # A base stops this long (sim time) after its last valid command.
-    deadman_s: float = 0.5
+    # A base stops this long (sim time) after its last valid command. 0.4 s, so that with the
+    # 30 Hz control tick that notices it and the tick that brakes, a base whose commander died
+    # stands within 0.5 s of its last command (`team chaos`: 0.567-0.6 s at 0.5).
+    deadman_s: float = 0.4
     wide: CameraSettings = field(default_factory=CameraSettings)
     local: CameraSettings = field(default_factory=CameraSettings)
     # Frames as JPEG colour and millimetre depth (for links slower than shared memory).

@@ -100,7 +100,7 @@ class CameraConfig:
 class SiteConfig:
     physics_hz: int = 240  # fixed physics step
     control_hz: int = 30  # drivers, grasping and the deadman run at this rate
-    deadman_s: float = 0.5  # sim time after the last valid command before a base stops
+    deadman_s: float = 0.4  # sim time after the last valid command before a base stops
     worker: rb.WorkerLimits = field(default_factory=rb.WorkerLimits)
     local: rb.LocalLimits = field(default_factory=rb.LocalLimits)
     cameras: dict[str, CameraConfig] = field(

@@ -109,10 +109,10 @@ def test_the_base_stop_counts_from_the_last_command_before_the_gap() -> None:
 
 
 def test_no_stop_is_asked_when_the_commander_is_back_within_the_deadman() -> None:
-    commands = [i / 10 for i in range(11)] + [1.4, 1.5]  # a 0.4 s gap: under the 0.5 s deadman
+    commands = [i / 10 for i in range(11)] + [1.3, 1.4]  # a 0.3 s gap: under the 0.4 s deadman
     chaos = _chaos_seeing(commands, stopped_from=10.0)
     out = chaos.base_stop("worker", t0=1001.05, sim0=1.05, until=1001.6)
-    assert out["base_stop_s"] is None and out["longest_command_gap_s"] == 0.4
+    assert out["base_stop_s"] is None and out["longest_command_gap_s"] == 0.3
 
 
 def test_a_new_episode_in_the_gap_is_no_late_stop() -> None:

@@ -55,7 +55,7 @@ def test_commands_drive_the_robot_and_a_malformed_one_stops_it_at_once() -> None
         bus.feed_payload(keys.WORKER_CMD, msgpack.packb({"_schema": "worker_cmd", "_v": 1}))
         sim.step()
         state = bus.last(keys.WORKER_STATE)
-        # No deadman wait (0.5 s): the base is told to stop on the next tick and brakes at
+        # No deadman wait (0.4 s): the base is told to stop on the next tick and brakes at
         # its 1 m/s² limit, 0.3 m/s -> 0 in 0.3 s = 9 ticks of 1/30 s.
         assert state.deadman_stopped and state.rejected_commands == 1
         assert speed(state) < 0.3

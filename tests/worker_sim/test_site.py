@@ -51,8 +51,8 @@ def test_one_seed_gives_the_same_truth_twice() -> None:
 def test_two_sites_coexist_in_one_process() -> None:
     with Site(make_layout(crate())) as s1, Site(make_layout(crate(xy=(-0.2, 0.9)))) as s2:
         assert s1.client != s2.client
-        s1.apply_worker_command(worker_cmd(0.4))
         for _ in range(30):
+            s1.apply_worker_command(worker_cmd(0.4))  # fed, so the deadman keeps still
             s1.step()
             s2.step()
         assert s1.worker_state().pose[0] > -0.6
@@ -123,10 +123,10 @@ def test_deadman_stops_both_bases() -> None:
         assert abs(site.worker_state().velocity[0]) > 0.1
         assert not site.worker_state().deadman_stopped
         # commands stop; before the deadman timeout the bases keep going
-        site.run(0.4)
+        site.run(0.3)
         assert math.hypot(*site.local_odometry().velocity[:2]) > 0.1
         assert math.hypot(*site.worker_state().velocity[:2]) > 0.1
-        # after it (0.5 s) they brake at the acceleration limit and stand
+        # after it (0.4 s) they brake at the acceleration limit and stand
         site.run(0.8)
         w, loc = site.worker_state(), site.local_odometry()
         assert w.deadman_stopped and loc.deadman_stopped
