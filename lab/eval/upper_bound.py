@@ -30,9 +30,10 @@ The cheap tests are checked against the judge in every episode: up to `validate`
 turned down (free cells, at random) are rendered too, and one the judge accepts is counted
 (`prefilter_wrong`) and makes the result not `exact`. If the render budget runs out first,
 the unrendered candidates keep counting as seen: the bound stays a bound, only looser
-(`exact` false). The budget is `renders_per_sample` (15) per sample: the search above, on
-a 12 s tune episode of avoidance, needed 162 renders for 21 samples (the cheap tests checked
-on 12 turned-down poses, none seen).
+(`exact` false). The budget is `renders_per_sample` (40) per sample: on a 12 s tune episode
+of avoidance the search needed 162 renders for 21 samples; `team eval viewpoint --quick`
+(five eval episodes of 8 s) 985 renders, one episode of five still out of budget (at 15 per
+sample: 575 renders, two); the cheap tests were checked on 60 turned-down poses, none seen.
 """
 
 from __future__ import annotations
@@ -144,7 +145,7 @@ class UpperBoundJudge:
         *,
         period_s: float = 0.5,
         cell_m: float = 0.2,
-        renders_per_sample: int = 15,
+        renders_per_sample: int = 40,
         max_renders: int | None = None,
         validate: int = 12,
         visibility: VisibilityParams | None = None,
