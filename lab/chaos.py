@@ -13,7 +13,8 @@ only where one can be made). For each fault it watches the bus from outside and 
   -> the local robot), sim seconds from the kill until the simulator reports it stopped
   (its deadman engaged or it stands still), and `standstill_s` until it stands still;
 - `turned_stale`, `green_while_stale`: while the wide view had no fresh frame, whether a
-  receiver was shown `stale`, and how many green warnings it could still have shown;
+  receiver was shown `stale`, and how many green warnings it could still have shown
+  (None: fresh again before a warning had to turn stale, as when a standby takes over);
 - `orphans`: processes of the run left behind (in the killed agent's session, or naming
   the run's port without being one of the live agents).
 
@@ -376,6 +377,10 @@ class Chaos:
         wide = next(s.settings for s in self.running.team.agents.values() if s.kind == "wide_view")
         grace = wide.frame_timeout_s + wide.warning_valid_s + STALE_GRACE_S
         end = fresh_again if fresh_again is not None else time.time()
+        if end <= t0 + grace:
+            # Fresh again before a warning had to turn stale (a standby took over in time):
+            # nothing was stale to show, so there is nothing to ask of the warning.
+            return {"turned_stale": None, "green_while_stale": 0}
         with self.seen.lock:
             rows = list(self.seen.warnings)
         window = [r for r in rows if t0 + grace <= r[0] < end]
@@ -383,7 +388,7 @@ class Chaos:
             1 for wall, level, expires in window if level is WarningLevel.GREEN and wall < expires
         )
         shown_stale = any(level is WarningLevel.STALE for _, level, _ in window)
-        if not shown_stale and end > t0 + grace:  # no publisher: the last one must expire
+        if not shown_stale:  # no publisher: the last one must expire
             before = [r for r in rows if r[0] < t0 + grace]
             shown_stale = not before or before[-1][2] < t0 + grace
         return {"turned_stale": shown_stale, "green_while_stale": greens}

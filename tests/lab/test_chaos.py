@@ -36,7 +36,9 @@ def test_two_kills_and_a_stream_stop_all_recover_with_the_bases_stopped_and_no_g
         assert recovery["recovered"], fault
         assert recovery["orphans"] == [], fault
     wide, operator, stream = (f["recovery"] for f in faults)
-    assert wide["back_s"] is not None and wide["turned_stale"] and wide["green_while_stale"] == 0
+    # Stale only if the standby took longer than the warning's validity (None: back in time).
+    assert wide["back_s"] is not None and wide["turned_stale"] is not False
+    assert wide["green_while_stale"] == 0
     assert stream["turned_stale"] and stream["green_while_stale"] == 0
     # The working robot stopped by its deadman (or its commander was back before it was due).
     deadman = operator["deadman_s"]
@@ -121,3 +123,12 @@ def test_a_new_episode_in_the_gap_is_no_late_stop() -> None:
     rows.extend((2000.0 + t, t, 0.3, False) for t in (0.0, 0.033, 7.0))  # sim time from 0
     out = chaos.base_stop("worker", t0=1001.05, sim0=1.05, until=1002.0)
     assert out["episode_reset"] and not out["base_stopped"] and out["base_stop_s"] is None
+
+
+def test_a_wide_view_back_before_its_warning_expired_owes_no_stale() -> None:
+    chaos = _chaos_seeing([0.0], stopped_from=10.0)
+    # Fresh again half a second after the kill: within frame timeout + warning validity.
+    assert chaos.stale_check(t0=1000.0, fresh_again=1000.5)["turned_stale"] is None
+    # Gone for a minute with no warning at all: the last one expired, which is stale.
+    late = chaos.stale_check(t0=1000.0, fresh_again=1060.0)
+    assert late["turned_stale"] is True and late["green_while_stale"] == 0
