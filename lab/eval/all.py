@@ -2,8 +2,8 @@
 
 Each part runs through its own entry (lab.entries) on the eval range, with the episode
 counts below (sized so that the whole takes well under an hour on the shared 2-core machine;
-`--quick` for a smoke run). A figure of DESIGN §9 the project cannot measure yet is there as
-null with the reason. `--report FILE.md` writes the README's "where the method stands"
+`--quick` for a smoke run). A part that fails is there as null with the reason, and the table
+lists it. `--report FILE.md` writes the README's "where the method stands"
 table from the result (`report_table`), and every model card gets the scores measured here
 (`lab.cards`), so that no figure is typed in by hand.
 """
@@ -17,34 +17,36 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-#: Episodes per scenario (or renders) of each part of a full run.
-SIZES: dict[str, dict[str, Any]] = {
-    "classifier": {"scenes": 80},
-    "detector": {"scenes": 80},  # every fifth without the robot
-    "situation": {"episodes": 2},  # x 5 scenarios
-    "roi": {"episodes": 1},  # x 5 scenarios, with the 15-subset ablation
-    "viewpoint": {"episodes": 1},  # x 5 scenarios, with the baselines and the bound
+#: Each part of the run: the evaluation it runs, the options that make it that part (always
+#: given), and its size in a full run (episodes per scenario, or renders; `--quick` keeps the
+#: evaluation's own smoke size instead).
+PARTS: dict[str, tuple[str, dict[str, Any], dict[str, Any]]] = {
+    "classifier": ("classifier", {}, {"scenes": 80}),
+    "detector": ("detector", {}, {"scenes": 80}),  # every fifth without the robot
+    "situation": ("situation", {}, {"episodes": 2}),  # x 5 scenarios
+    "roi": ("roi", {}, {"episodes": 1}),  # x 5 scenarios, with the 15-subset ablation
+    "viewpoint": ("viewpoint", {}, {"episodes": 1}),  # x 5, with the baselines and the bound
+    # 1, 2 and 3 monitors on the same episodes, the wide view's ROI, each cut at 30 sim s
+    "monitors": (
+        "viewpoint",
+        {"monitors": 3, "monitors_only": True},
+        {"episodes": 1, "seconds": 30.0},
+    ),
+    "task": ("task", {}, {"episodes": 1}),  # x 5: the mode and the close view
 }
-#: DESIGN §9 figures no code measures yet, and why.
-NOT_BUILT = {
-    "local_views_three_monitors": "several local monitors sharing the ROI (DESIGN §7) are not "
-    "built yet",
-    "manipulation_view": "the task mode and the manipulation view (DESIGN §7) are not built yet",
-    "end_to_end": "`team bench e2e` starts the whole team on the team file's fixed endpoint; "
-    "eval all leaves it out so as not to collide with other teams on this machine",
-}
+#: The whole team on this machine for the end-to-end latency (s): measured, then warm-up.
+E2E_S = {"full": (30.0, 20.0), "quick": (10.0, 10.0)}
 
 
 def _parts(args: argparse.Namespace) -> dict[str, argparse.Namespace]:
     quick = bool(getattr(args, "quick", False))
     parts = {}
-    for name, size in SIZES.items():
+    for name, (what, fixed, size) in PARTS.items():
         part = argparse.Namespace(**vars(args))
-        part.what = name
+        part.what = what
         part.report = None
-        for key, value in size.items():
-            if not quick:
-                setattr(part, key, value)
+        for key, value in {**fixed, **({} if quick else size)}.items():
+            setattr(part, key, value)
         parts[name] = part
     return parts
 
@@ -54,8 +56,8 @@ def plan_all(args: argparse.Namespace) -> dict[str, list[int]]:
     from lab import entries
 
     numbers: set[int] = set()
-    for name, part in _parts(args).items():
-        for values in entries.EVALUATIONS[name].planned(part).values():
+    for part in _parts(args).values():
+        for values in entries.EVALUATIONS[part.what].planned(part).values():
             numbers.update(values)
     return {"eval": sorted(numbers)}
 
@@ -74,7 +76,7 @@ def eval_all(args: argparse.Namespace) -> dict[str, Any]:
         t0 = time.perf_counter()
         _log(f"eval all: {name} ...")
         fn: Callable[[argparse.Namespace], Any] = entries.import_object(
-            entries.EVALUATIONS[name].run
+            entries.EVALUATIONS[part.what].run
         )
         out[name] = _guarded(name, fn, part)
         walls[name] = round(time.perf_counter() - t0, 1)
@@ -93,8 +95,14 @@ def eval_all(args: argparse.Namespace) -> dict[str, Any]:
         argparse.Namespace(samples=50 if args.quick else 200, no_shm=False),
     )
     walls["bench_bus"] = round(time.perf_counter() - t0, 1)
-    for name, reason in NOT_BUILT.items():
-        out[name] = {"value": None, "reason": reason}
+    t0 = time.perf_counter()
+    duration, warmup = E2E_S["quick" if args.quick else "full"]
+    out["end_to_end"] = _guarded(
+        "end_to_end",
+        entries.bench_e2e,
+        argparse.Namespace(duration=duration, warmup=warmup, config=getattr(args, "config", None)),
+    )
+    walls["end_to_end"] = round(time.perf_counter() - t0, 1)
     out["wall_s"] = {**walls, "total": round(time.perf_counter() - started, 1)}
     out["quick"] = bool(args.quick)
     if not args.quick:
@@ -139,9 +147,20 @@ def _get(d: Any, *path: str) -> Any:
 def report_table(result: dict[str, Any]) -> str:
     """DESIGN §9's table with the figures of one `team eval all` run (markdown)."""
     r = result
-    c, d, s, roi, v = (
-        r.get(k) or {} for k in ("classifier", "detector", "situation", "roi", "viewpoint")
+    c, d, s, roi, v, team, task, e2e = (
+        r.get(k) or {}
+        for k in (
+            "classifier",
+            "detector",
+            "situation",
+            "roi",
+            "viewpoint",
+            "monitors",
+            "task",
+            "end_to_end",
+        )
     )
+    sizes = _get(team, "monitors") or {}
     situations = ("transportation", "avoidance", "collision")
     warn = _get(s, "warning") or {}
     by_site = warn.get("collision_episodes_warned_1s_by_site") or {}
@@ -222,6 +241,43 @@ def report_table(result: dict[str, Any]) -> str:
             "≤ 1.5 / ≤ 6 / ≥ 0.3",
         ),
         (
+            "local views, 1 / 2 / 3 monitors: every `task` member seen whole by at least one "
+            f"(first {PARTS['monitors'][2]['seconds']:g} s of each episode, after "
+            "its first 3 s) [roi: " + _f(team.get("roi_source")) + "]",
+            " / ".join(_f(_get(sizes, n, "covered_frac")) for n in ("1", "2", "3")),
+            "≥ 0.97 with 3",
+        ),
+        (
+            "main monitor alone, 1 / 2 / 3 monitors; least free distance between two monitors",
+            " / ".join(_f(_get(sizes, n, "main_visible_all_frac")) for n in ("1", "2", "3"))
+            + f"; {_f(_get(sizes, '3', 'min_monitor_distance_m'))} m",
+            "above 1's with 3; ≥ 0.3 m",
+        ),
+        (
+            "task mode right (transitions within 0.5 s)",
+            _f(_get(task, "mode_accuracy", "all")),
+            "≥ 0.95",
+        ),
+        (
+            "manipulation frames: end effector, held object and target seen whole by the main "
+            "monitor (fixed corners / follow-behind)",
+            f"{_f(task.get('manipulation_seen_frac'))} "
+            f"({_f(_get(task, 'fixed_corners', 'manipulation_seen_frac'))} / "
+            f"{_f(_get(task, 'follow_behind', 'manipulation_seen_frac'))})",
+            "≥ 0.90",
+        ),
+        (
+            "close view: jerk RMS / target switches while the mode holds",
+            f"{_f(_get(task, 'close_view', 'jerk_rms'))} m/s³ / "
+            f"{_f(_get(task, 'close_view', 'switches'))}",
+            "≤ 1.5 / 0",
+        ),
+        (
+            "end to end, whole team on this machine: camera stamp → warning p50 / p99",
+            f"{_f(e2e.get('p50_ms'), 1)} / {_f(e2e.get('p99_ms'), 1)} ms",
+            "≤ 50 / 100 ms",
+        ),
+        (
             "wide-view pipeline, 640×480, 20 objects, one core; 50 objects over 5",
             f"{_f(_get(r, 'bench_wide', '20', 'median_ms'), 1)} ms; "
             f"{_f(_get(r, 'bench_wide', 'ratio_50_over_5'))}×",
@@ -233,13 +289,20 @@ def report_table(result: dict[str, Any]) -> str:
             "≤ 1.2×",
         ),
     ]
-    for name in NOT_BUILT:
-        rows.append((name.replace("_", " "), f"not measured: {_get(r, name, 'reason')}", "—"))
     lines = [
         "| what | now | target |",
         "|---|---|---|",
         *[f"| {what} | {now} | {target} |" for what, now, target in rows],
     ]
+    failed = [
+        f"- `{name}`: {part['reason']}"
+        for name, part in r.items()
+        if isinstance(part, dict)
+        and part.get("value", 0) is None
+        and "reason" in part
+    ]
+    if failed:
+        lines += ["", "Parts that did not run to the end (their rows say —):", *failed]
     wall = _get(r, "wall_s", "total")
     footer = (
         f"\nWritten by `team eval all --json --report` (eval range of lab.seeds; "

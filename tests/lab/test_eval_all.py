@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from lab import seeds
-from lab.eval.all import NOT_BUILT, plan_all, report_table
+from lab.eval.all import plan_all, report_table
 
 
 def test_the_table_is_written_from_the_figures() -> None:
@@ -27,7 +27,20 @@ def test_the_table_is_written_from_the_figures() -> None:
         "roi": {"P": 0.8, "P_by_annotator": {"near": 0.9, "task": 0.8, "plan": 0.7}},
         "situation": {"transportation": {"CR": 0.9, "AP": 0.8}, "collision": None},
         "viewpoint": {"roi_source": "wide", "local": {"visible_all_frac": 0.5}},
-        **{name: {"value": None, "reason": reason} for name, reason in NOT_BUILT.items()},
+        "monitors": {
+            "roi_source": "wide",
+            "monitors": {
+                "1": {"covered_frac": 0.7, "main_visible_all_frac": 0.7},
+                "2": {"covered_frac": 0.85, "main_visible_all_frac": 0.72},
+                "3": {
+                    "covered_frac": 0.98,
+                    "main_visible_all_frac": 0.75,
+                    "min_monitor_distance_m": 1.5,
+                },
+            },
+        },
+        "task": {"mode_accuracy": {"all": 0.9}, "manipulation_seen_frac": 0.6},
+        "end_to_end": {"value": None, "reason": "failed: RuntimeError: no warning"},
         "wall_s": {"total": 1800.0},
     }
     table = report_table(result)
@@ -35,8 +48,11 @@ def test_the_table_is_written_from_the_figures() -> None:
     assert "0.80 (0.90 / 0.80 / 0.70)" in table
     assert "20 of 100 images robot-free" in table
     assert "0.90 / — / —" in table  # CR: transportation measured, the rest not
-    for reason in NOT_BUILT.values():
-        assert reason in table
+    assert "| 0.70 / 0.85 / 0.98 |" in table  # covered by at least one, N = 1, 2, 3
+    assert "0.70 / 0.72 / 0.75; 1.50 m" in table
+    assert "| task mode right (transitions within 0.5 s) | 0.90 |" in table
+    assert "0.60 (— / —)" in table  # the baselines not in this result
+    assert "- `end_to_end`: failed: RuntimeError: no warning" in table
     assert "30 min" in table
 
 
