@@ -41,7 +41,7 @@ from typing import Any
 import zenoh
 
 from lab.bench.team import _statuses
-from lab.endurance import RunningTeam, processes_of_run, running_team
+from lab.running import RunningTeam, processes_of_run, running_team
 from team import codec, keys
 from team.bus import zenoh_config
 from team.messages import (

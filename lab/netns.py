@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from lab.bench.team import _free_port
+from lab.running import free_port
 
 HOST_ADDR, REMOTE_ADDR = "198.51.100.1", "198.51.100.2"
 #: The agent that runs on the second host: its base commands cross the link.
@@ -106,7 +106,7 @@ def remote_agent(config: str | None) -> Iterator[tuple[Link | None, str, list[st
     except subprocess.CalledProcessError as exc:
         yield None, f"skipped: cannot create a network namespace: {exc.stderr.decode().strip()}", []
         return
-    port = _free_port()
+    port = free_port()
     overrides = [
         f'zenoh.listen=["tcp/127.0.0.1:{port}", "tcp/{HOST_ADDR}:{port}"]',
         f'zenoh.connect=["tcp/127.0.0.1:{port}"]',

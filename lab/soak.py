@@ -19,7 +19,7 @@ from typing import Any
 import zenoh
 
 from lab.bench.team import Snapshot, _snapshot
-from lab.endurance import running_team
+from lab.running import running_team
 from team.bus import zenoh_config
 
 #: RSS before this (s) is start-up: imports, models, caches filling.

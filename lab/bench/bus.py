@@ -19,9 +19,9 @@ with its own session.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
-import socket
 import statistics
 import struct
 import subprocess
@@ -36,6 +36,7 @@ from typing import Any, Literal
 import numpy as np
 import zenoh
 
+from lab.running import free_port, running_team
 from team import access, codec, keys
 from team import security as security_module
 from team.bus import Bus, zenoh_config
@@ -58,13 +59,6 @@ SMALL_RATIO_TARGET = 1.2
 FRAME_P50_TARGET_US = {"rgbd_320x240": 280.0, "rgbd_640x480": 490.0}
 # The raw header: send wall time and sequence number.
 _RAW_HEADER = struct.Struct("<dQ")
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
 
 
 def make_message(case: str, seq: int) -> Probe | RgbdFrame:
@@ -180,7 +174,7 @@ def _run_pair(
     With `certs`, both sessions run under mutual TLS with access rules (zenoh.security);
     with `frame_ring`, frames go through the one-copy ring (zenoh.frame_ring).
     """
-    port = _free_port()
+    port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     settings = _settings(shared_memory, certs is not None, ring=frame_ring)
     burst = min(samples, FRAME_BURST) if case.startswith("rgbd") else samples
@@ -443,30 +437,18 @@ def bench_e2e(
 ) -> dict[str, Any]:
     """Camera stamp -> warning received, with the whole team running on this machine.
 
-    Starts `team up` (its own process tree), subscribes to P/warning as an
-    outside tool would, and measures wall time from the frame's send time
-    (carried in the warning) to the warning's arrival here.
+    Starts `team up` (its own process tree, on a port of its own), subscribes to P/warning
+    as an outside tool would once every agent has announced itself and `warmup_s` more have
+    passed, and measures wall time from the frame's send time (carried in the warning) to the
+    warning's arrival here.
     """
-    import os
-    import signal
+    from team.messages import DangerWarning
 
-    from team.config import load_team_config
-
-    team = load_team_config(config)
-    endpoint = team.zenoh.listen[0]
-    cmd = [sys.executable, "-m", "team.cli", "up", "--duration", str(warmup_s + duration_s + 5)]
-    if config:
-        cmd += ["--config", config]
-    proc = subprocess.Popen(
-        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
-    )
     latencies: list[float] = []
     levels: dict[str, int] = {}
     measuring = threading.Event()
 
     def on_warning(sample: zenoh.Sample) -> None:
-        from team.messages import DangerWarning
-
         try:
             warning = codec.decode_as(DangerWarning, sample.payload.to_bytes())
         except codec.DecodeError:
@@ -475,25 +457,18 @@ def bench_e2e(
             latencies.append(time.time() - warning.frame_sent_wall)
             levels[warning.level.value] = levels.get(warning.level.value, 0) + 1
 
-    time.sleep(2.0)
-    # Under mtls (the team file says so) this tool is the team's `evaluation` member.
-    identity = security_module.session_security(team, access.EVALUATION)
-    session = zenoh.open(zenoh_config(ZenohConfig(), connect=(endpoint,), security=identity))
-    try:
-        sub = session.declare_subscriber(keys.key(team.team, keys.WARNING), on_warning)
-        time.sleep(warmup_s)
-        measuring.set()
-        time.sleep(duration_s)
-        measuring.clear()
-        sub.undeclare()
-    finally:
-        session.close()
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGINT)
-        try:
-            proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
+    with running_team(config, duration_s=warmup_s + duration_s + 120, record=False) as run:
+        run.wait_announced()
+        # Under mtls (the team file says so) this tool is the team's `evaluation` member.
+        identity = security_module.session_security(run.team, access.EVALUATION)
+        connect = zenoh_config(ZenohConfig(), connect=(run.endpoint,), security=identity)
+        with contextlib.closing(zenoh.open(connect)) as session:
+            sub = session.declare_subscriber(keys.key(run.team.team, keys.WARNING), on_warning)
+            time.sleep(warmup_s)
+            measuring.set()
+            time.sleep(duration_s)
+            measuring.clear()
+            sub.undeclare()
     lat = sorted(latencies)
     result: dict[str, Any] = {"warnings": len(lat), "levels": levels, "duration_s": duration_s}
     if lat:

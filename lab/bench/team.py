@@ -15,12 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import os
-import re
-import signal
-import socket
 import statistics
-import subprocess
-import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -29,15 +24,14 @@ from typing import Any
 
 import zenoh
 
+from lab.running import running_team
 from team import codec, keys
 from team.bus import zenoh_config
-from team.config import TeamConfig, load_team_config
+from team.config import TeamConfig
 from team.messages import AgentStatus, DangerWarning, SimClock
 
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
 PAGE_BYTES = os.sysconf("SC_PAGE_SIZE")
-# What the launcher prints once every agent's liveliness token is up.
-ANNOUNCED = re.compile(r"\[team\] all (\d+) agents announced themselves")
 # Which camera's frames an agent kind processes, by the simulator's per-camera counters.
 CAMERA_OF_KIND = {"wide_view": "wide", "local_view": "local"}
 # The info key in which those agents count the frames they processed.
@@ -60,13 +54,6 @@ class Window:
 
     start: dict[str, Snapshot] = field(default_factory=dict)
     end: dict[str, Snapshot] = field(default_factory=dict)
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
 
 
 def cpu_seconds(pid: int) -> float:
@@ -196,41 +183,7 @@ def bench_team(
     overrides: tuple[str, ...] = (),
 ) -> dict[str, Any]:
     """Run the team, measure it over `duration_s` after `warmup_s`, stop it; one report."""
-    if not any(item.startswith("zenoh.listen=") for item in overrides):
-        # Its own port: other teams (tests, other people's runs) may hold the default one.
-        overrides = (*overrides, f'zenoh.listen=["tcp/127.0.0.1:{_free_port()}"]')
-    team = load_team_config(config, overrides)
-    endpoint = team.zenoh.listen[0]
     load_start = [round(x, 2) for x in os.getloadavg()]
-    cmd = [sys.executable, "-m", "team.cli", "up", "--duration", "3600"]
-    if config:
-        cmd += ["--config", config]
-    for item in overrides:
-        cmd += ["--set", item]
-    started = time.monotonic()
-    proc = subprocess.Popen(
-        cmd,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        stdin=subprocess.DEVNULL,
-        start_new_session=True,
-        text=True,
-    )
-    announced = threading.Event()
-    startup: dict[str, float] = {}
-    tail: list[str] = []
-
-    def read_launcher() -> None:
-        assert proc.stdout is not None
-        for line in proc.stdout:
-            tail.append(line.rstrip())
-            del tail[:-40]
-            if not announced.is_set() and ANNOUNCED.search(line):
-                startup["startup_s"] = time.monotonic() - started
-                announced.set()
-
-    reader = threading.Thread(target=read_launcher, daemon=True)
-    reader.start()
     latencies: list[float] = []
     measuring = threading.Event()
 
@@ -258,35 +211,23 @@ def bench_team(
         sim_clock["last"] = stamp
 
     window = Window()
-    session: zenoh.Session | None = None
-    try:
-        if not announced.wait(team.launcher.ready_timeout_s + 10):
-            raise RuntimeError("the team did not announce itself: " + " / ".join(tail[-5:]))
-        session = zenoh.open(zenoh_config(team.zenoh, connect=(endpoint,)))
-        sub = session.declare_subscriber(keys.key(team.team, keys.WARNING), on_warning)
-        clock = session.declare_subscriber(keys.key(team.team, keys.SIM_CLOCK), on_clock)
-        time.sleep(warmup_s)
-        pids = {"launcher": proc.pid}
-        window.start = _snapshot(session, team.team, pids)
-        measuring.set()
-        time.sleep(duration_s)
-        measuring.clear()
-        window.end = _snapshot(session, team.team, pids)
-        sub.undeclare()
-        clock.undeclare()
-    finally:
-        if session is not None:
-            session.close()
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGINT)
-        try:
-            proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-        reader.join(timeout=5)
-        if proc.stdout is not None:
-            proc.stdout.close()
+    with running_team(config, overrides, duration_s=3600, record=False) as run:
+        team = run.team
+        run.wait_announced()
+        with contextlib.closing(
+            zenoh.open(zenoh_config(team.zenoh, connect=(run.endpoint,)))
+        ) as session:
+            sub = session.declare_subscriber(keys.key(team.team, keys.WARNING), on_warning)
+            clock = session.declare_subscriber(keys.key(team.team, keys.SIM_CLOCK), on_clock)
+            time.sleep(warmup_s)
+            pids = {"launcher": run.process.pid}
+            window.start = _snapshot(session, team.team, pids)
+            measuring.set()
+            time.sleep(duration_s)
+            measuring.clear()
+            window.end = _snapshot(session, team.team, pids)
+            sub.undeclare()
+            clock.undeclare()
     agents = summarise(window, team)
     played = sim_clock["played"]
     for row in agents.values():  # less sensitive to load: CPU per second the site played
@@ -311,7 +252,7 @@ def bench_team(
         "e2e": e2e,
         # Below 1 the simulator could not keep real time: rates and latencies suffer.
         "sim_real_time_factor": round(sim_clock["played"] / duration_s, 3),
-        "startup_s": round(startup.get("startup_s", float("nan")), 2),
+        "startup_s": round(run.startup_s, 2) if run.startup_s is not None else None,
         "duration_s": duration_s,
         "warmup_s": warmup_s,
         "config": config or str(team.source),

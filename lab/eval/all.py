@@ -297,9 +297,7 @@ def report_table(result: dict[str, Any]) -> str:
     failed = [
         f"- `{name}`: {part['reason']}"
         for name, part in r.items()
-        if isinstance(part, dict)
-        and part.get("value", 0) is None
-        and "reason" in part
+        if isinstance(part, dict) and part.get("value", 0) is None and "reason" in part
     ]
     if failed:
         lines += ["", "Parts that did not run to the end (their rows say —):", *failed]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
-from lab.endurance import processes_of_run
+from lab.running import processes_of_run
 from tests.conftest import free_port
 
 

@@ -1,4 +1,5 @@
-"""What `team chaos` and `team soak` share: the team as a process tree they start and stop.
+"""The team as a process tree a lab tool starts and stops (`team bench team`, `team chaos`,
+`team soak`).
 
 Each run gets its own port (other teams — tests, other people's runs — may hold the
 default one), so the port also marks every process of the run: whatever still has it
@@ -12,6 +13,7 @@ import contextlib
 import os
 import re
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -20,9 +22,10 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from lab.bench.team import ANNOUNCED, _free_port
 from team.config import TeamConfig, load_team_config
 
+# What the launcher prints once every agent's liveliness token is up.
+ANNOUNCED = re.compile(r"\[team\] all (\d+) agents announced themselves")
 # The launcher's lines about standbys (team.launcher, team.agent).
 STANDBY_READY = re.compile(r"\| agent (\S+) standby ready")
 STANDBY_USED = re.compile(r"\[team\] (\S+): its standby takes over")
@@ -41,6 +44,9 @@ class RunningTeam:
     tail: list[str] = field(default_factory=list)
     # Agents whose standby process is ready to take over (launcher.standby), by its output.
     standby_ready: set[str] = field(default_factory=set)
+    started: float = field(default_factory=time.monotonic)
+    # Seconds from the launch to the launcher's "all announced" line.
+    startup_s: float | None = None
 
     def wait_standbys(self, timeout_s: float) -> float:
         """Wait until every agent the launcher runs has a standby ready; seconds waited."""
@@ -55,6 +61,14 @@ class RunningTeam:
     def wait_announced(self) -> None:
         if not self.announced.wait(self.team.launcher.ready_timeout_s + 10):
             raise RuntimeError("the team did not announce itself: " + " / ".join(self.tail[-5:]))
+
+
+def free_port() -> int:
+    """A TCP port on the loopback nobody holds now."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
 
 
 def processes_of_run(port: int, exclude: Sequence[int] = ()) -> list[dict[str, object]]:
@@ -76,23 +90,30 @@ def processes_of_run(port: int, exclude: Sequence[int] = ()) -> list[dict[str, o
 
 @contextlib.contextmanager
 def running_team(
-    config: str | None, overrides: Sequence[str] = (), *, duration_s: float = 24 * 3600
+    config: str | None,
+    overrides: Sequence[str] = (),
+    *,
+    duration_s: float = 24 * 3600,
+    record: bool = True,
 ) -> Iterator[RunningTeam]:
-    """`team up` in its own session on a port of its own; SIGINT (then SIGKILL) at the end."""
+    """`team up` in its own session on a port of its own, the console recording into the run's
+    directory when `record`; SIGINT (then SIGKILL) at the end."""
     given = [o for o in overrides if o.startswith("zenoh.listen=")]
     if given:  # the caller chose the endpoints (lab.netns: a second address)
         port = int(re.findall(r":(\d+)", given[-1])[0])
     else:
-        port = _free_port()
+        port = free_port()
         overrides = (*overrides, f'zenoh.listen=["tcp/127.0.0.1:{port}"]')
     team = load_team_config(config, overrides)
     run_dir = Path(team.launcher.runs_dir) / f"endurance-{port}-{int(time.time())}"
     cmd = [sys.executable, "-m", "team.cli", "up", "--duration", str(duration_s)]
-    cmd += ["--record", str(run_dir / "team.rrd")]
+    if record:
+        cmd += ["--record", str(run_dir / "team.rrd")]
     if config:
         cmd += ["--config", config]
     for item in overrides:
         cmd += ["--set", item]
+    started = time.monotonic()
     proc = subprocess.Popen(
         cmd,
         stdout=subprocess.PIPE,
@@ -101,7 +122,7 @@ def running_team(
         start_new_session=True,
         text=True,
     )
-    running = RunningTeam(team, team.zenoh.listen[0], port, proc, run_dir)
+    running = RunningTeam(team, team.zenoh.listen[0], port, proc, run_dir, started=started)
 
     def read_launcher() -> None:
         assert proc.stdout is not None
@@ -109,6 +130,7 @@ def running_team(
             running.tail.append(line.rstrip())
             del running.tail[:-200]
             if not running.announced.is_set() and ANNOUNCED.search(line):
+                running.startup_s = time.monotonic() - running.started
                 running.announced.set()
             if (ready := STANDBY_READY.search(line)) is not None:
                 running.standby_ready.add(ready.group(1))
