@@ -18,10 +18,11 @@ classes, contacts — is ground truth and leaves only through `truth()`.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -696,14 +697,8 @@ class Site:
         """What the local robot's camera would see with its base at `base_pose` now: a judge's
         view (no depth noise, link-level segmentation), with the local robot itself out of
         the way. The site is left as it was; the ground truth's masks are not touched."""
-        renderer = self._judge_renderer
-        hidden = self.local_uid >= 0
-        if hidden:
-            p.resetBasePositionAndOrientation(
-                self.local_uid, [100.0, 100.0, 0.0], [0, 0, 0, 1], physicsClientId=self.client
-            )
-        try:
-            return renderer.render(
+        with self._local_robot_aside():
+            return self._judge_renderer.render(
                 name,
                 self.time,
                 rb.local_camera_pose(base_pose),
@@ -711,6 +706,17 @@ class Site:
                 None,
                 links=True,
             )
+
+    @contextlib.contextmanager
+    def _local_robot_aside(self) -> Iterator[None]:
+        """The local robot moved far off the site for a judge's look, and back after it."""
+        hidden = self.local_uid >= 0
+        if hidden:
+            p.resetBasePositionAndOrientation(
+                self.local_uid, [100.0, 100.0, 0.0], [0, 0, 0, 1], physicsClientId=self.client
+            )
+        try:
+            yield
         finally:
             if hidden:
                 x, y, yaw = self.local.pose
@@ -729,14 +735,9 @@ class Site:
         local robot is out of the way, as in `render_from`."""
         if not starts:
             return []
-        hidden = self.local_uid >= 0
-        if hidden:
-            p.resetBasePositionAndOrientation(
-                self.local_uid, [100.0, 100.0, 0.0], [0, 0, 0, 1], physicsClientId=self.client
-            )
-        try:
-            hits: list[int] = []
-            size = p.MAX_RAY_INTERSECTION_BATCH_SIZE - 1
+        hits: list[int] = []
+        size = p.MAX_RAY_INTERSECTION_BATCH_SIZE - 1
+        with self._local_robot_aside():
             for i in range(0, len(starts), size):
                 batch = p.rayTestBatch(
                     [[float(v) for v in a] for a in starts[i : i + size]],
@@ -744,16 +745,7 @@ class Site:
                     physicsClientId=self.client,
                 )
                 hits += [-1 if uid < 0 else link_segment(uid, link) for uid, link, *_ in batch]
-            return hits
-        finally:
-            if hidden:
-                x, y, yaw = self.local.pose
-                p.resetBasePositionAndOrientation(
-                    self.local_uid,
-                    [x, y, 0.0],
-                    list(quat_from_yaw(yaw)),
-                    physicsClientId=self.client,
-                )
+        return hits
 
     def save_state(self) -> int:
         """A snapshot of every body's pose now, for a judge to render this instant again
