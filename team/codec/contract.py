@@ -68,16 +68,62 @@ class ArraySpec:
 M = TypeVar("M")
 
 
-@dataclass(slots=True)
-class Registered:
-    """A declared message type and its generated encoder and decoder (team.codec.compiled)."""
-
-    cls: type
+@dataclass(frozen=True, slots=True)
+class _Compiled:
     encode_fields: Callable[[Any, bool], dict[str, Any]]
     decode_fields: Callable[[Mapping[Any, Any], str], Any]
     has_blobs: bool
     encoder: Callable[[Any, bool], bytes]
     decoder: Callable[[bytes | bytearray | memoryview], Any]
+
+
+class Registered:
+    """A declared message type and its generated encoder and decoder (team.codec.compiled).
+
+    They are generated on first use, not at declaration: generating all of them cost
+    every agent about half a second of start-up, for types most agents never speak.
+    """
+
+    __slots__ = ("_compiled", "cls", "schema", "version")
+
+    def __init__(self, cls: type, schema: str, version: int) -> None:
+        self.cls, self.schema, self.version = cls, schema, version
+        self._compiled: _Compiled | None = None
+
+    def compiled(self) -> _Compiled:
+        # Two threads may both generate it at once: the results are equal, either may stay.
+        if self._compiled is None:
+            # Imported here: the speed layers import this module's errors and specs.
+            from team.codec.compiled import compile_struct, holds_arrays
+            from team.codec.packing import make_encoder
+
+            enc, dec, encode_plain, decode_message = compile_struct(
+                self.cls, (self.schema, self.version)
+            )
+            blobs = holds_arrays(self.cls)
+            encoder = make_encoder(self.schema, self.version, enc, encode_plain, blobs)
+            self._compiled = _Compiled(enc, dec, blobs, encoder, decode_message)
+        return self._compiled
+
+    @property
+    def encode_fields(self) -> Callable[[Any, bool], dict[str, Any]]:
+        return self.compiled().encode_fields
+
+    @property
+    def decode_fields(self) -> Callable[[Mapping[Any, Any], str], Any]:
+        return self.compiled().decode_fields
+
+    @property
+    def has_blobs(self) -> bool:
+        return self.compiled().has_blobs
+
+    @property
+    def encoder(self) -> Callable[[Any, bool], bytes]:
+        return self.compiled().encoder
+
+    @property
+    def decoder(self) -> Callable[[bytes | bytearray | memoryview], Any]:
+        return self.compiled().decoder
 
 
 registry: dict[str, Registered] = {}
@@ -93,14 +139,7 @@ def message(schema: str, version: int) -> Callable[[type[M]], type[M]]:
             raise TypeError(f"schema {schema!r} declared twice")
         cls.SCHEMA = schema  # type: ignore[attr-defined]
         cls.VERSION = version  # type: ignore[attr-defined]
-        # Imported here: the speed layers import this module's errors and specs.
-        from team.codec.compiled import compile_struct, holds_arrays
-        from team.codec.packing import make_encoder
-
-        enc, dec, encode_plain, decode_message = compile_struct(cls, (schema, version))
-        blobs = holds_arrays(cls)
-        encoder = make_encoder(schema, version, enc, encode_plain, blobs)
-        registry[schema] = Registered(cls, enc, dec, blobs, encoder, decode_message)
+        registry[schema] = Registered(cls, schema, version)
         return cls
 
     return wrap

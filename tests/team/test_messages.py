@@ -5,6 +5,8 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
+import subprocess
+import sys
 from typing import Any
 
 import msgpack
@@ -161,3 +163,16 @@ def test_nan_depth_is_allowed_as_no_return() -> None:
 def test_decode_as_checks_the_schema() -> None:
     with pytest.raises(codec.DecodeError, match="expected schema 'rgbd_frame'"):
         codec.decode_as(m.RgbdFrame, codec.encode(WARNING))
+
+
+def test_every_type_compiles_and_only_when_first_used() -> None:
+    # Generated lazily (start-up): importing the messages generates none in a fresh process.
+    code = (
+        "import team.messages\nfrom team import codec\n"
+        "print(sum(r._compiled is not None for r in codec.registry.values()))"
+    )
+    fresh = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert fresh.returncode == 0, fresh.stderr
+    assert fresh.stdout.strip() == "0"
+    for entry in codec.registry.values():  # a declaration the generator cannot take fails here
+        assert callable(entry.encoder) and callable(entry.decoder)
