@@ -17,9 +17,10 @@ class ConsoleConfig:
     run_dir: str = ""
     # A new file (team.1.rrd, team.2.rrd, ...) every this many seconds when the file is the
     # only sink: rerun's file sink holds what it wrote in memory until the file closes (the
-    # console grew ~40 MB a minute), and a closed segment is whole whatever happens later.
+    # default team's console grew 60-130 MB a minute in the hour's soak, peaks of 0.8-1.3 GB
+    # with 300 s segments), and a closed segment is whole whatever happens later.
     # 0: one file for the run.
-    record_segment_s: float = 300.0
+    record_segment_s: float = 120.0
     # Port of the spawned native viewer.
     viewer_port: int = 9876
     # Port of the gRPC server the web viewer reads from (--serve); not the viewer's, so both fit.
