@@ -86,7 +86,8 @@ def segment_objects(
     # Colour edges compare hue (chromaticity), not intensity: the faces of one object
     # differ in shading, two objects in hue (or by far in brightness).
     colour = (cv2.blur(rgb, (3, 3)) if p.blur else rgb).astype(np.float32)
-    bright = colour.sum(axis=-1) + 1.0
+    # the channels added one by one: a sum over the last axis of 3 is several times slower
+    bright = colour[..., 0] + colour[..., 1] + colour[..., 2] + 1.0
     chroma = colour[..., :2] / bright[..., None]  # r and g; b = 1 - r - g
     with np.errstate(invalid="ignore"):
         fg = valid & (heights > p.min_height) & (heights < p.max_height)
@@ -95,16 +96,28 @@ def segment_objects(
             low = valid & (heights > p.colour_min_height) & ~fg
             if low.any():
                 surely_floor = valid & (np.abs(heights) < p.colour_min_height)
-                low &= _unlike_floor(chroma, bright, surely_floor, p)
+                candidates = np.flatnonzero(low)
+                unlike = _unlike_floor(
+                    chroma.reshape(-1, 2)[candidates],
+                    bright.ravel()[candidates],
+                    chroma,
+                    bright,
+                    surely_floor,
+                    p,
+                )
+                low.ravel()[candidates[~unlike]] = False
                 fg |= low
 
     # A cut between 4-neighbours marks one pixel of the pair: the farther one for a
     # depth step (the near object keeps its outline), the lower/right one for colour.
     # Every cut pair then has a marked pixel, so no 4-path crosses a cut.
     marked = np.zeros((h, w), dtype=bool)
+    # depth steps between 4-neighbours, per axis; computed once, they serve the cuts, the
+    # floor contact and the fragment merging alike (each else a pass over the image)
+    steps = (~_continuous(*_pairs(z, 0), p), ~_continuous(*_pairs(z, 1), p))
     for axis in (0, 1):
         za, zb = _pairs(z, axis)
-        step = np.abs(za - zb) > np.maximum(p.depth_jump_abs, p.depth_jump_rel * np.maximum(za, zb))
+        step = steps[axis]
         ca, cb = _pairs(chroma, axis)
         ba, bb = _pairs(bright, axis)
         dc = ca - cb
@@ -128,8 +141,7 @@ def segment_objects(
     for axis in (0, 1):
         fa, fb = _pairs(fg, axis)
         la, lb = _pairs(floor, axis)
-        za, zb = _pairs(z, axis)
-        smooth = _continuous(za, zb, p)
+        smooth = ~steps[axis]
         ca, cb = _pairs(contact, axis)
         ca |= fa & lb & smooth
         cb |= fb & la & smooth
@@ -139,27 +151,36 @@ def segment_objects(
     labels: IntImage = (labels_cv - 1).astype(np.int32)  # background 0 -> -1
     labels[~core] = -1
     labels = _reassign_cut_pixels(labels, fg & marked, z, p, passes=2)
-    labels = _merge_fragments(labels, z, n - 1, K, p)
+    labels = _merge_fragments(labels, z, steps, n - 1, K, p)
     return _collect(labels, z, K, p, fg, contact)
 
 
 def _unlike_floor(
-    chroma: FloatArray, bright: FloatArray, floor: BoolImage, p: SegmentationParams
+    chroma_px: FloatArray,
+    bright_px: FloatArray,
+    chroma: FloatArray,
+    bright: FloatArray,
+    floor: BoolImage,
+    p: SegmentationParams,
 ) -> BoolImage:
-    """Pixels whose hue or brightness the floor of this frame does not show (its texture
-    varies in brightness, little in hue), measured on the pixels surely floor."""
+    """Which of the pixels `chroma_px` (N, 2), `bright_px` (N,) have a hue or brightness
+    the floor of this frame does not show (its texture varies in brightness, little in
+    hue), measured on the image's pixels surely floor. Only the candidates are compared:
+    a few percent of the image, where the whole image costs milliseconds."""
     sample = floor[::2, ::2]
     if sample.sum() < 100:
-        return np.zeros(floor.shape, dtype=bool)
+        return np.zeros(len(bright_px), dtype=bool)
     floor_chroma = chroma[::2, ::2][sample]
     floor_bright = bright[::2, ::2][sample]
     centre = np.median(floor_chroma, axis=0)
     tol = max(p.floor_chroma_min, p.floor_chroma_margin * _percentile_99(floor_chroma - centre))
-    dc = chroma - centre
-    dist = np.abs(dc[..., 0]) + np.abs(dc[..., 1]) + np.abs(dc[..., 0] + dc[..., 1])
+    dc = chroma_px - centre
+    dist = np.abs(dc[:, 0]) + np.abs(dc[:, 1]) + np.abs(dc[:, 0] + dc[:, 1])
     lo, hi = np.percentile(floor_bright, (0.5, 99.5))
     m = p.floor_brightness_margin
-    out: BoolImage = ((dist > tol) & (bright > p.dark)) | (bright < lo / m) | (bright > hi * m)
+    out: BoolImage = (
+        ((dist > tol) & (bright_px > p.dark)) | (bright_px < lo / m) | (bright_px > hi * m)
+    )
     return out
 
 
@@ -213,7 +234,12 @@ def _areas(labels: IntImage, z: NDArray[np.float32], K: FloatArray, n: int) -> F
 
 
 def _merge_fragments(
-    labels: IntImage, z: NDArray[np.float32], n: int, K: FloatArray, p: SegmentationParams
+    labels: IntImage,
+    z: NDArray[np.float32],
+    steps: tuple[BoolImage, BoolImage],
+    n: int,
+    K: FloatArray,
+    p: SegmentationParams,
 ) -> IntImage:
     """Merge texture fragments into the piece that encloses them.
 
@@ -222,6 +248,7 @@ def _merge_fragments(
     is a patch of that piece (a printed pattern, a highlight). A small object
     touching another (a pencil in the gripper) shares only a little of its
     outline, so it stays its own piece.
+    `steps`: the depth steps between 4-neighbours along axis 0 and axis 1.
     """
     if n <= 1:
         return labels
@@ -235,8 +262,7 @@ def _merge_fragments(
         differ = la != lb
         outline += np.bincount(la[differ & (la >= 0)], minlength=n)
         outline += np.bincount(lb[differ & (lb >= 0)], minlength=n)
-        za, zb = _pairs(z, axis)
-        sel = differ & (la >= 0) & (lb >= 0) & _continuous(za, zb, p)
+        sel = differ & (la >= 0) & (lb >= 0) & ~steps[axis]
         a_list.append(la[sel])
         b_list.append(lb[sel])
     # image borders count as outline too: a piece cut by the frame edge is not enclosed
@@ -271,7 +297,12 @@ def _merge_fragments(
         if ra != rb:
             parent[ra] = rb
             area[rb] += area[ra]
-    roots = np.array([find(i) for i in range(n)])
+    roots = parent
+    while True:  # pointer jumping: every label straight to its root, no Python loop
+        up = roots[roots]
+        if np.array_equal(up, roots):
+            break
+        roots = up
     out = labels.copy()
     sel_px = out >= 0
     out[sel_px] = roots[out[sel_px]]
@@ -294,26 +325,39 @@ def _collect(
     idx, lab = idx[order], lab[order]
     _, starts = np.unique(lab, return_index=True)
     ends = np.append(starts[1:], len(lab))
-    zf = z.ravel()
-    cf = contact.ravel()
+    if len(lab) == 0:
+        return Segmentation(labels=_no_pieces(h, w), segments=[], foreground=fg, neighbours={})
+    zz = z.ravel()[idx].astype(np.float64)
+    zz *= zz
     scale = 1.0 / (K[0, 0] * K[1, 1])
-    out = np.full((h, w), -1, dtype=np.int32)
+    # per label at once (the pixels are sorted by label): area, box, floor contact
+    ys, xs = np.divmod(idx, w)
+    areas = np.add.reduceat(zz, starts) * scale
+    x0, x1 = np.minimum.reduceat(xs, starts), np.maximum.reduceat(xs, starts) + 1
+    y0, y1 = np.minimum.reduceat(ys, starts), np.maximum.reduceat(ys, starts) + 1
+    contacts = np.add.reduceat(contact.ravel()[idx].astype(np.int64), starts)
+    keep = np.flatnonzero(areas >= p.min_area_m2)
+    out = _no_pieces(h, w)
     out_flat = out.ravel()
     segments: list[Segment] = []
-    for s, e in zip(starts, ends, strict=True):
-        pix = idx[s:e]
-        zz = zf[pix].astype(np.float64)
-        area = float((zz * zz).sum() * scale)
-        if area < p.min_area_m2:
-            continue
-        ys, xs = np.divmod(pix, w)
-        new = len(segments)
+    for new, k in enumerate(keep.tolist()):
+        pix = idx[starts[k] : ends[k]]
         out_flat[pix] = new
-        box = (int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1)
         segments.append(
-            Segment(label=new, pixels=pix, box=box, area_m2=area, floor_contact=int(cf[pix].sum()))
+            Segment(
+                label=new,
+                pixels=pix,
+                box=(int(x0[k]), int(y0[k]), int(x1[k]), int(y1[k])),
+                area_m2=float(areas[k]),
+                floor_contact=int(contacts[k]),
+            )
         )
     return Segmentation(labels=out, segments=segments, foreground=fg, neighbours=_neighbours(out))
+
+
+def _no_pieces(h: int, w: int) -> IntImage:
+    """A label image with no piece in it."""
+    return np.full((h, w), -1, dtype=np.int32)
 
 
 def _neighbours(labels: IntImage) -> dict[int, set[int]]:
