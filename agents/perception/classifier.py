@@ -121,8 +121,11 @@ def make_crop(
         sy, sx = slice(ay0 - y0, ay1 - y0), slice(ax0 - x0, ax1 - x0)
         win[sy, sx, :3] = rgb[ay0:ay1, ax0:ax1] * (1.0 / 255.0)
         win[sy, sx, 3] = labels[ay0:ay1, ax0:ax1] == label
-        hh = np.nan_to_num(heights[ay0:ay1, ax0:ax1], nan=0.0)
-        win_h[sy, sx] = np.clip(hh / HEIGHT_SCALE, 0.0, 8.0)
+        hh = heights[ay0:ay1, ax0:ax1]
+        # NaN (no depth) to 0, then clipped to [0, 8]: np.nan_to_num and np.clip do the
+        # same, at several times the cost on windows this small
+        hh = np.where(np.isnan(hh), 0.0, hh) / HEIGHT_SCALE
+        win_h[sy, sx] = np.minimum(np.maximum(hh, 0.0), 8.0)
     interp = cv2.INTER_AREA if side > CROP else cv2.INTER_LINEAR
     small = cv2.resize(win, (CROP, CROP), interpolation=interp)
     small_h = cv2.resize(win_h, (CROP, CROP), interpolation=interp)
