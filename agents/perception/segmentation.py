@@ -156,10 +156,10 @@ def segment_objects(
 
 
 def _unlike_floor(
-    chroma_px: FloatArray,
-    bright_px: FloatArray,
-    chroma: FloatArray,
-    bright: FloatArray,
+    chroma_px: NDArray[np.floating],
+    bright_px: NDArray[np.floating],
+    chroma: NDArray[np.floating],
+    bright: NDArray[np.floating],
     floor: BoolImage,
     p: SegmentationParams,
 ) -> BoolImage:
