@@ -406,10 +406,9 @@ def group_pieces(
             if c.is_object:
                 by_name.setdefault(c.best, []).append(i)
         for idx in by_name.values():
-            for k, a in enumerate(idx):
-                for b in idx[k + 1 :]:
-                    if find(a) != find(b) and gaps.within(a, b, join_gap_m):
-                        parent[find(a)] = find(b)
+            for a, b in gaps.candidates(idx, join_gap_m):
+                if find(a) != find(b) and gaps.within(a, b, join_gap_m):
+                    parent[find(a)] = find(b)
     members: dict[int, list[int]] = {}
     for i in range(n):
         if classes[i].is_object:
@@ -498,6 +497,20 @@ class _FloorGaps:
             out = (xy, xy.min(axis=0), xy.max(axis=0))
             self._outline[i] = out
         return out
+
+    def candidates(self, pieces: list[int], gap_m: float) -> list[tuple[int, int]]:
+        """The pairs (a < b in `pieces`' order) whose outlines' bounding boxes come within
+        `gap_m`: the only ones `within` can accept, found for all pairs at once."""
+        if len(pieces) < 2:
+            return []
+        bounds = [self.outline(i) for i in pieces]
+        lo = np.array([b[1] for b in bounds])
+        hi = np.array([b[2] for b in bounds])
+        apart = (np.maximum(lo[:, None] - hi[None, :], lo[None, :] - hi[:, None]) > gap_m).any(
+            axis=2
+        )
+        ka, kb = np.nonzero(np.triu(~apart, k=1))
+        return [(pieces[i], pieces[j]) for i, j in zip(ka.tolist(), kb.tolist(), strict=True)]
 
     def within(self, a: int, b: int, gap_m: float) -> bool:
         pa, lo_a, hi_a = self.outline(a)
