@@ -85,7 +85,14 @@ EVALUATIONS: dict[str, Entry] = {
     "all": Entry("lab.eval.all:eval_all", "lab.eval.all:plan_all", "every figure of DESIGN §9"),
 }
 #: `team tune WHAT`: the evaluation on the tune range, for any parameter search (`--set`).
-TUNERS: dict[str, Entry] = {name: EVALUATIONS[name] for name in ("roi", "situation", "viewpoint")}
+TUNERS: dict[str, Entry] = {
+    **{name: EVALUATIONS[name] for name in ("roi", "situation", "viewpoint")},
+    "classifier": Entry(
+        "lab.eval.classifier_tune:tune_classifier",
+        "lab.eval.classifier_tune:plan_tune",
+        "the wide classifier's open-set thresholds (--write: into its card)",
+    ),
+}
 BENCHES: dict[str, Entry] = {
     "bus": Entry("lab.entries:bench_bus", None, "typed bus against raw zenoh"),
     "e2e": Entry("lab.entries:bench_e2e", None, "camera stamp -> warning, whole team"),

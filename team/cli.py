@@ -196,6 +196,9 @@ def build_parser() -> argparse.ArgumentParser:
                 help="roi: score every combination of relation settings on one perception pass",
             )
             cmd.add_argument("--cache", metavar="DIR", help="roi --grid: keep perceived episodes")
+            cmd.add_argument(
+                "--write", action="store_true", help="classifier: write the chosen rule to its card"
+            )
     return parser
 
 

@@ -14,7 +14,9 @@ robot) and `background` (floor lifted by depth noise); none is ever reported as
 an object. A piece is `unknown` when the explicit unknown output wins, when its best
 learned-class softmax falls below the calibrated threshold, or when its logits lie
 where no learned piece's do (`LogitDensity`): a softmax can be sure of a shape it
-never saw (a teddy is "debris" at 0.95), its logits are still unlike any debris'.
+never saw (a teddy is "debris" at 0.95), its logits are still unlike any debris'. Nor is
+its size: a teddy is taller and shorter than any debris pile, so a piece whose metric size
+is implausible for the class it would be named is unknown too (`SizeDensity`).
 """
 
 from __future__ import annotations
@@ -52,6 +54,8 @@ LOCAL_NAME = "classifier_local"  # the local view's variant, trained on its rend
 HEIGHT_SCALE = 0.25  # m per unit of the height channel
 CROP_MARGIN = 0.15  # of the segment box's longer side, on each side
 UNSEEN_LOG_DET = 1e6  # LogitDensity's log-determinant for a class it has no pieces of
+MIN_SIZE_PIECES = 10  # SizeDensity: fewer pieces of a class fit no Gaussian of its size
+SIZE_RIDGE = 1e-3  # added to each size covariance's diagonal (log units squared)
 
 
 class ObjectClassifierNet(nn.Module):
@@ -231,13 +235,104 @@ class LogitDensity:
 
 
 @dataclass(frozen=True, slots=True)
+class SizeDensity:
+    """Per learned class, a Gaussian over the size features (log length, width, height).
+
+    The network sees the size, but a softmax must still pick some class: a teddy of debris
+    colours comes out "debris" though no debris pile is that tall for its length. A piece
+    whose squared Mahalanobis distance to its best class's size Gaussian exceeds that
+    class's threshold is implausible, so unknown. Thresholds are per class (a debris pile's
+    size is tight, a valve's pieces range from a spoke to the whole wheel).
+    """
+
+    means: NDArray[np.float64]  # (C, 3)
+    precisions: NDArray[np.float64]  # (C, 3, 3)
+    thresholds: NDArray[np.float64]  # (C,): squared Mahalanobis distance
+
+    def distance(
+        self, sizes: NDArray[np.floating], classes: NDArray[np.int64]
+    ) -> NDArray[np.float64]:
+        """Squared Mahalanobis distance of each piece's size features to its class's mean."""
+        diff = np.asarray(sizes, dtype=np.float64) - self.means[classes]
+        return np.asarray(np.einsum("ni,nij,nj->n", diff, self.precisions[classes], diff))
+
+    def plausible(
+        self, sizes: NDArray[np.floating], classes: NDArray[np.int64]
+    ) -> NDArray[np.bool_]:
+        return np.asarray(self.distance(sizes, classes) <= self.thresholds[classes])
+
+    @classmethod
+    def fit(
+        cls,
+        sizes: NDArray[np.floating],
+        labels: NDArray[np.int64],
+        n_classes: int,
+        quantile: float,
+    ) -> SizeDensity:
+        """Gaussians of `sizes` (N, 3) per label 0..n_classes-1, each class's threshold at
+        `quantile` of its own pieces' distances (1.0: the farthest; a class with fewer than
+        MIN_SIZE_PIECES pieces admits every size: too few to say what is implausible)."""
+        if not 0.0 < quantile <= 1.0:
+            raise ValueError(f"size quantile {quantile} is not in (0, 1]")
+        x = np.asarray(sizes, dtype=np.float64)
+        means = np.zeros((n_classes, SIZE_FEATURES))
+        covs = np.tile(np.eye(SIZE_FEATURES), (n_classes, 1, 1))
+        thresholds = np.full(n_classes, np.inf)
+        for c in range(n_classes):
+            own = x[labels == c]
+            if len(own) < MIN_SIZE_PIECES:
+                continue
+            means[c] = own.mean(axis=0)
+            covs[c] = np.cov(own.T) + SIZE_RIDGE * np.eye(SIZE_FEATURES)
+        density = cls(means, np.asarray(np.linalg.inv(covs), dtype=np.float64), thresholds)
+        for c in range(n_classes):
+            own = x[labels == c]
+            if len(own) >= MIN_SIZE_PIECES:
+                d = density.distance(own, np.full(len(own), c))
+                thresholds[c] = float(np.quantile(d, quantile))
+        return density
+
+    def to_card(self) -> dict[str, Any]:
+        return {
+            "means": self.means.tolist(),
+            "precisions": self.precisions.tolist(),
+            # JSON has no infinity: a class that admits every size is written as null
+            "thresholds": [float(t) if np.isfinite(t) else None for t in self.thresholds],
+        }
+
+    @classmethod
+    def from_card(cls, entry: dict[str, Any], n_classes: int) -> SizeDensity:
+        means = np.asarray(entry["means"], dtype=np.float64)
+        precisions = np.asarray(entry["precisions"], dtype=np.float64)
+        raw = entry["thresholds"]
+        thresholds = np.array(
+            [np.inf if t is None else float(t) for t in raw] if isinstance(raw, list) else [],
+            dtype=np.float64,
+        )
+        k = SIZE_FEATURES
+        if (
+            means.shape != (n_classes, k)
+            or precisions.shape != (n_classes, k, k)
+            or thresholds.shape != (n_classes,)
+            or not (np.isfinite(means).all() and np.isfinite(precisions).all())
+            or np.isnan(thresholds).any()
+            or (thresholds < 0).any()
+        ):
+            raise ValueError(
+                f"size density of shapes {means.shape}, {precisions.shape}, {thresholds.shape} "
+                f"does not fit {n_classes} classes (or is not finite, or a threshold is < 0)"
+            )
+        return cls(means, precisions, thresholds)
+
+
+@dataclass(frozen=True, slots=True)
 class Classification:
     names: list[tuple[str, float]]  # top-3 learned names, or [("unknown", 1.0)]
     internal: str | None  # an internal class (robot part, monitor robot, background) or None
     known_score: float  # best learned-class softmax (the open-set score)
     probabilities: NDArray[np.float32]  # over the learned classes, sums to 1
     best: str = ""  # most probable learned class, or UNKNOWN if the explicit unknown wins
-    familiar: bool = True  # its logits lie where learned pieces' do (LogitDensity)
+    familiar: bool = True  # its logits and size lie where learned pieces' do
 
     @property
     def is_robot(self) -> bool:
@@ -271,6 +366,7 @@ class ObjectClassifier:
         self.threshold = float(by_camera.get(camera, card.get("reject_threshold", 0.0)))
         self.temperature = float(card.get("temperature", 1.0))
         self.density = _density_of(card, camera)
+        self.size_density = _size_density_of(card, camera)
 
     @classmethod
     def load(cls, model_dir: Path = DEFAULT_MODEL_DIR, camera: str = "wide") -> ObjectClassifier:
@@ -287,6 +383,7 @@ class ObjectClassifier:
             assert card["architecture"]["crop"] == CROP
             assert all(isinstance(c, str) for c in classes) and classes
             _density_of(card, camera)
+            _size_density_of(card, camera)
         except (KeyError, TypeError, ValueError, AssertionError) as exc:
             raise WeightsError(
                 f"{Path(model_dir) / (name + '.json')}: card's classes, architecture or "
@@ -309,9 +406,12 @@ class ObjectClassifier:
         self, crops: NDArray[np.float32], sizes: NDArray[np.float32]
     ) -> list[Classification]:
         """One forward pass over all crops (N, CHANNELS, CROP, CROP) and sizes (N, 3)."""
-        return self.decide(self.logits(crops, sizes))
+        return self.decide(self.logits(crops, sizes), sizes)
 
-    def decide(self, logits: NDArray[np.float32]) -> list[Classification]:
+    def decide(
+        self, logits: NDArray[np.float32], sizes: NDArray[np.floating] | None = None
+    ) -> list[Classification]:
+        """Names from logits; `sizes` (N, 3) lets the size density judge too (None: not)."""
         n_cls = len(self.classes)
         full = _softmax(logits)
         known = _softmax(logits[:, :n_cls] / self.temperature)
@@ -320,6 +420,9 @@ class ObjectClassifier:
             if self.density is not None and len(logits)
             else np.ones(len(logits), dtype=bool)
         )
+        if self.size_density is not None and sizes is not None and len(logits):
+            best_learned = np.argmax(known, axis=1)
+            familiar = familiar & self.size_density.plausible(sizes, best_learned)
         out = []
         for i in range(len(logits)):
             best = int(np.argmax(full[i]))
@@ -349,6 +452,14 @@ def _density_of(card: dict[str, Any], camera: str) -> LogitDensity | None:
     thresholds = entry["threshold_by_camera"]
     threshold = float(thresholds.get(camera, thresholds["wide"]))
     return LogitDensity.from_card(entry, len(card["classes"]), threshold)
+
+
+def _size_density_of(card: dict[str, Any], camera: str) -> SizeDensity | None:
+    """The card's size density if it was chosen for this camera's pieces, else None."""
+    entry = card.get("open_set", {}).get("size_density")
+    if entry is None or camera not in entry.get("cameras", ["wide"]):
+        return None
+    return SizeDensity.from_card(entry, len(card["classes"]))
 
 
 def _softmax(x: NDArray[np.float32]) -> NDArray[np.float32]:

@@ -619,7 +619,9 @@ OPEN_SET_SCORE = (
     "unknown when the explicit unknown output wins (trained on the exposed outliers), when "
     "the max softmax over the learned classes is below the camera's threshold, or when the "
     "logits lie outside the learned classes' Gaussians (logit_density: the best class's "
-    "-2 log density above the camera's threshold)"
+    "-2 log density above the camera's threshold), or when the size is implausible for the "
+    "best learned class (size_density, where the card has one: the squared Mahalanobis "
+    "distance of the log size to that class's Gaussian above the class's threshold)"
 )
 
 
@@ -633,7 +635,7 @@ def _known_scores(
 def _classify_batched(
     clf: ObjectClassifier, crops: NDArray[np.floating], sizes: NDArray[np.floating]
 ) -> list[Classification]:
-    return clf.decide(_logits_batched(clf, crops, sizes))
+    return clf.decide(_logits_batched(clf, crops, sizes), np.asarray(sizes, dtype=np.float32))
 
 
 def _logits_batched(

@@ -9,10 +9,12 @@ import pytest
 
 from agents.perception.classifier import (
     CROP,
+    MIN_SIZE_PIECES,
     UNKNOWN,
     LogitDensity,
     ObjectClassifier,
     ObjectClassifierNet,
+    SizeDensity,
 )
 from agents.perception.weights import WeightsError, save_model
 
@@ -103,3 +105,77 @@ def test_a_class_without_pieces_never_makes_a_piece_familiar() -> None:
     assert density.score(at_its_mean)[0] < 1e5
     debris_like = np.array([[0.0, 4.0, 0.0]])
     assert density.score(debris_like)[0] > np.quantile(density.score(x[crates]), 0.99)
+
+
+# --- the size density: a size implausible for the best class makes a piece unknown -------
+
+
+def _debris_and_crates(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Log-size features: flat debris piles (tight) and crates of many sizes (loose)."""
+    debris = rng.normal(np.log([0.35, 0.25, 0.12]), 0.05, size=(300, 3))
+    crates = rng.normal(np.log([0.4, 0.3, 0.27]), 0.3, size=(300, 3))
+    return np.concatenate([crates, debris]), np.repeat([0, 1], 300)
+
+
+def test_a_size_far_from_its_class_is_implausible_and_each_class_has_its_own_threshold() -> None:
+    x, y = _debris_and_crates(np.random.default_rng(5))
+    sizes = SizeDensity.fit(x, y, len(CLASSES), quantile=0.99)
+    # per class, about 1 % of its own pieces lie beyond its threshold
+    for c in range(len(CLASSES)):
+        own = x[y == c]
+        share = 1.0 - sizes.plausible(own, np.full(len(own), c)).mean()
+        assert 0.0 < share < 0.03
+    teddy = np.log([[0.27, 0.19, 0.155]])  # shorter and taller than any debris pile
+    assert not sizes.plausible(teddy, np.array([1]))[0]
+    assert sizes.plausible(np.log([[0.35, 0.25, 0.12]]), np.array([1]))[0]
+    # the same size named a crate is plausible: crates come in every size
+    assert sizes.plausible(teddy, np.array([0]))[0]
+
+
+def test_the_size_density_refuses_bad_settings_and_round_trips() -> None:
+    x, y = _debris_and_crates(np.random.default_rng(6))
+    with pytest.raises(ValueError, match="quantile"):
+        SizeDensity.fit(x, y, len(CLASSES), quantile=0.0)
+    with pytest.raises(ValueError, match="quantile"):
+        SizeDensity.fit(x, y, len(CLASSES), quantile=1.5)
+    # too few pieces of debris: no Gaussian, every size admitted, written as null
+    few = np.concatenate([np.flatnonzero(y == 0), np.flatnonzero(y == 1)[: MIN_SIZE_PIECES - 1]])
+    sizes = SizeDensity.fit(x[few], y[few], len(CLASSES), quantile=0.95)
+    entry = sizes.to_card()
+    assert entry["thresholds"][1] is None and entry["thresholds"][0] > 0
+    again = SizeDensity.from_card(entry, len(CLASSES))
+    np.testing.assert_allclose(again.distance(x[:5], y[:5]), sizes.distance(x[:5], y[:5]))
+    assert again.plausible(np.log([[5.0, 5.0, 5.0]]), np.array([1]))[0]
+    for broken in ({"thresholds": [1.0]}, {"thresholds": [1.0, -2.0]}, {"means": [[0.0] * 3]}):
+        with pytest.raises(ValueError, match="does not fit 2 classes"):
+            SizeDensity.from_card({**entry, **broken}, len(CLASSES))
+
+
+def _size_card(sizes: SizeDensity, cameras: list[str]) -> dict:
+    card = _card(None, 0.0)
+    card["open_set"]["size_density"] = {**sizes.to_card(), "cameras": cameras}
+    return card
+
+
+def test_a_sure_debris_of_a_teddy_size_is_unknown_but_keeps_its_best_name() -> None:
+    x, y = _debris_and_crates(np.random.default_rng(7))
+    sizes = SizeDensity.fit(x, y, len(CLASSES), quantile=0.99)
+    clf = ObjectClassifier(ObjectClassifierNet(OUTPUTS, 8), _size_card(sizes, ["wide"]))
+    sure_debris = np.array([[0.0, 6.0, 0.0], [0.0, 6.0, 0.0]], dtype=np.float32)
+    piece_sizes = np.log([[0.35, 0.25, 0.12], [0.27, 0.19, 0.155]]).astype(np.float32)
+    pile, teddy = clf.decide(sure_debris, piece_sizes)
+    assert pile.names[0][0] == "debris" and pile.familiar
+    assert teddy.names == [(UNKNOWN, 1.0)] and not teddy.familiar and teddy.best == "debris"
+    # without sizes (or on a camera the density was not chosen for) the softmax decides
+    assert clf.decide(sure_debris)[1].names[0][0] == "debris"
+    local = ObjectClassifier(ObjectClassifierNet(OUTPUTS, 8), _size_card(sizes, ["wide"]), "local")
+    assert local.decide(sure_debris, piece_sizes)[1].names[0][0] == "debris"
+
+
+def test_a_broken_size_density_in_the_card_refuses_to_load(tmp_path: Path) -> None:
+    x, y = _debris_and_crates(np.random.default_rng(8))
+    card = _size_card(SizeDensity.fit(x, y, len(CLASSES), quantile=0.99), ["wide"])
+    card["open_set"]["size_density"]["thresholds"] = [1.0, float("nan")]
+    save_model(tmp_path, "classifier", ObjectClassifierNet(OUTPUTS, width=8), card)
+    with pytest.raises(WeightsError, match=r"classifier\.json: .*open set unusable .*size density"):
+        ObjectClassifier.load(tmp_path)
