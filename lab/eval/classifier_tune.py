@@ -21,7 +21,8 @@ agree with the grouping's decisions, `replay_agrees`). The chosen point rejects 
 held-out unknown objects (duck, teddy, soccer ball: the tune range's scenes of them; the
 eval range's are other scenes of the same classes) among those that reject at most
 `budget` of the learned objects. `--write` puts it into `<out>/classifier.json` with the
-tune figures; the weights stay as they are.
+tune figures; the weights stay as they are. `team train classifier` and `team train
+open-set` calibrate afresh and drop the choice: run this again after them.
 """
 
 from __future__ import annotations

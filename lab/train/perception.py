@@ -605,6 +605,9 @@ def refit_logit_density(
         clf, data, tr[y_all[tr] < n_cls], va[y_all[va] < n_cls], y_all
     )
     card["open_set"]["score"] = OPEN_SET_SCORE
+    # a rule `team tune classifier` chose went with the old density: it no longer holds
+    for stale in ("tuned", "size_density"):
+        card["open_set"].pop(stale, None)
     card["open_set"]["logit_density"]["refitted"] = (
         f"by `team train open-set` on the shipped weights, on today's crops of the training "
         f"scenes ({len(tr)} training / {len(va)} validation crops; the network was trained "
