@@ -605,6 +605,9 @@ def refit_logit_density(
         clf, data, tr[y_all[tr] < n_cls], va[y_all[va] < n_cls], y_all
     )
     card["open_set"]["score"] = OPEN_SET_SCORE
+    # a rule `team tune classifier` chose went with the old density: it no longer holds
+    for stale in ("tuned", "size_density"):
+        card["open_set"].pop(stale, None)
     card["open_set"]["logit_density"]["refitted"] = (
         f"by `team train open-set` on the shipped weights, on today's crops of the training "
         f"scenes ({len(tr)} training / {len(va)} validation crops; the network was trained "
@@ -619,7 +622,9 @@ OPEN_SET_SCORE = (
     "unknown when the explicit unknown output wins (trained on the exposed outliers), when "
     "the max softmax over the learned classes is below the camera's threshold, or when the "
     "logits lie outside the learned classes' Gaussians (logit_density: the best class's "
-    "-2 log density above the camera's threshold)"
+    "-2 log density above the camera's threshold), or when the size is implausible for the "
+    "best learned class (size_density, where the card has one: the squared Mahalanobis "
+    "distance of the log size to that class's Gaussian above the class's threshold)"
 )
 
 
@@ -633,7 +638,7 @@ def _known_scores(
 def _classify_batched(
     clf: ObjectClassifier, crops: NDArray[np.floating], sizes: NDArray[np.floating]
 ) -> list[Classification]:
-    return clf.decide(_logits_batched(clf, crops, sizes))
+    return clf.decide(_logits_batched(clf, crops, sizes), np.asarray(sizes, dtype=np.float32))
 
 
 def _logits_batched(
