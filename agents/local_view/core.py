@@ -33,6 +33,7 @@ from agents.local_view.override import OverrideLease
 from agents.local_view.own_view import OwnRelations, PerceptionGate, PerceptionStep
 from agents.local_view.viewpoint import (
     CameraModel,
+    KeepClear,
     Scene,
     SceneObject,
     Selection,
@@ -73,6 +74,13 @@ TEAMMATE_ID0 = -10_000
 SPOT_ID0 = -20_000
 #: A teammate's odometry older than this (s, its stamp against ours) is not where it stands.
 TEAMMATE_ODOM_MAX_AGE_S = 1.0
+#: A helper keeps this much (m) beyond the safety distance from the main monitor's base: it
+#: gives way (its safety filter pushes it off first), so the main one's is never the filter
+#: that holds back.
+YIELD_MARGIN_M = 0.25
+#: A helper's base stays this much (m) beyond its footprint and the member's half width off
+#: the main monitor's line of sight to a member: its mast would hide it otherwise.
+SIGHT_MARGIN_M = 0.1
 
 
 @dataclass(slots=True)
@@ -88,6 +96,7 @@ class CoverageState:
     published: Coverage | None = None  # what it undertook last
     next_publish: float = -math.inf
     assigned: frozenset[int] | None = None  # None: the whole ROI (alone, or no proposal)
+    main_name: str = ""  # the team's main monitor (this one when `main`)
 
 
 @dataclass(frozen=True, slots=True)
@@ -145,7 +154,7 @@ class LocalViewCore:
         """Share the ROI out with the team's other local monitors (`monitors`, this one
         included; `main` the operator's main view). Without it, this monitor shows it all."""
         book = CoverageBook(me, frozenset(monitors))
-        self.coverage = CoverageState(me, me == main, params, book)
+        self.coverage = CoverageState(me, me == main, params, book, main_name=main)
 
     def on_coverage(self, msg: Coverage, now_wall: float) -> bool:
         """A teammate's coverage message; False when it was ignored (counted in the book)."""
@@ -171,16 +180,46 @@ class LocalViewCore:
             ids |= {o.id for o in self.wide.objects}
         return frozenset(ids)
 
-    def _teammates(self) -> list[LocalOdometry]:
-        """Where the teammates' bases stand now (their own odometry, recent enough)."""
+    def _teammates(self) -> list[tuple[str, LocalOdometry]]:
+        """Where the teammates' bases stand now (their own odometry, recent enough), by name."""
         cov, odom = self.coverage, self.odom
         if cov is None or odom is None:
             return []
         return [
-            o
-            for _, o in sorted(cov.odometry.items())
+            (name, o)
+            for name, o in sorted(cov.odometry.items())
             if abs(o.stamp - odom.stamp) <= TEAMMATE_ODOM_MAX_AGE_S
         ]
+
+    def _main_keep_clear(
+        self,
+        live: Sequence[Coverage],
+        teammates: Sequence[tuple[str, LocalOdometry]],
+        boxes: dict[int, tuple[tuple[float, float, float], tuple[float, float, float]]],
+    ) -> list[KeepClear]:
+        """Where a helper must not stand: on the main monitor's way to its target, or on its
+        lines of sight (from where it stands and from its target) to the members it shows.
+        The main monitor sees no less for having helpers (DESIGN §7: it shows as much of the
+        ROI as it can)."""
+        cov = self.coverage
+        if cov is None or cov.main:
+            return []
+        main = next((c for c in live if c.main), None)
+        if main is None:
+            return []
+        at = dict(teammates)
+        pose = at[main.monitor].pose if main.monitor in at else main.pose
+        safety = self.config.safety
+        radius = safety.footprint_radius_m
+        here, there = (pose[0], pose[1]), (main.target[0], main.target[1])
+        strips = [KeepClear(here, there, 2.0 * radius + safety.distance_m)]
+        for eye in (here, there):
+            for member in main.members:
+                if member in boxes:
+                    position, size = boxes[member]
+                    width = radius + 0.5 * max(size[0], size[1]) + SIGHT_MARGIN_M
+                    strips.append(KeepClear(eye, (position[0], position[1]), width))
+        return strips
 
     def _share_out(
         self, proposal: RoiProposal | None, merge: MergeResult, odom: LocalOdometry, now: float
@@ -373,13 +412,16 @@ class LocalViewCore:
         shared = proposal if merge.mode == "merged" else None  # the split's common input
         assigned, live = self._share_out(shared, merge, odom, now_wall)
         teammates = self._teammates()
+        # The main monitor's objective is a lone monitor's (DESIGN §7): its teammates make
+        # way for it, it keeps clear of their bases for safety alone.
+        is_main = self.coverage is None or self.coverage.main
         # What stands where a teammate reports itself is that teammate, not an object.
         wide_objects = [
             o
             for o in wide_objects
             if not any(
                 math.dist(o.position[:2], t.pose[:2]) <= c.safety.footprint_radius_m + SELF_MARGIN_M
-                for t in teammates
+                for _, t in teammates
             )
         ]
         # Several monitors: the viewpoint looks for what this one undertook (and for what
@@ -410,14 +452,14 @@ class LocalViewCore:
             if m.id not in known
         ]
         # The teammates' bases: kept clear of as any object, and they hide what lies behind.
-        others += [
+        bases = [
             SceneObject(
                 TEAMMATE_ID0 - k,
                 (t.pose[0], t.pose[1], 0.5 * TEAMMATE_SIZE[2]),
                 TEAMMATE_SIZE,
                 (t.velocity[0], t.velocity[1]),
             )
-            for k, t in enumerate(teammates)
+            for k, (_, t) in enumerate(teammates)
         ]
         # Of the local view's own objects only those the wide view does not have, and not the
         # pieces of the working robot its segmentation cuts out (inside the robot's circle).
@@ -443,7 +485,7 @@ class LocalViewCore:
         )
         watch = (
             objects_ahead(
-                [o for o in others if o.id > TEAMMATE_ID0],  # a teammate never joins the ROI
+                others,  # not the teammates' bases: a teammate never joins the ROI
                 working,
                 c.watch_horizon_s,
                 c.watch_gap_m,
@@ -451,30 +493,47 @@ class LocalViewCore:
             if working is not None and c.watch_horizon_s > 0.0
             else []
         )
-        # The teammates' targets: spots a candidate keeps clear of, hiding nothing (viewpoint
-        # only: the base may pass a spot on its way; the motion keeps clear of bases).
-        spot = self.coverage.params.spot_radius_m * math.sqrt(2.0) if self.coverage else 0.0
-        spots = [
-            SceneObject(
-                SPOT_ID0 - k,
-                (t.target[0], t.target[1], 0.5 * SPOT_HEIGHT_M),
-                (spot, spot, SPOT_HEIGHT_M),
+        if is_main:
+            # Its view as a lone monitor's: the helpers are out of its way and its sight
+            # (they keep clear of both), their targets are not spots it must leave them.
+            scene = Scene(members=members, others=others, robot=working, watch=watch)
+        else:
+            # The teammates' targets: spots a candidate keeps clear of, hiding nothing
+            # (viewpoint only: the base may pass a spot on its way; the motion keeps clear of
+            # bases). The main monitor's way and lines of sight are kept clear as well.
+            spot = self.coverage.params.spot_radius_m * math.sqrt(2.0) if self.coverage else 0.0
+            spots = [
+                SceneObject(
+                    SPOT_ID0 - k,
+                    (t.target[0], t.target[1], 0.5 * SPOT_HEIGHT_M),
+                    (spot, spot, SPOT_HEIGHT_M),
+                )
+                for k, t in enumerate(live)
+            ]
+            scene = Scene(
+                members=members,
+                others=[*others, *bases, *spots],
+                robot=working,
+                watch=watch,
+                keep_clear=self._main_keep_clear(live, teammates, wide_box),
             )
-            for k, t in enumerate(live)
-        ]
-        scene = Scene(members=members, others=[*others, *spots], robot=working, watch=watch)
         grow = self.config.safety.obstacle_margin_m
         obstacles = [
             Obstacle(o.position[0], o.position[1], o.footprint_radius + grow)
             for o in [*members, *others]
         ]
+        main_name = self.coverage.main_name if self.coverage is not None else ""
+        for (name, _), base in zip(teammates, bases, strict=True):
+            # A helper gives way to the main monitor: it keeps further off than the main one.
+            give_way = YIELD_MARGIN_M if not is_main and name == main_name else 0.0
+            radius = base.footprint_radius + grow + give_way
+            obstacles.append(Obstacle(base.position[0], base.position[1], radius))
         if working is not None:
             obstacles.append(Obstacle(*working.position, working.radius, *working.velocity))
 
         # DESIGN §7, task mode: while the robot works and this is the main monitor, its
         # target is the close view (agents.local_view.close_view), not the ROI view's.
         # The other monitors keep covering the ROI (their share of it).
-        is_main = self.coverage is None or self.coverage.main
         close = (
             self.close_view.target(scene, odom.pose, self.selector.camera, now_wall)
             if lease is None and is_main
@@ -493,6 +552,11 @@ class LocalViewCore:
             )
             if due:
                 selection = self.selector.select(scene, odom.pose, odom.stamp)
+                if selection is None and scene.keep_clear:
+                    # No view off the main monitor's way and sight: one in it beats none
+                    # (the safety distance still holds).
+                    clear = dataclasses.replace(scene, keep_clear=())
+                    selection = self.selector.select(clear, odom.pose, odom.stamp)
                 self._selected_at = odom.stamp
                 self._selected_ids = ids
             elif self.last_selection is not None:

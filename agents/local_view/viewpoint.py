@@ -2,7 +2,8 @@
 
 Candidates sit on rings around the ROI centroid (radii within the camera's useful range, many
 bearings), each facing the centroid. Candidates inside the safety distance of an object or the
-working robot, or outside the site, are discarded. The rest are scored on the scene as it will
+working robot, outside the site, or on floor the scene keeps clear (`KeepClear`: another
+monitor's line of sight or way), are discarded. The rest are scored on the scene as it will
 be when the base gets there (members and the robot moved on at their velocities for the
 travel time, capped), with the camera facing the ROI's centroid then:
 
@@ -77,6 +78,18 @@ class WorkingRobot:
 
 
 @dataclass(frozen=True, slots=True)
+class KeepClear:
+    """A strip of floor a candidate's base centre must stay `width` (m) away from: the
+    segment from `start` to `end` (a disc when they coincide). Another monitor's line of
+    sight to what it shows, or its way to its target: standing there would hide the ROI
+    from it or block it, though nothing physical stands there now."""
+
+    start: Vec2
+    end: Vec2
+    width: float
+
+
+@dataclass(frozen=True, slots=True)
 class Scene:
     members: Sequence[SceneObject]  # the merged ROI
     others: Sequence[SceneObject] = ()  # every other object the monitors know of
@@ -84,6 +97,8 @@ class Scene:
     # Those of `others` that may join the ROI soon (`objects_ahead`): a view that has them
     # in frame too need not move when they do.
     watch: Sequence[SceneObject] = ()
+    # Floor no candidate may stand on, though it hides nothing and blocks nothing.
+    keep_clear: Sequence[KeepClear] = ()
 
 
 @dataclass(frozen=True, slots=True)
@@ -305,6 +320,20 @@ def clearance_of(xy: FloatArray, scene: Scene, base_radius: float) -> FloatArray
         return np.full(len(points), np.inf)
     gap = np.linalg.norm(points[:, None, :] - o_xy[None], axis=2) - o_r[None] - base_radius
     result: FloatArray = gap.min(axis=1)
+    return result
+
+
+def distance_to_segments(xy: FloatArray, strips: Sequence[KeepClear]) -> FloatArray:
+    """(K, S) distance (m) from each point (K, 2) to each strip's segment."""
+    points = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    if not strips:
+        return np.zeros((len(points), 0))
+    a = np.array([s.start for s in strips], dtype=np.float64)  # (S, 2)
+    ab = np.array([s.end for s in strips], dtype=np.float64) - a
+    length2 = np.maximum(np.sum(ab * ab, axis=1), 1e-12)
+    rel = points[:, None, :] - a[None]  # (K, S, 2)
+    t = np.clip(np.sum(rel * ab[None], axis=2) / length2[None], 0.0, 1.0)
+    result: FloatArray = np.linalg.norm(rel - t[..., None] * ab[None], axis=2)
     return result
 
 
@@ -583,6 +612,10 @@ def score_poses(
         & (poses[:, 1] <= y1 - r)
     )
     valid = inside & (clearance >= safety.view_clearance_m)
+    if scene.keep_clear:
+        widths = np.array([strip.width for strip in scene.keep_clear], dtype=np.float64)
+        off = distance_to_segments(poses[:, :2], scene.keep_clear) >= widths[None]
+        valid &= off.all(axis=1)
 
     components = {
         "visibility": visibility,
