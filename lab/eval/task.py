@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -38,9 +37,15 @@ from typing import Any
 
 import numpy as np
 
-from lab import seeds
 from lab.episodes import TeamSetup, Tick, team_setup
-from lab.eval.viewpoint import JUDGE_EVERY, corner_poses, follow_pose
+from lab.eval.viewpoint import (
+    VIEWERS,
+    judged_instant,
+    log,
+    observe_run,
+    plan_episodes,
+    viewer_images,
+)
 from lab.judge import VisibilityParams, jerk_rms, why_not_visible
 from team.messages import TaskMode
 
@@ -54,7 +59,6 @@ HEADLINE = {
     "peg_in_hole": (TaskMode.MANIPULATION, TaskMode.GRASP, TaskMode.RELEASE),
     "transportation": (TaskMode.GRASP, TaskMode.RELEASE),
 }
-VIEWERS = ("local", "fixed_corners", "follow_behind")
 #: The scripted operator's verbs that work with the arm (agents.worker_sim.operator).
 MANIPULATING_VERBS = frozenset({"pick", "place", "peg"})
 
@@ -147,15 +151,10 @@ class ManipulationJudge:
 
     def observe(self, tick: Tick) -> None:
         phase = tick.operator_phase
-        image = tick.local_image
-        if not phase.manipulating or image is None or tick.truth is None:
+        if not phase.manipulating or not judged_instant(tick):
             return
-        rate = tick.site.config.cameras["local"].rate_hz
-        if int(round(image.stamp * rate)) % JUDGE_EVERY:
-            return
-        from agents.worker_sim.camera import SITE_HALF_X, SITE_HALF_Y
-
         site, truth = tick.site, tick.truth
+        assert truth is not None
         uid_of = {o.id: o.uid for o in site.objects}
         held = [uid_of[i] for i in truth.grasped if i in uid_of]
         targets = site.target_ids()
@@ -163,12 +162,8 @@ class ManipulationJudge:
         wanted = targets[1] if held and len(targets) > 1 else (targets[0] if targets else None)
         target = uid_of.get(wanted) if wanted is not None and wanted not in truth.grasped else None
         gripper = site.gripper_segments()
-        renders = {
-            "local": [image],
-            "fixed_corners": [site.render_from(p) for p in corner_poses(SITE_HALF_X, SITE_HALF_Y)],
-            "follow_behind": [site.render_from(follow_pose(truth.robot_pose))],
-        }
-        for viewer, images in renders.items():
+        for viewer in VIEWERS:
+            images = viewer_images(tick, viewer)
             seen = any(
                 seen_whole(i.seg, i.depth, held, target, gripper, self.visibility) for i in images
             )
@@ -268,10 +263,7 @@ def task_episode(job: TaskJob) -> TaskEpisode:
         time_limit_s=job.max_seconds,
     )
     modes, seen, motion = ModeJudge(), ManipulationJudge(), CloseMotionJudge(job.setup.local.dt)
-    for tick in run:
-        modes.observe(tick)
-        seen.observe(tick)
-        motion.observe(tick)
+    observe_run(run, [modes, seen, motion])
     out = TaskEpisode(job.scenario, job.episode)
     out.mode, out.mode_strict, out.confusion = modes.result()
     out.seen = seen.seen
@@ -288,19 +280,7 @@ def task_episode(job: TaskJob) -> TaskEpisode:
 
 def plan_eval(args: argparse.Namespace) -> dict[str, list[int]]:
     """Scenario -> the episodes `team eval task` plays (the eval range)."""
-    from agents.worker_sim.scenario import SCENARIOS
-
-    scenario = getattr(args, "scenario", None)
-    names = [scenario] if scenario else list(SCENARIOS)
-    count = getattr(args, "episodes", None) or (
-        1 if getattr(args, "quick", False) else EPISODES_PER_SCENARIO
-    )
-    purpose = seeds.evaluation_range(args)
-    return {name: purpose.episodes(count, getattr(args, "seed", None)) for name in names}
-
-
-def _log(text: str) -> None:
-    print(text, file=sys.stderr, flush=True)
+    return plan_episodes(args, EPISODES_PER_SCENARIO)
 
 
 def _seen_share(
@@ -355,7 +335,7 @@ def eval_task(args: argparse.Namespace) -> dict[str, Any]:
                 "close_view_switches": ep.switches,
                 "wall_s": round(ep.wall_s, 1),
             }
-            _log(f"eval task: {name}: {per_episode[name]}")
+            log(f"eval task: {name}: {per_episode[name]}")
     all_modes, all_strict = Counts(), Counts()
     for counts in mode.values():
         all_modes.merge(counts)

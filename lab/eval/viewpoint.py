@@ -29,9 +29,9 @@ import math
 import sys
 import time
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -49,6 +49,9 @@ from lab.judge import (
 )
 from lab.match import DEFAULT_GATE_M, associate
 from team.messages import SimTruth
+
+if TYPE_CHECKING:
+    from agents.worker_sim.camera import CameraImage
 
 #: The follow-behind baseline's distance behind the working robot (m).
 FOLLOW_DISTANCE_M = 1.5
@@ -84,6 +87,61 @@ def follow_pose(robot_pose: Sequence[float]) -> Pose:
     )
 
 
+VIEWERS = ("local", "fixed_corners", "follow_behind")
+
+
+def judged_instant(tick: Tick) -> bool:
+    """Whether judges score this tick: every JUDGE_EVERY-th local camera frame, with the
+    simulator's truth beside it (the same instants for every judge, of either evaluation)."""
+    if tick.local_image is None or tick.truth is None:
+        return False
+    rate = tick.site.config.cameras["local"].rate_hz
+    return int(round(tick.local_image.stamp * rate)) % JUDGE_EVERY == 0
+
+
+def viewer_images(tick: Tick, viewer: str) -> list[CameraImage]:
+    """What `viewer` sees at a judged instant: "local" the local camera's own frame;
+    "fixed_corners" two fixed cameras at opposite corners (the better counts);
+    "follow_behind" a camera 1.5 m behind the working robot. The baselines are rendered at
+    the same instant (`Site.render_from`, the local robot out of their way)."""
+    from agents.worker_sim.camera import SITE_HALF_X, SITE_HALF_Y
+
+    assert tick.local_image is not None and tick.truth is not None
+    if viewer == "local":
+        return [tick.local_image]
+    if viewer == "fixed_corners":
+        return [tick.site.render_from(p) for p in corner_poses(SITE_HALF_X, SITE_HALF_Y)]
+    if viewer == "follow_behind":
+        return [tick.site.render_from(follow_pose(tick.truth.robot_pose))]
+    raise ValueError(f"unknown viewer {viewer!r}, expected one of {VIEWERS}")
+
+
+def observe_run(run: Iterable[Tick], judges: Sequence[Any]) -> None:
+    """Play an episode through, every judge observing every tick in the order given."""
+    for tick in run:
+        for judge in judges:
+            judge.observe(tick)
+
+
+def plan_episodes(args: argparse.Namespace, per_scenario: int) -> dict[str, list[int]]:
+    """Scenario -> the episodes an evaluation plays: `--scenario` or all, `--episodes` each
+    (`--quick`: one; else `per_scenario`), from the eval range (`team tune`: the tune one)."""
+    from agents.worker_sim.scenario import SCENARIOS
+
+    scenario = getattr(args, "scenario", None)
+    names = [scenario] if scenario else list(SCENARIOS)
+    count = getattr(args, "episodes", None) or (
+        1 if getattr(args, "quick", False) else per_scenario
+    )
+    purpose = seeds.evaluation_range(args)
+    return {name: purpose.episodes(count, getattr(args, "seed", None)) for name in names}
+
+
+def log(text: str) -> None:
+    """One line of an evaluation's progress, on stderr (stdout is the JSON)."""
+    print(text, file=sys.stderr, flush=True)
+
+
 @dataclass(frozen=True, slots=True)
 class JudgedFrame:
     """A local camera frame with a `task` ROI to judge: the members as segmentation values."""
@@ -98,12 +156,10 @@ class JudgedFrame:
 def judged_frame(tick: Tick) -> JudgedFrame | None:
     """The frame judges score at this tick, if any: every JUDGE_EVERY-th local camera frame
     whose `task` annotator has a ROI (the same frames for every judge)."""
-    if tick.local_image is None or tick.truth is None:
-        return None
-    rate = tick.site.config.cameras["local"].rate_hz
-    if int(round(tick.local_image.stamp * rate)) % JUDGE_EVERY:
+    if not judged_instant(tick):
         return None
     truth = tick.truth
+    assert truth is not None
     uid_of = {o.id: o.uid for o in tick.site.objects}
     members = tuple(uid_of[i] for i in truth.reference_panel.get("task", ()) if i in uid_of)
     if not members:
@@ -154,10 +210,7 @@ class Share:
 class ViewJudge:
     """Judged frames in which one viewer sees every `task` member whole.
 
-    viewer "local": the local camera's own frame; "fixed_corners": the better of two fixed
-    cameras at opposite corners; "follow_behind": a camera 1.5 m behind the working robot.
-    The baselines are rendered at the same instant (`Site.render_from`, the local robot out
-    of their way)."""
+    viewer: one of VIEWERS (`viewer_images`)."""
 
     def __init__(self, viewer: str, visibility: VisibilityParams | None = None) -> None:
         self.viewer = viewer
@@ -170,15 +223,7 @@ class ViewJudge:
         frame = judged_frame(tick)
         if frame is None:
             return
-        from agents.worker_sim.camera import SITE_HALF_X, SITE_HALF_Y
-
-        if self.viewer == "local":
-            assert tick.local_image is not None
-            images = [tick.local_image]
-        elif self.viewer == "fixed_corners":
-            images = [tick.site.render_from(p) for p in corner_poses(SITE_HALF_X, SITE_HALF_Y)]
-        else:
-            images = [tick.site.render_from(follow_pose(frame.truth.robot_pose))]
+        images = viewer_images(tick, self.viewer)
         seen = False
         for image in images:
             why = roi_misses(
@@ -473,9 +518,7 @@ def viewpoint_episode(job: ViewpointJob) -> ViewpointEpisode:
         judges.append(bound)
     if bound is not None:
         run.at_end(bound.finish)
-    for tick in run:
-        for judge in judges:
-            judge.observe(tick)
+    observe_run(run, judges)
     out = ViewpointEpisode(job.scenario, job.episode)
     out.local, out.centred, out.misses = local.share, local.centred, local.misses
     out.corners, out.follow = corners.share, follow.share
@@ -550,8 +593,7 @@ def monitors_episode(job: MonitorsJob) -> ViewpointEpisode:
         teammates={n: c for n, c in cores.items() if n != first},
     )
     judge = MonitorsJudge(setup.main)
-    for tick in run:
-        judge.observe(tick)
+    observe_run(run, [judge])
     out = ViewpointEpisode(job.scenario, job.episode, monitors=len(names))
     out.covered, out.main_seen = judge.covered, judge.main_share
     out.min_monitor_gap, out.monitors_clearance = judge.min_gap, judge.min_clearance
@@ -589,19 +631,7 @@ def monitors_result(episodes: Sequence[ViewpointEpisode]) -> dict[str, Any]:
 
 def plan_eval(args: argparse.Namespace) -> dict[str, list[int]]:
     """Scenario -> the episodes `team eval viewpoint` plays (eval range; `team tune` tune)."""
-    from agents.worker_sim.scenario import SCENARIOS
-
-    scenario = getattr(args, "scenario", None)
-    names = [scenario] if scenario else list(SCENARIOS)
-    count = getattr(args, "episodes", None) or (
-        1 if getattr(args, "quick", False) else EPISODES_PER_SCENARIO
-    )
-    purpose = seeds.evaluation_range(args)
-    return {name: purpose.episodes(count, getattr(args, "seed", None)) for name in names}
-
-
-def _log(text: str) -> None:
-    print(text, file=sys.stderr, flush=True)
+    return plan_episodes(args, EPISODES_PER_SCENARIO)
 
 
 def eval_viewpoint(args: argparse.Namespace) -> dict[str, Any]:
@@ -670,7 +700,7 @@ def eval_viewpoint(args: argparse.Namespace) -> dict[str, Any]:
                 "wall_s": round(ep.wall_s, 1),
             }
             name = f"{ep.scenario}/{ep.episode}"
-            _log(f"eval viewpoint: {name}: {per_episode[name]}")
+            log(f"eval viewpoint: {name}: {per_episode[name]}")
             by_size[1].append(ep)
         if monitors_asked > 1:
             team_jobs = [
@@ -685,7 +715,7 @@ def eval_viewpoint(args: argparse.Namespace) -> dict[str, Any]:
             ):
                 by_size.setdefault(ep.monitors, []).append(ep)
                 covered = ep.covered.result()["visible_all_frac"]
-                _log(
+                log(
                     f"eval viewpoint: {ep.monitors} monitors, {ep.scenario}/{ep.episode}: {covered}"
                 )
     minutes = total.seconds / 60.0
@@ -697,13 +727,13 @@ def eval_viewpoint(args: argparse.Namespace) -> dict[str, Any]:
         else None
     )
     if start_inside:
-        _log(
+        log(
             "eval viewpoint: the local robot starts within the safety distance of an object in "
             f"{', '.join(start_inside)}; min_clearance_m counts those from when it stands clear"
         )
-    _log(f"eval viewpoint: least clearance {total.closest or 'none'}")
-    _log(f"eval viewpoint: local misses by reason {dict(total.misses)}")
-    _log(f"eval viewpoint: by class and cause {dict(total.causes.most_common())}")
+    log(f"eval viewpoint: least clearance {total.closest or 'none'}")
+    log(f"eval viewpoint: local misses by reason {dict(total.misses)}")
+    log(f"eval viewpoint: by class and cause {dict(total.causes.most_common())}")
     return {
         "roi_source": roi_source,
         "annotator": "task",
@@ -772,7 +802,7 @@ def eval_monitors(
             by_size.setdefault(ep.monitors, []).append(ep)
             one = monitors_result([ep])
             one.pop("per_episode")
-            _log(f"eval viewpoint: {ep.monitors} monitors, {ep.scenario}/{ep.episode}: {one}")
+            log(f"eval viewpoint: {ep.monitors} monitors, {ep.scenario}/{ep.episode}: {one}")
     return {
         "roi_source": jobs[0].roi_source if jobs else None,
         "annotator": "task",

@@ -117,6 +117,18 @@ def test_the_plan_takes_eval_episodes_and_tune_ones_when_tuning() -> None:
     assert plan_eval(args) == {"avoidance": [10_003]}
 
 
+def test_both_evaluations_play_the_same_episodes_by_one_plan() -> None:
+    from lab.eval import task
+
+    # two episodes a scenario unless told, one when quick, from the eval range (20_000 on)
+    args = argparse.Namespace(scenario=None, quick=False, seed=None, episodes=None)
+    plan = plan_eval(args)
+    assert plan == task.plan_eval(args)
+    assert len(plan) == 5 and all(eps == [20_000, 20_001] for eps in plan.values())
+    args.quick = True
+    assert plan_eval(args) == task.plan_eval(args) == {name: [20_000] for name in plan}
+
+
 def test_the_first_seconds_are_reported_apart() -> None:
     share = Share()
     for first, seen in ((True, False), (True, True), (False, True), (False, True), (False, False)):
@@ -126,8 +138,10 @@ def test_the_first_seconds_are_reported_apart() -> None:
     assert result["visible_all_frac"] == pytest.approx(2 / 3) and result["frames"] == 3
 
 
-def test_a_short_run_gives_the_json_the_cli_prints() -> None:
-    args = argparse.Namespace(
+def short_run(**more: object) -> argparse.Namespace:
+    """`team eval viewpoint --scenario avoidance --quick --roi reference` without the local
+    view's own perception (no models needed), and `more` flags."""
+    return argparse.Namespace(
         scenario="avoidance",
         quick=True,
         seed=None,
@@ -136,8 +150,12 @@ def test_a_short_run_gives_the_json_the_cli_prints() -> None:
         set=["agents.local_view.settings.own_perception=false"],
         config=None,
         out=None,
+        **more,
     )
-    result = eval_viewpoint(args)
+
+
+def test_a_short_run_gives_the_json_the_cli_prints() -> None:
+    result = eval_viewpoint(short_run())
     assert result["roi_source"] == "reference" and result["annotator"] == "task"
     local = result["local"]
     assert {
@@ -172,19 +190,7 @@ def test_many_points_at_once_agree_with_one_at_a_time() -> None:
 
 @pytest.mark.slow
 def test_several_monitors_on_the_same_episode_give_the_monitors_json() -> None:
-    args = argparse.Namespace(
-        scenario="avoidance",
-        quick=True,
-        seed=None,
-        episodes=None,
-        roi="reference",
-        set=["agents.local_view.settings.own_perception=false"],
-        config=None,
-        out=None,
-        monitors=2,
-        monitors_only=True,
-    )
-    result = eval_viewpoint(args)
+    result = eval_viewpoint(short_run(monitors=2, monitors_only=True))
     monitors = result["monitors"]
     assert set(monitors) == {"1", "2"}
     one, two = monitors["1"], monitors["2"]
