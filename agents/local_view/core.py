@@ -212,7 +212,13 @@ class LocalViewCore:
         safety = self.config.safety
         radius = safety.footprint_radius_m
         here, there = (pose[0], pose[1]), (main.target[0], main.target[1])
-        strips = [KeepClear(here, there, 2.0 * radius + safety.distance_m)]
+        # Not nearer the main one's base than the helper's motion, giving way
+        # (YIELD_MARGIN_M), lets it stand; not on its way to its target.
+        give_way = 2.0 * radius + safety.distance_m + safety.obstacle_margin_m + YIELD_MARGIN_M
+        strips = [
+            KeepClear(here, here, give_way),
+            KeepClear(here, there, 2.0 * radius + safety.distance_m),
+        ]
         for eye in (here, there):
             for member in main.members:
                 if member in boxes:

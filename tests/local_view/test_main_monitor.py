@@ -38,11 +38,20 @@ def feed(view: LocalViewCore, pose: Pose2) -> None:
     view.on_odometry(LocalOdometry(0.05, pose, (0.0, 0.0, 0.0)))
 
 
-def teammate(view: LocalViewCore, name: str, pose: Pose2, *, main: bool = False) -> None:
-    """A teammate standing at `pose`, bound there, showing the valve."""
-    view.on_teammate_odometry(name, LocalOdometry(0.05, pose, (0.0, 0.0, 0.0)))
-    msg = Coverage(name, 0.05, 1, [VALVE.id], pose, pose, NOW + 1.0, main)
-    assert view.on_coverage(msg, NOW)
+def teammate(
+    view: LocalViewCore,
+    name: str,
+    pose: Pose2,
+    *,
+    main: bool = False,
+    at: tuple[float, int, float] = (0.05, 1, NOW),
+) -> None:
+    """A teammate standing at `pose`, bound there, showing the valve; `at`: its odometry's
+    stamp, the proposal it answers, the wall clock now."""
+    stamp, seq, now = at
+    view.on_teammate_odometry(name, LocalOdometry(stamp, pose, (0.0, 0.0, 0.0)))
+    msg = Coverage(name, stamp, seq, [VALVE.id], pose, pose, now + 1.0, main)
+    assert view.on_coverage(msg, now)
 
 
 def target(view: LocalViewCore) -> Pose2:
@@ -91,8 +100,10 @@ def test_a_helper_keeps_off_the_main_monitors_line_of_sight() -> None:
     chosen = target(helper)
     need = CONFIG.safety.footprint_radius_m + 0.5 * VALVE.size[0] + SIGHT_MARGIN_M
     assert off_sight(chosen) >= need - 1e-9
-    # and it gives way to the main one's base by more than the safety distance alone
-    assert math.dist(chosen[:2], main_pose[:2]) >= 2 * CONFIG.safety.footprint_radius_m + 0.3
+    # and it stands off the main one's base by the safety distance (0.3 m), the obstacle
+    # margin (0.05 m) and the 0.25 m it gives way by: its motion would hold it there.
+    free = math.dist(chosen[:2], main_pose[:2]) - 2 * CONFIG.safety.footprint_radius_m
+    assert free >= 0.3 + 0.05 + 0.25 - 1e-9
 
 
 def test_floor_kept_clear_discards_the_candidates_on_it() -> None:
@@ -112,3 +123,29 @@ def test_floor_kept_clear_discards_the_candidates_on_it() -> None:
 
     assert valid(False) == [True, True, True]
     assert valid(True) == [False, True, False]
+
+
+def test_a_helper_too_near_the_main_monitor_gives_way() -> None:
+    from tests.local_view.test_core import DT, KinematicBase
+
+    # The helper starts 0.7 m from the main monitor's centre (0.34 m free between their
+    # footprints, beyond the safety distance but within the 0.6 m a helper keeps): within
+    # 6 s it stands off by at least 0.6 m, off the main one's line of sight.
+    main_pose = (-1.8, 0.0, 0.0)
+    helper = core("local2", ("local", "local2"))
+    base = KinematicBase((-1.1, -0.05, 0.0))
+    now = NOW
+    for i in range(int(6.0 / DT)):
+        helper.on_proposal(proposal(i + 1), now)
+        helper.on_wide_objects(WideObjects(base.stamp, i, [], ROBOT), now)
+        helper.on_odometry(base.odometry())
+        teammate(helper, "local", main_pose, main=True, at=(base.stamp, i + 1, now))
+        out = helper.tick(now)
+        assert out.command is not None
+        base.drive(out.command.wheels)
+        now += DT
+    free = math.dist(base.pose[:2], main_pose[:2]) - 2 * CONFIG.safety.footprint_radius_m
+    assert free >= 0.6 - 0.02
+    sight = KeepClear(main_pose[:2], VALVE.position[:2], 0.0)
+    off = float(distance_to_segments(np.array([base.pose[:2]]), [sight])[0, 0])
+    assert off >= CONFIG.safety.footprint_radius_m + 0.5 * VALVE.size[0] + SIGHT_MARGIN_M - 0.02
