@@ -59,6 +59,11 @@ class RelationParams:
     goal_similarity_floor: float = 0.8
     # ... and, while the robot moves, only within this cosine of its heading.
     goal_heading_cos: float = 0.8
+    # The destination (a partner of what it handles) while the robot moves: within this
+    # cosine of its heading (−1: any bearing; docs/tuning.md).
+    destination_heading_cos: float = -1.0
+    # ... and counts half at this gap (m) between it and the capsule (cart and gripper).
+    destination_reach_m: float = 1.5
     # A carried object's disc: this share of half its long side (it may be held at any
     # angle; 0 keeps its own mean radius).
     load_reach: float = 1.0
@@ -68,8 +73,8 @@ class RelationParams:
     reverse_within_s: float = 0.0
     # The yaw rate's smoothing time constant (s).
     yaw_rate_tau_s: float = 0.4
-    # A member stays while E is at least this (it entered at 1/2).
-    stay_threshold: float = 0.35
+    # A member stays while E is at least this (it entered at 1/2; docs/tuning.md).
+    stay_threshold: float = 0.4
 
     @property
     def semantic_targets(self) -> tuple[str, ...]:
@@ -93,6 +98,7 @@ class RelationParams:
             "sweep_horizon_s": self.sweep_horizon_s,
             "sweep_step_s": self.sweep_step_s,
             "goal_reach_m": self.goal_reach_m,
+            "destination_reach_m": self.destination_reach_m,
             "yaw_rate_tau_s": self.yaw_rate_tau_s,
         }
         for name, value in positive.items():
@@ -119,8 +125,12 @@ class RelationParams:
             "stay_threshold": self.stay_threshold,
             "load_reach": self.load_reach,
         }
-        if not (math.isfinite(self.goal_heading_cos) and -1.0 <= self.goal_heading_cos <= 1.0):
-            raise ValueError(f"goal_heading_cos must lie in [-1, 1], got {self.goal_heading_cos!r}")
+        for name, cosine in (
+            ("goal_heading_cos", self.goal_heading_cos),
+            ("destination_heading_cos", self.destination_heading_cos),
+        ):
+            if not (math.isfinite(cosine) and -1.0 <= cosine <= 1.0):
+                raise ValueError(f"{name} must lie in [-1, 1], got {cosine!r}")
         if not self.goal_similarity_floor < 1.0:
             raise ValueError("goal_similarity_floor must be < 1")
         for name, value in checks.items():

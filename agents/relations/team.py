@@ -4,7 +4,7 @@ The paper's four factors rank a far destination and objects a little off the str
 low, and its Otsu split takes mid-range objects in. The people the reference panel stands in
 for watch footprints: what the robot and its load touch now, what they will sweep over the
 next seconds along the robot's tracked motion (curving, not only straight), and where the task
-goes once it is close. The team model says that with four named factors, each in [0, 1] and
+goes once it is close. The team model says that with five named factors, each in [0, 1] and
 worth 1/2 exactly at its margin, all from the monitors' own perception (tracked positions,
 velocities, sizes and names, the wide view's robot track, and the latched common fate):
 
@@ -32,24 +32,31 @@ t_k with gap ≤ m_p is the object's time to reach τ_i (reported as `time_to_re
 exactly when τ_i ≤ H. Objects behind the robot or off its path are never swept: they enter
 only through clearance.
 
-**Goal** (the task: what the gripper handles, and the partner of what it carries, where that
-is going): σ_i = max(E_s(i; tools), E_s(i; partners)), the expected semantic relation of
-DESIGN §5 against the tool names and against the partners of the tools and of the carried
-objects' names (`partners`, configured pairs such as pipe → valve: the WordNet similarity then
-finds the valve whatever the classifier's top-k spread); made sharp,
-ĝ_i = clip((σ_i − σ_0)/(1 − σ_0), 0, 1), σ_0 = 0.8, so that only an object named like the
-goal counts;
+**Goal** (the task's target: what the gripper handles): σ_i = E_s(i; tools), the expected
+semantic relation of DESIGN §5 against the tool names and the carried side of each partner
+pair (pipe, pencil); made sharp, ĝ_i = clip((σ_i − σ_0)/(1 − σ_0), 0, 1), σ_0 = 0.8, so that
+only an object named like the goal counts;
 G_i = ĝ_i · 2^(−(g_i⁰ / R_g)²) · [v < v_min or cos β_i ≥ c_g], R_g = 1.5 m, β_i the bearing of
-O_i off the heading, c_g = 0.8: the goal once it is near and the robot heads for it, not one
-across the site or one it drives past.
+O_i off the heading, c_g = 0.8: the target once it is near and the robot heads for it, not a
+pipe lying across the site or one it drives past.
+
+**Destination** (where what it handles is going): σᵈ_i = E_s(i; partners), against the
+partners of the tools and of the carried objects' names (`partners`, configured pairs such as
+pipe → valve, pencil → holder: the WordNet similarity then finds the valve whatever the
+classifier's top-k spread), made sharp as the goal's, ĝᵈ_i;
+D_i = ĝᵈ_i · 2^(−(gᶜ_i / R_d)²) · [v < v_min or cos β_i ≥ c_d], R_d = 1.5 m, gᶜ_i the
+gap between the object's disc and the robot's capsule alone (the cart and gripper, not the
+load: how far the gripper is from putting it there), c_d = −1 (any bearing): the destination
+counts once it is near whichever way the robot drives to get round to it (peg-in-hole's robot
+fetches the pencil by a waypoint that leaves the holder 40–50° off its heading).
 
 **Common fate**: CF_i as DESIGN §5 (latched), worth 1.
 
-**Relation value**: E_i = max(CF_i, C_i, S_i, G_i) over the kept factors (ablation: a dropped
+**Relation value**: E_i = max(CF_i, C_i, S_i, G_i, D_i) over the kept factors (ablation: a dropped
 factor is left out of the max).
 
 **ROI** (the selection step, in place of Otsu): an object enters when E_i ≥ T_in = 1/2 (the
-factors' margins) and, once a member, stays while E_i ≥ T_out = 0.35 (hysteresis: a member
+factors' margins) and, once a member, stays while E_i ≥ T_out = 0.4 (hysteresis: a member
 at its margin does not flicker out with the tracker's noise).
 """
 
@@ -65,7 +72,7 @@ import numpy.typing as npt
 
 from agents.relations.params import RelationParams, kept_subset
 
-TeamFactor = Literal["common_fate", "clearance", "sweep", "goal"]
+TeamFactor = Literal["common_fate", "clearance", "sweep", "goal", "destination"]
 #: The team model's factors, in the order the module's docstring introduces them.
 TEAM_FACTORS: Final[tuple[TeamFactor, ...]] = get_args(TeamFactor)
 ALL_TEAM_FACTORS: Final[frozenset[TeamFactor]] = frozenset(TEAM_FACTORS)
@@ -236,6 +243,7 @@ class TeamTable:
     clearance: FloatArray
     sweep: FloatArray
     goal: FloatArray
+    destination: FloatArray
     time_to_reach: FloatArray  # s; inf when not reached within the horizon
     e: FloatArray
 
@@ -251,11 +259,14 @@ def team_relations(
     *,
     kept: Iterable[str] = ALL_TEAM_FACTORS,
     object_length: npt.ArrayLike | None = None,
+    destination_similarity: npt.ArrayLike | None = None,
 ) -> TeamTable:
-    """The four factors and E of the module docstring for N objects at once.
+    """The five factors and E of the module docstring for N objects at once.
 
-    object_length: each object's long side (m); a carried object's disc is half of it (it
-    may be held at any angle). Without it the load's disc is its own ρ_i."""
+    goal_similarity: σ_i against the tools; destination_similarity: σᵈ_i against the
+    partners (None: no destination, D = 0). object_length: each object's long side (m); a
+    carried object's disc is half of it (it may be held at any angle). Without it the load's
+    disc is its own ρ_i."""
     factors = check_team_factors(kept)
     xy = np.asarray(object_xy, dtype=np.float64).reshape(-1, 2)
     radius = np.asarray(object_radius, dtype=np.float64).reshape(-1)
@@ -285,11 +296,20 @@ def team_relations(
         time_to_reach = np.full(n, np.inf)
     sharp = goal_sharpness(goal_similarity, params.goal_similarity_floor)
     goal = sharp * margin_value(gaps[0], params.goal_reach_m)
+    rx, ry = xy[:, 0] - float(robot_xy[0]), xy[:, 1] - float(robot_xy[1])
+    d = np.sqrt(rx * rx + ry * ry)
+    cos_bearing = np.divide(c0 * rx + s0 * ry, d, out=np.ones(n), where=d > 0.0)
     if moving:  # a goal counts once the robot heads for it (within the heading cone)
-        rx, ry = xy[:, 0] - float(robot_xy[0]), xy[:, 1] - float(robot_xy[1])
-        d = np.sqrt(rx * rx + ry * ry)
-        cos_bearing = np.divide(c0 * rx + s0 * ry, d, out=np.ones(n), where=d > 0.0)
         goal = np.where(cos_bearing >= params.goal_heading_cos, goal, 0.0)
+    destination = np.zeros(n)
+    if destination_similarity is not None:
+        no_load = np.zeros((0, 2))
+        capsule_gap = footprint_gaps(poses[:1], xy, radius, no_load, np.zeros(0), params)[0]
+        sharp_d = goal_sharpness(destination_similarity, params.goal_similarity_floor)
+        destination = sharp_d * margin_value(capsule_gap, params.destination_reach_m)
+        if moving:
+            destination = np.where(cos_bearing >= params.destination_heading_cos, destination, 0.0)
+        destination[cf] = 0.0  # what it carries is no destination of its own
     e = np.zeros(n)
     if "common_fate" in factors:
         e = np.maximum(e, cf.astype(np.float64))
@@ -299,7 +319,9 @@ def team_relations(
         e = np.maximum(e, sweep)
     if "goal" in factors:
         e = np.maximum(e, goal)
-    return TeamTable(cf, clearance, sweep, goal, time_to_reach, e)
+    if "destination" in factors:
+        e = np.maximum(e, destination)
+    return TeamTable(cf, clearance, sweep, goal, destination, time_to_reach, e)
 
 
 def select_with_hysteresis(

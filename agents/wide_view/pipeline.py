@@ -365,11 +365,12 @@ class WideViewPipeline:
         xy = np.array([o.position[:2] for o in objects], dtype=np.float64).reshape(-1, 2)
         radius = np.array([planar_radius(o.size) for o in objects], dtype=np.float64)
         carried = [o.name for o, c in zip(objects, cf, strict=True) if c]
-        # What the gripper handles (the tools, and the carried side of each partner pair),
-        # and where each goes: the goal factor's names.
+        # What the gripper handles (the tools, and the carried side of each partner pair):
+        # the goal factor's names; where each goes: the destination factor's.
         handled = (*p.tool_names, *self._partners)
-        goals = (*handled, *partner_names(carried, handled, self._partners))
-        similarity = np.array([self._semantic_of(c, goals) for c in candidates], dtype=np.float64)
+        destinations = partner_names(carried, handled, self._partners)
+        similarity = np.array([self._semantic_of(c, handled) for c in candidates])
+        to_destination = np.array([self._semantic_of(c, destinations) for c in candidates])
         table = team_relations(
             robot.position[:2],
             self._motion,
@@ -380,6 +381,7 @@ class WideViewPipeline:
             p,
             kept=factors,
             object_length=[max(o.size[0], o.size[1]) for o in objects],
+            destination_similarity=to_destination if destinations else None,
         )
         return {o.id: float(e) for o, e in zip(objects, table.e, strict=True)}
 

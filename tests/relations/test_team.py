@@ -226,3 +226,62 @@ def test_semantic_targets_are_the_tools_and_both_sides_of_each_partner_pair() ->
     # missing here loads WordNet inside a step (seconds, and a stop waiting on it).
     params = RelationParams(tool_names=("pipe",), partners=("pipe:valve", "pencil:holder"))
     assert params.semantic_targets == ("pipe", "valve", "pencil", "holder")
+
+
+def test_the_destination_counts_near_whichever_way_the_robot_heads() -> None:
+    # Driving +x at 0.5 m/s with a pipe carried in the gripper at (0.7, 0) (ρ = 0.3); a
+    # holder-like destination (σᵈ = 1, ĝᵈ = 1) at (0.8, 1.2), 56° off the heading
+    # (cos β = 0.8/1.4422 = 0.5547 < c_g = 0.8, but c_d = −1: any bearing). Its gap to the
+    # capsule alone, from the spine's front (0.45, 0): √(0.35² + 1.2²) − 0.22 − 0.1 = 0.93,
+    # D = 2^(−(0.93/1.5)²) = 2^(−0.3844) = 0.7661 (in). (To the load it is
+    # √(0.1² + 1.2²) − 0.3 − 0.1 = 0.8042 off, which would give 0.8190: the gripper's reach,
+    # not the load's, decides.) Clearance from the load: 2^(−(0.8042/0.5)²) = 0.1663, the
+    # sweep passes it 0.8 m off: both out, so E = D.
+    # The same object named like a tool instead (σ = 1, σᵈ = 0) is outside the goal's cone:
+    # G = 0. A destination further on at (2.45, 1.2): √(2² + 1.2²) − 0.32 = 2.0124,
+    # D = 2^(−(2.0124/1.5)²) = 2^(−1.7999) = 0.2872 (out).
+    xy = [(0.7, 0.0), (0.8, 1.2), (0.8, 1.2), (2.45, 1.2)]
+    cf = [True, False, False, False]
+    radius = [0.3, 0.1, 0.1, 0.1]
+    table = team_relations(
+        (0.0, 0.0),
+        STRAIGHT,
+        np.asarray(xy),
+        np.asarray(radius),
+        np.asarray(cf),
+        np.asarray([0.0, 0.0, 1.0, 0.0]),
+        P,
+        destination_similarity=np.asarray([1.0, 1.0, 0.0, 1.0]),
+    )
+    assert table.destination[1] == pytest.approx(0.7661, abs=1e-3)
+    assert table.clearance[1] == pytest.approx(0.1663, abs=1e-3)
+    assert table.e[1] == pytest.approx(table.destination[1])
+    assert table.goal[2] == 0.0 and table.destination[2] == 0.0 and table.e[2] < 0.5
+    assert table.destination[3] == pytest.approx(0.2872, abs=1e-3)
+    assert table.destination[0] == 0.0  # what it carries is no destination of its own
+    assert list(table.e >= 0.5) == [True, True, False, False]
+    # With the heading cone of the goal (c_d = 0.8) the destination 56° off drops out, and
+    # without the factor (ablation) it is out too.
+    coned = team_relations(
+        (0.0, 0.0),
+        STRAIGHT,
+        np.asarray(xy),
+        np.asarray(radius),
+        np.asarray(cf),
+        np.zeros(4),
+        RelationParams(destination_heading_cos=0.8),
+        destination_similarity=np.asarray([1.0, 1.0, 0.0, 1.0]),
+    )
+    assert coned.destination[1] == 0.0
+    dropped = team_relations(
+        (0.0, 0.0),
+        STRAIGHT,
+        np.asarray(xy),
+        np.asarray(radius),
+        np.asarray(cf),
+        np.zeros(4),
+        P,
+        kept=["common_fate", "clearance", "sweep", "goal"],
+        destination_similarity=np.asarray([1.0, 1.0, 0.0, 1.0]),
+    )
+    assert dropped.e[1] < 0.5
