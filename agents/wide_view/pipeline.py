@@ -320,19 +320,8 @@ class WideViewPipeline:
             )
             self._members[factors] = members
             threshold = TEAM_ENTER
-            entries = [
-                RelationEntry(
-                    e.id,
-                    e.name,
-                    e.common_fate,
-                    e.proximity,
-                    e.continuity,
-                    e.geometric,
-                    e.semantic,
-                    team_e[e.id],
-                )
-                for e in entries
-            ]
+            # the paper's factors as published, the value the team model's
+            entries = [dataclasses.replace(e, value=team_e[e.id]) for e in entries]
         by_id = {o.id: o for o in objects}
         roi = RoiProposal(
             roi_seq=self.roi_seq,

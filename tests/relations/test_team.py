@@ -29,10 +29,22 @@ P = RelationParams()
 STRAIGHT = Motion(heading=0.0, speed=0.5, yaw_rate=0.0)
 
 
-def relate(motion: Motion, xy, *, cf=None, radius=None, goal=None, kept=None, length=None):  # type: ignore[no-untyped-def]
+def relate(  # type: ignore[no-untyped-def]
+    motion: Motion,
+    xy,
+    *,
+    cf=None,
+    radius=None,
+    goal=None,
+    destination=None,
+    kept=None,
+    length=None,
+    params: RelationParams = P,
+):
+    """The team table of a scene with the robot at the origin: objects 0.2 m square, none
+    carried, none named like a goal or a destination unless said."""
     xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
     n = len(xy)
-    extra = {} if length is None else {"object_length": length}
     return team_relations(
         (0.0, 0.0),
         motion,
@@ -40,9 +52,10 @@ def relate(motion: Motion, xy, *, cf=None, radius=None, goal=None, kept=None, le
         np.full(n, 0.1) if radius is None else np.asarray(radius),
         np.zeros(n, bool) if cf is None else np.asarray(cf),
         np.zeros(n) if goal is None else np.asarray(goal),
-        P,
+        params,
         **({} if kept is None else {"kept": kept}),
-        **extra,
+        object_length=length,
+        destination_similarity=None if destination is None else np.asarray(destination),
     )
 
 
@@ -241,18 +254,12 @@ def test_the_destination_counts_near_whichever_way_the_robot_heads() -> None:
     # G = 0. A destination further on at (2.45, 1.2): √(2² + 1.2²) − 0.32 = 2.0124,
     # D = 2^(−(2.0124/1.5)²) = 2^(−1.7999) = 0.2872 (out).
     xy = [(0.7, 0.0), (0.8, 1.2), (0.8, 1.2), (2.45, 1.2)]
-    cf = [True, False, False, False]
-    radius = [0.3, 0.1, 0.1, 0.1]
-    table = team_relations(
-        (0.0, 0.0),
-        STRAIGHT,
-        np.asarray(xy),
-        np.asarray(radius),
-        np.asarray(cf),
-        np.asarray([0.0, 0.0, 1.0, 0.0]),
-        P,
-        destination_similarity=np.asarray([1.0, 1.0, 0.0, 1.0]),
-    )
+    scene = {
+        "cf": [True, False, False, False],
+        "radius": [0.3, 0.1, 0.1, 0.1],
+        "destination": [1.0, 1.0, 0.0, 1.0],
+    }
+    table = relate(STRAIGHT, xy, goal=[0.0, 0.0, 1.0, 0.0], **scene)
     assert table.destination[1] == pytest.approx(0.7661, abs=1e-3)
     assert table.clearance[1] == pytest.approx(0.1663, abs=1e-3)
     assert table.e[1] == pytest.approx(table.destination[1])
@@ -262,26 +269,7 @@ def test_the_destination_counts_near_whichever_way_the_robot_heads() -> None:
     assert list(table.e >= 0.5) == [True, True, False, False]
     # With the heading cone of the goal (c_d = 0.8) the destination 56° off drops out, and
     # without the factor (ablation) it is out too.
-    coned = team_relations(
-        (0.0, 0.0),
-        STRAIGHT,
-        np.asarray(xy),
-        np.asarray(radius),
-        np.asarray(cf),
-        np.zeros(4),
-        RelationParams(destination_heading_cos=0.8),
-        destination_similarity=np.asarray([1.0, 1.0, 0.0, 1.0]),
-    )
+    coned = relate(STRAIGHT, xy, params=RelationParams(destination_heading_cos=0.8), **scene)
     assert coned.destination[1] == 0.0
-    dropped = team_relations(
-        (0.0, 0.0),
-        STRAIGHT,
-        np.asarray(xy),
-        np.asarray(radius),
-        np.asarray(cf),
-        np.zeros(4),
-        P,
-        kept=["common_fate", "clearance", "sweep", "goal"],
-        destination_similarity=np.asarray([1.0, 1.0, 0.0, 1.0]),
-    )
+    dropped = relate(STRAIGHT, xy, kept=["common_fate", "clearance", "sweep", "goal"], **scene)
     assert dropped.e[1] < 0.5
