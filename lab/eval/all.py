@@ -81,28 +81,22 @@ def eval_all(args: argparse.Namespace) -> dict[str, Any]:
         out[name] = _guarded(name, fn, part)
         walls[name] = round(time.perf_counter() - t0, 1)
         _log(f"eval all: {name} done in {walls[name]} s")
-    for name, run in (("bench_wide", entries.bench_wide), ("bench_local", entries.bench_local)):
-        t0 = time.perf_counter()
-        bench_args = argparse.Namespace(
-            objects=[5, 20, 50], width=640, frames=5 if args.quick else 20, repeat=20
-        )
-        out[name] = _guarded(name, run, bench_args)
-        walls[name] = round(time.perf_counter() - t0, 1)
-    t0 = time.perf_counter()
-    out["bench_bus"] = _guarded(
-        "bench_bus",
-        entries.bench_bus,
-        argparse.Namespace(samples=50 if args.quick else 200, no_shm=False),
-    )
-    walls["bench_bus"] = round(time.perf_counter() - t0, 1)
-    t0 = time.perf_counter()
     duration, warmup = E2E_S["quick" if args.quick else "full"]
-    out["end_to_end"] = _guarded(
-        "end_to_end",
-        entries.bench_e2e,
-        argparse.Namespace(duration=duration, warmup=warmup, config=getattr(args, "config", None)),
-    )
-    walls["end_to_end"] = round(time.perf_counter() - t0, 1)
+    benches = {
+        "bench_wide": bench_args("wide", frames=5 if args.quick else 20),
+        "bench_local": bench_args("local"),
+        "bench_bus": bench_args("bus", samples=50 if args.quick else 200),
+        "end_to_end": bench_args(
+            "e2e", duration=duration, warmup=warmup, config=getattr(args, "config", None)
+        ),
+    }
+    for name, bench in benches.items():
+        t0 = time.perf_counter()
+        run: Callable[[argparse.Namespace], Any] = entries.import_object(
+            entries.BENCHES[bench.bench].run
+        )
+        out[name] = _guarded(name, run, bench)
+        walls[name] = round(time.perf_counter() - t0, 1)
     out["wall_s"] = {**walls, "total": round(time.perf_counter() - started, 1)}
     out["quick"] = bool(args.quick)
     if not args.quick:
@@ -113,6 +107,19 @@ def eval_all(args: argparse.Namespace) -> dict[str, Any]:
         Path(args.report).write_text(report_table(out))
         _log(f"eval all: wrote {args.report}")
     return out
+
+
+def bench_args(what: str, **given: Any) -> argparse.Namespace:
+    """`team bench WHAT`'s arguments exactly as the CLI gives them, `given` instead of the
+    defaults: a bench that grows an option cannot leave eval all behind."""
+    from team.cli import build_parser
+
+    args = build_parser().parse_args(["bench", what])
+    for key, value in given.items():
+        if not hasattr(args, key):
+            raise AttributeError(f"team bench {what} has no option {key!r}")
+        setattr(args, key, value)
+    return args
 
 
 def _guarded(name: str, fn: Callable[[argparse.Namespace], Any], args: argparse.Namespace) -> Any:

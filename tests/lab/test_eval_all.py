@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import argparse
 
+import pytest
+
 from lab import seeds
-from lab.eval.all import plan_all, report_table
+from lab.eval.all import bench_args, plan_all, report_table
 
 
 def test_the_table_is_written_from_the_figures() -> None:
@@ -60,3 +62,11 @@ def test_every_part_plays_eval_episodes() -> None:
     args = argparse.Namespace(seed=None, quick=False, scenario=None, episodes=None, purpose="eval")
     numbers = plan_all(args)["eval"]
     assert numbers and all(n in seeds.EVAL for n in numbers)
+
+
+def test_bench_arguments_are_the_clis() -> None:
+    bus = bench_args("bus", samples=5)
+    assert (bus.samples, bus.repeat, bus.security, bus.no_shm) == (5, 3, "off", False)
+    assert bench_args("wide").objects == [5, 20, 50]
+    with pytest.raises(AttributeError, match="no option 'sample'"):
+        bench_args("bus", sample=5)
