@@ -32,6 +32,17 @@ class SyntheticFrame:
     world_T_camera: FloatArray
 
 
+@dataclass(frozen=True)
+class StampedFrame:
+    """What the wide perception's `step` reads of a camera frame (a stand-in for RgbdFrame)."""
+
+    stamp: float
+    K: FloatArray
+    world_T_camera: FloatArray
+    rgb: NDArray[np.uint8]
+    depth: NDArray[np.float32]
+
+
 def wide_camera(width: int = 320, height: int = 240) -> tuple[FloatArray, FloatArray]:
     """A camera like the wide view's: high above the origin, looking into the site along +x."""
     from agents.perception.geometry import intrinsics

@@ -13,7 +13,6 @@ import argparse
 import json
 import sys
 import time
-from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -29,16 +28,7 @@ from agents.perception.detector import (
 )
 from agents.perception.pipeline import WidePerception
 from agents.perception.weights import WeightsError
-from lab.synthetic import SyntheticBox, render_boxes, wide_camera
-
-
-@dataclass(frozen=True)
-class _Frame:
-    stamp: float
-    K: NDArray[np.float64]
-    world_T_camera: NDArray[np.float64]
-    rgb: NDArray[np.uint8]
-    depth: NDArray[np.float32]
+from lab.synthetic import StampedFrame, SyntheticBox, render_boxes, wide_camera
 
 
 def _networks() -> tuple[ObjectClassifier, RobotDetector, str]:
@@ -78,7 +68,7 @@ def run(counts: list[int], width: int, frames: int) -> dict[str, object]:
         cpu: list[float] = []
         sections: dict[str, list[float]] = {}
         for k in range(frames + 3):
-            frame = _Frame(0.1 * k, K, T, f.rgb, f.depth)
+            frame = StampedFrame(0.1 * k, K, T, f.rgb, f.depth)
             t0, c0 = time.perf_counter(), time.process_time()
             _, _, per = perception.step(frame)
             dt = (time.perf_counter() - t0) * 1e3
@@ -111,12 +101,12 @@ def run_sim(n_scenes: int, width: int, repeats: int) -> dict[str, object]:
     scenes = list(render_scenes(n_scenes, 31_337, width=width, height=height))
     perception = WidePerception(clf, det)
     for k, sc in enumerate(scenes):
-        frame = _Frame(0.1 * k, sc.K, sc.world_T_camera, sc.rgb, sc.depth)
+        frame = StampedFrame(0.1 * k, sc.K, sc.world_T_camera, sc.rgb, sc.depth)
         perception.step(frame)  # warm-up (and the floor fit on the first)
         times, cpu = [], []
         for r in range(repeats):
             t0, c0 = time.perf_counter(), time.process_time()
-            _, _, per = perception.step(_Frame(0.1 * k + 0.01 * (r + 1), *_arrays(sc)))
+            _, _, per = perception.step(StampedFrame(0.1 * k + 0.01 * (r + 1), *_arrays(sc)))
             times.append((time.perf_counter() - t0) * 1e3)
             cpu.append((time.process_time() - c0) * 1e3)
         rows.append(

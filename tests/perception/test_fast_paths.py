@@ -9,12 +9,10 @@ floor-gap pairs of `group_pieces`, and the detector frozen by TorchScript.
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
 import torch
-from numpy.typing import NDArray
 
 from agents.perception.classifier import HEIGHT_SCALE, make_crop
 from agents.perception.detector import (
@@ -28,16 +26,7 @@ from agents.perception.detector import (
 )
 from agents.perception.floor import FloorModel
 from agents.perception.pipeline import Pieces, _FloorGaps, cut_pieces, validate_frame
-from lab.synthetic import SyntheticBox, render_boxes, wide_camera
-
-
-@dataclass(frozen=True)
-class _Frame:
-    stamp: float
-    K: NDArray[np.float64]
-    world_T_camera: NDArray[np.float64]
-    rgb: NDArray[np.uint8]
-    depth: NDArray[np.float32]
+from lab.synthetic import StampedFrame, SyntheticBox, render_boxes, wide_camera
 
 
 def _scene(n: int, seed: int) -> list[SyntheticBox]:
@@ -60,7 +49,7 @@ def _scene(n: int, seed: int) -> list[SyntheticBox]:
 def pieces() -> Pieces:
     K, T = wide_camera(320, 240)  # the work resolution: no stride, a quicker render
     f = render_boxes(K, T, 320, 240, _scene(30, seed=3))
-    cut, _ = cut_pieces(validate_frame(_Frame(0.0, K, T, f.rgb, f.depth)), FloorModel())
+    cut, _ = cut_pieces(validate_frame(StampedFrame(0.0, K, T, f.rgb, f.depth)), FloorModel())
     return cut
 
 

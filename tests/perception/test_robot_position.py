@@ -7,7 +7,6 @@ not seem to move, or its relations read as an approach to what lies ahead of it.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -16,6 +15,7 @@ from agents.perception.pipeline import WidePerception, cart_centre
 from agents.wide_view.pipeline import resolve_model_dir
 from agents.worker_sim import robots as rb
 from agents.worker_sim.site import WIDE, Site
+from lab.synthetic import StampedFrame
 from tests.worker_sim.conftest import crate, make_layout
 
 
@@ -50,15 +50,6 @@ def test_nothing_wide_enough_is_no_cart() -> None:
     assert cart_centre(np.zeros((0, 2)), 0.02, 0.10) is None
 
 
-@dataclass(frozen=True)
-class _Frame:
-    stamp: float
-    K: NDArray[np.float64]
-    world_T_camera: NDArray[np.float64]
-    rgb: NDArray[np.uint8]
-    depth: NDArray[np.float32]
-
-
 ARM_POSES = {
     "stowed": rb.stow_pose(),
     "floor ahead": rb.arm_inverse((0.62, 0.0, 0.05)),
@@ -78,7 +69,7 @@ def test_a_standing_cart_stays_where_it_is_while_the_arm_reaches_out() -> None:
                 assert arm is not None, name
                 site.set_worker(cart, arm)
                 image = site.render(WIDE)
-                frame = _Frame(0.0, image.K, image.world_T_camera, image.rgb, image.depth)
+                frame = StampedFrame(0.0, image.K, image.world_T_camera, image.rgb, image.depth)
                 robot = perception.perceive(frame).robot
                 assert robot is not None and robot.position is not None, (cart, name)
                 errors[cart, name] = round(math.dist(robot.position[:2], cart[:2]), 3)
